@@ -1,0 +1,1 @@
+//! dsn-sim: a synthetic endoscope that renders RGB frames with true depth and true camera pose.
