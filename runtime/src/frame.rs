@@ -1,0 +1,419 @@
+//! Camera frames as V4L2 delivers them: a pixel format, a size, row strides and borrowed bytes.
+//!
+//! A [`Frame`] is checked once when it is built; after that every pixel read is in bounds.
+
+use crate::color::{yuv_to_rgb, YuvRange};
+use crate::error::RuntimeError;
+
+/// The largest frame width or height accepted, in pixels. Keeps every fixed-point coordinate
+/// (Q16.16 in an `i64`) and every byte offset far from overflow.
+pub const MAX_FRAME_DIM: u32 = 16_384;
+
+/// Pixel layouts the runtime reads. Names and byte orders are V4L2's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PixelFormat {
+    /// `V4L2_PIX_FMT_YUYV`: packed 4:2:2, bytes `Y0 U Y1 V` per two pixels. Width must be even.
+    Yuyv,
+    /// `V4L2_PIX_FMT_UYVY`: packed 4:2:2, bytes `U Y0 V Y1` per two pixels. Width must be even.
+    Uyvy,
+    /// `V4L2_PIX_FMT_NV12`: a Y plane (one byte per pixel), then an interleaved `U V` plane at half
+    /// width and half height. Width and height must be even.
+    Nv12,
+    /// `V4L2_PIX_FMT_RGB24`: packed `R G B`, 3 bytes per pixel.
+    Rgb24,
+    /// `V4L2_PIX_FMT_BGR24`: packed `B G R`, 3 bytes per pixel.
+    Bgr24,
+    /// `V4L2_PIX_FMT_GREY`: one luma byte per pixel (full range, 0 black, 255 white); R = G = B = Y.
+    Grey,
+}
+
+impl PixelFormat {
+    /// Bytes per pixel in the first (or only) plane's rows: 2 for YUYV/UYVY, 1 for NV12's Y plane
+    /// and GREY, 3 for RGB24/BGR24.
+    pub const fn bytes_per_pixel(self) -> usize {
+        match self {
+            PixelFormat::Yuyv | PixelFormat::Uyvy => 2,
+            PixelFormat::Nv12 | PixelFormat::Grey => 1,
+            PixelFormat::Rgb24 | PixelFormat::Bgr24 => 3,
+        }
+    }
+
+    /// Whether the format stores YCbCr (and so depends on [`YuvRange`]).
+    pub const fn is_yuv(self) -> bool {
+        matches!(self, PixelFormat::Yuyv | PixelFormat::Uyvy | PixelFormat::Nv12)
+    }
+
+    /// The smallest row stride, in bytes, for a row of `width` pixels (first plane).
+    pub const fn min_stride(self, width: usize) -> usize {
+        width * self.bytes_per_pixel()
+    }
+}
+
+/// One camera frame, borrowed. Build it with [`Frame::new`] (single buffer, as V4L2's single-planar
+/// API delivers) or [`Frame::nv12_planes`] (two buffers, as the multi-planar API does).
+///
+/// Byte lengths: a plane must hold at least `stride * (rows - 1) + row_bytes` bytes, so a buffer with
+/// a short last row is accepted; longer buffers (page-rounded mmap buffers) are fine.
+#[derive(Clone, Copy, Debug)]
+pub struct Frame<'a> {
+    format: PixelFormat,
+    width: u32,
+    height: u32,
+    plane0: &'a [u8],
+    stride0: usize,
+    plane1: &'a [u8],
+    stride1: usize,
+    sequence: Option<u32>,
+    timestamp_us: Option<u64>,
+}
+
+fn plane_need(stride: usize, rows: usize, row_bytes: usize) -> usize {
+    if rows == 0 {
+        0
+    } else {
+        stride.saturating_mul(rows - 1).saturating_add(row_bytes)
+    }
+}
+
+fn check_size(format: PixelFormat, width: u32, height: u32) -> Result<(), RuntimeError> {
+    if width == 0 || height == 0 || width > MAX_FRAME_DIM || height > MAX_FRAME_DIM {
+        return Err(RuntimeError::FrameSize { width, height });
+    }
+    let odd_w = matches!(
+        format,
+        PixelFormat::Yuyv | PixelFormat::Uyvy | PixelFormat::Nv12
+    ) && width % 2 != 0;
+    let odd_h = format == PixelFormat::Nv12 && height % 2 != 0;
+    if odd_w || odd_h {
+        return Err(RuntimeError::OddDimension {
+            format,
+            width,
+            height,
+        });
+    }
+    Ok(())
+}
+
+fn check_stride(stride: usize, min: usize) -> Result<(), RuntimeError> {
+    if stride < min {
+        return Err(RuntimeError::StrideTooSmall { stride, min });
+    }
+    Ok(())
+}
+
+fn check_len(got: usize, needed: usize) -> Result<(), RuntimeError> {
+    if got < needed {
+        return Err(RuntimeError::BufferTooShort { needed, got });
+    }
+    Ok(())
+}
+
+impl<'a> Frame<'a> {
+    /// A frame in one buffer. `width`, `height` in pixels; `stride` in bytes between the starts of
+    /// consecutive rows. For NV12 the UV plane follows the Y plane at byte `stride * height`, with
+    /// the same stride (V4L2's single-planar NV12).
+    ///
+    /// Errors: [`RuntimeError::FrameSize`], [`RuntimeError::OddDimension`],
+    /// [`RuntimeError::StrideTooSmall`], [`RuntimeError::BufferTooShort`].
+    pub fn new(
+        format: PixelFormat,
+        width: u32,
+        height: u32,
+        stride: usize,
+        data: &'a [u8],
+    ) -> Result<Self, RuntimeError> {
+        check_size(format, width, height)?;
+        let (w, h) = (width as usize, height as usize);
+        check_stride(stride, format.min_stride(w))?;
+        if format == PixelFormat::Nv12 {
+            let y_len = stride.saturating_mul(h);
+            check_len(data.len(), y_len.saturating_add(plane_need(stride, h / 2, w)))?;
+            let (y, uv) = data.split_at(y_len);
+            return Ok(Frame {
+                format,
+                width,
+                height,
+                plane0: y,
+                stride0: stride,
+                plane1: uv,
+                stride1: stride,
+                sequence: None,
+                timestamp_us: None,
+            });
+        }
+        check_len(data.len(), plane_need(stride, h, format.min_stride(w)))?;
+        Ok(Frame {
+            format,
+            width,
+            height,
+            plane0: data,
+            stride0: stride,
+            plane1: &[],
+            stride1: 0,
+            sequence: None,
+            timestamp_us: None,
+        })
+    }
+
+    /// An NV12 frame in two buffers: the Y plane (`y_stride` bytes per row, `height` rows) and the
+    /// interleaved UV plane (`uv_stride` bytes per row, `height / 2` rows, `width` bytes used per row).
+    ///
+    /// Errors as [`Frame::new`].
+    pub fn nv12_planes(
+        width: u32,
+        height: u32,
+        y: &'a [u8],
+        y_stride: usize,
+        uv: &'a [u8],
+        uv_stride: usize,
+    ) -> Result<Self, RuntimeError> {
+        check_size(PixelFormat::Nv12, width, height)?;
+        let (w, h) = (width as usize, height as usize);
+        check_stride(y_stride, w)?;
+        check_stride(uv_stride, w)?;
+        check_len(y.len(), plane_need(y_stride, h, w))?;
+        check_len(uv.len(), plane_need(uv_stride, h / 2, w))?;
+        Ok(Frame {
+            format: PixelFormat::Nv12,
+            width,
+            height,
+            plane0: y,
+            stride0: y_stride,
+            plane1: uv,
+            stride1: uv_stride,
+            sequence: None,
+            timestamp_us: None,
+        })
+    }
+
+    /// The same frame tagged with the capture's sequence number (V4L2 `v4l2_buffer.sequence`), used
+    /// to detect dropped frames. Without one, frames are taken as consecutive.
+    pub fn with_sequence(mut self, sequence: u32) -> Self {
+        self.sequence = Some(sequence);
+        self
+    }
+
+    /// The same frame tagged with its capture time in microseconds (any epoch; the pose history
+    /// carries it through unchanged).
+    pub fn with_timestamp_us(mut self, timestamp_us: u64) -> Self {
+        self.timestamp_us = Some(timestamp_us);
+        self
+    }
+
+    /// The pixel format.
+    pub fn format(&self) -> PixelFormat {
+        self.format
+    }
+
+    /// Width in pixels.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// The capture sequence number, if tagged.
+    pub fn sequence(&self) -> Option<u32> {
+        self.sequence
+    }
+
+    /// The capture time in microseconds, if tagged.
+    pub fn timestamp_us(&self) -> Option<u64> {
+        self.timestamp_us
+    }
+
+    /// The RGB8 value `[R, G, B]` of pixel (`x`, `y`) (column, row, from the top-left), or `None`
+    /// outside the frame. YUV formats use BT.601 in `range`; 4:2:0 and 4:2:2 chroma is taken from the
+    /// sample that covers the pixel (no chroma interpolation).
+    pub fn rgb_at(&self, x: u32, y: u32, range: YuvRange) -> Option<[u8; 3]> {
+        if x >= self.width || y >= self.height {
+            return None;
+        }
+        let rows = self.rows(y as usize);
+        Some(match self.format {
+            PixelFormat::Yuyv => Yuyv::fetch(rows, x as usize, range),
+            PixelFormat::Uyvy => Uyvy::fetch(rows, x as usize, range),
+            PixelFormat::Nv12 => Nv12::fetch(rows, x as usize, range),
+            PixelFormat::Rgb24 => Rgb24::fetch(rows, x as usize, range),
+            PixelFormat::Bgr24 => Bgr24::fetch(rows, x as usize, range),
+            PixelFormat::Grey => Grey::fetch(rows, x as usize, range),
+        })
+    }
+
+    /// The byte rows that hold pixel row `y` (which must be < height): the first plane's row and, for
+    /// NV12, the UV row that covers it.
+    pub(crate) fn rows(&self, y: usize) -> RowRef<'a> {
+        let start0 = y * self.stride0;
+        let p0 = self.plane0.get(start0..).unwrap_or(&[]);
+        let p1 = if self.format == PixelFormat::Nv12 {
+            self.plane1.get((y / 2) * self.stride1..).unwrap_or(&[])
+        } else {
+            &[]
+        };
+        RowRef { p0, p1 }
+    }
+}
+
+/// The bytes of one pixel row (and its chroma row for NV12), from the row's first byte onward.
+#[derive(Clone, Copy)]
+pub(crate) struct RowRef<'a> {
+    pub(crate) p0: &'a [u8],
+    pub(crate) p1: &'a [u8],
+}
+
+#[inline]
+fn byte(s: &[u8], i: usize) -> u8 {
+    // Frames are validated at construction, so the fallback is never taken; it keeps reads
+    // panic-free without `unsafe`.
+    s.get(i).copied().unwrap_or(0)
+}
+
+/// Reads one RGB8 pixel of a format from a row. Monomorphised per format so the resize loops carry
+/// no per-pixel format branch.
+pub(crate) trait Fetch {
+    fn fetch(row: RowRef<'_>, x: usize, range: YuvRange) -> [u8; 3];
+}
+
+pub(crate) struct Yuyv;
+pub(crate) struct Uyvy;
+pub(crate) struct Nv12;
+pub(crate) struct Rgb24;
+pub(crate) struct Bgr24;
+pub(crate) struct Grey;
+
+impl Fetch for Yuyv {
+    #[inline]
+    fn fetch(row: RowRef<'_>, x: usize, range: YuvRange) -> [u8; 3] {
+        let pair = (x & !1) * 2;
+        yuv_to_rgb(
+            byte(row.p0, 2 * x),
+            byte(row.p0, pair + 1),
+            byte(row.p0, pair + 3),
+            range,
+        )
+    }
+}
+
+impl Fetch for Uyvy {
+    #[inline]
+    fn fetch(row: RowRef<'_>, x: usize, range: YuvRange) -> [u8; 3] {
+        let pair = (x & !1) * 2;
+        yuv_to_rgb(
+            byte(row.p0, 2 * x + 1),
+            byte(row.p0, pair),
+            byte(row.p0, pair + 2),
+            range,
+        )
+    }
+}
+
+impl Fetch for Nv12 {
+    #[inline]
+    fn fetch(row: RowRef<'_>, x: usize, range: YuvRange) -> [u8; 3] {
+        let c = x & !1;
+        yuv_to_rgb(
+            byte(row.p0, x),
+            byte(row.p1, c),
+            byte(row.p1, c + 1),
+            range,
+        )
+    }
+}
+
+impl Fetch for Rgb24 {
+    #[inline]
+    fn fetch(row: RowRef<'_>, x: usize, _: YuvRange) -> [u8; 3] {
+        [
+            byte(row.p0, 3 * x),
+            byte(row.p0, 3 * x + 1),
+            byte(row.p0, 3 * x + 2),
+        ]
+    }
+}
+
+impl Fetch for Bgr24 {
+    #[inline]
+    fn fetch(row: RowRef<'_>, x: usize, _: YuvRange) -> [u8; 3] {
+        [
+            byte(row.p0, 3 * x + 2),
+            byte(row.p0, 3 * x + 1),
+            byte(row.p0, 3 * x),
+        ]
+    }
+}
+
+impl Fetch for Grey {
+    #[inline]
+    fn fetch(row: RowRef<'_>, x: usize, _: YuvRange) -> [u8; 3] {
+        let g = byte(row.p0, x);
+        [g, g, g]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_strides_and_lengths_are_checked() {
+        let buf = [0u8; 4096];
+        assert_eq!(
+            Frame::new(PixelFormat::Rgb24, 0, 4, 12, &buf).unwrap_err(),
+            RuntimeError::FrameSize {
+                width: 0,
+                height: 4
+            }
+        );
+        assert!(matches!(
+            Frame::new(PixelFormat::Yuyv, 5, 4, 16, &buf),
+            Err(RuntimeError::OddDimension { .. })
+        ));
+        assert!(matches!(
+            Frame::new(PixelFormat::Nv12, 4, 5, 4, &buf),
+            Err(RuntimeError::OddDimension { .. })
+        ));
+        assert_eq!(
+            Frame::new(PixelFormat::Rgb24, 4, 4, 11, &buf).unwrap_err(),
+            RuntimeError::StrideTooSmall { stride: 11, min: 12 }
+        );
+        // 3 full rows of stride 16 plus one row of 12 bytes.
+        assert!(Frame::new(PixelFormat::Rgb24, 4, 4, 16, &buf[..60]).is_ok());
+        assert_eq!(
+            Frame::new(PixelFormat::Rgb24, 4, 4, 16, &buf[..59]).unwrap_err(),
+            RuntimeError::BufferTooShort {
+                needed: 60,
+                got: 59
+            }
+        );
+        // NV12 4x4, stride 8: Y plane 32 bytes, UV plane one stride + 4.
+        assert!(Frame::new(PixelFormat::Nv12, 4, 4, 8, &buf[..44]).is_ok());
+        assert!(Frame::new(PixelFormat::Nv12, 4, 4, 8, &buf[..43]).is_err());
+        assert!(Frame::nv12_planes(4, 4, &buf[..28], 8, &buf[..12], 8).is_ok());
+        assert!(Frame::nv12_planes(4, 4, &buf[..28], 8, &buf[..11], 8).is_err());
+        assert!(Frame::nv12_planes(4, 4, &buf[..28], 8, &buf[..12], 3).is_err());
+        assert!(Frame::new(PixelFormat::Grey, MAX_FRAME_DIM + 1, 1, 1 << 15, &buf).is_err());
+    }
+
+    #[test]
+    fn out_of_frame_reads_are_none() {
+        let buf = [7u8; 48];
+        let f = Frame::new(PixelFormat::Grey, 4, 4, 4, &buf).unwrap();
+        assert_eq!(f.rgb_at(3, 3, YuvRange::Limited), Some([7, 7, 7]));
+        assert_eq!(f.rgb_at(4, 0, YuvRange::Limited), None);
+        assert_eq!(f.rgb_at(0, 4, YuvRange::Limited), None);
+    }
+
+    #[test]
+    fn tags_travel_with_the_frame() {
+        let buf = [0u8; 16];
+        let f = Frame::new(PixelFormat::Grey, 4, 4, 4, &buf)
+            .unwrap()
+            .with_sequence(41)
+            .with_timestamp_us(1234);
+        assert_eq!(f.sequence(), Some(41));
+        assert_eq!(f.timestamp_us(), Some(1234));
+    }
+}
