@@ -9,9 +9,19 @@ extern crate std;
 pub mod color;
 pub mod error;
 pub mod frame;
+pub mod policy;
 pub mod resize;
+pub mod se3;
+pub mod timing;
+pub mod trajectory;
 
 pub use color::YuvRange;
 pub use error::RuntimeError;
 pub use frame::{Frame, PixelFormat};
 pub use resize::{CropResize, Intrinsics};
+pub use policy::{PolicyConfig, ResetReason, StatePolicy, Thumbnail};
+pub use se3::Pose;
+pub use timing::{Clock, NoClock, StageTimings};
+#[cfg(feature = "std")]
+pub use timing::StdClock;
+pub use trajectory::{PoseHistory, PoseRecord, Trajectory};
