@@ -8,6 +8,7 @@ extern crate std;
 
 pub mod color;
 pub mod error;
+pub mod fov;
 pub mod frame;
 pub mod policy;
 pub mod resize;
@@ -17,6 +18,7 @@ pub mod trajectory;
 
 pub use color::YuvRange;
 pub use error::RuntimeError;
+pub use fov::{DetectConfig, FovConfig, FovDetector, FovEllipse, FovMask};
 pub use frame::{Frame, PixelFormat};
 pub use resize::{CropResize, Intrinsics};
 pub use policy::{PolicyConfig, ResetReason, StatePolicy, Thumbnail};

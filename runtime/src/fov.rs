@@ -1,0 +1,590 @@
+//! The endoscope's round field of view: configured, or found from the black border.
+//!
+//! Everything here is in model-input pixels (centre convention, see [`crate::resize`]). The field of
+//! view is an axis-aligned ellipse (a circle in the camera becomes an ellipse in the model's input
+//! when fx and fy are scaled differently).
+//!
+//! Detection, on the resized RGB image:
+//! 1. Each row is scanned inward from both ends for the first pixel whose luma reaches `high`; the
+//!    edge is then walked outward while luma stays at or above `low` (spatial hysteresis). The same
+//!    is done for each column. Edges that touch the image border are not the border of the field of
+//!    view and are dropped.
+//! 2. An axis-aligned ellipse `x^2 + k y^2 + c x + d y + e = 0` is fitted to the edge points by
+//!    least squares (in `f64`), points with a residual above 2 px are dropped and it is refitted.
+//! 3. Temporal hysteresis: the first detection is taken at once; after that a new ellipse replaces
+//!    the current one only when it differs by more than `tolerance_px` for `confirm_frames`
+//!    consecutive frames. A frame with no pixel above `high` (light off) changes nothing; a frame
+//!    lit to every border (no black border) counts towards "no mask".
+
+use crate::color::luma;
+use crate::error::RuntimeError;
+
+/// An axis-aligned ellipse in model-input pixels: pixel (u, v) is inside when
+/// `((u - cx) / rx)^2 + ((v - cy) / ry)^2 <= 1`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FovEllipse {
+    /// Centre x, pixels.
+    pub cx: f32,
+    /// Centre y, pixels.
+    pub cy: f32,
+    /// Semi-axis along x, pixels (> 0).
+    pub rx: f32,
+    /// Semi-axis along y, pixels (> 0).
+    pub ry: f32,
+}
+
+impl FovEllipse {
+    /// Whether pixel (`u`, `v`) is inside.
+    pub fn contains(&self, u: f32, v: f32) -> bool {
+        let a = (u - self.cx) / self.rx;
+        let b = (v - self.cy) / self.ry;
+        a * a + b * b <= 1.0
+    }
+
+    /// The columns `[x0, x1)` of row `v` that are inside, clamped to `[0, width)`; `(0, 0)` when
+    /// none is.
+    pub fn span(&self, v: u32, width: u32) -> (u32, u32) {
+        let b = (v as f32 - self.cy) / self.ry;
+        let q = 1.0 - b * b;
+        if !(q >= 0.0) {
+            return (0, 0);
+        }
+        let half = self.rx * libm::sqrtf(q);
+        let lo = libm::ceilf(self.cx - half).max(0.0);
+        let hi = (libm::floorf(self.cx + half) + 1.0).min(width as f32);
+        if !(hi > lo) {
+            return (0, 0);
+        }
+        (lo as u32, hi as u32)
+    }
+
+    /// The same ellipse shrunk by `margin` pixels on each semi-axis (never below 0.5 px).
+    pub fn shrunk(&self, margin: f32) -> FovEllipse {
+        FovEllipse {
+            rx: (self.rx - margin).max(0.5),
+            ry: (self.ry - margin).max(0.5),
+            ..*self
+        }
+    }
+
+    fn valid(&self) -> bool {
+        self.cx.is_finite()
+            && self.cy.is_finite()
+            && self.rx.is_finite()
+            && self.ry.is_finite()
+            && self.rx > 0.0
+            && self.ry > 0.0
+    }
+
+    fn distance(&self, o: &FovEllipse) -> f32 {
+        (self.cx - o.cx)
+            .abs()
+            .max((self.cy - o.cy).abs())
+            .max((self.rx - o.rx).abs())
+            .max((self.ry - o.ry).abs())
+    }
+}
+
+/// Settings for detecting the field of view from the black border.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DetectConfig {
+    /// Luma (0..255) at or above which a pixel is surely inside the field of view.
+    pub high: u8,
+    /// Luma below which a pixel is surely outside; between `low` and `high` a pixel is inside only
+    /// when connected to a `high` one along the scan. `low <= high`.
+    pub low: u8,
+    /// Least number of edge points for a fit (after outlier removal). >= 6.
+    pub min_points: u16,
+    /// A new ellipse must differ from the current one by more than this (pixels, largest change of
+    /// centre or semi-axis) to be considered a change.
+    pub tolerance_px: f32,
+    /// Consecutive frames a change must persist before it is taken. >= 1.
+    pub confirm_frames: u8,
+}
+
+impl Default for DetectConfig {
+    /// `high` 28, `low` 14, 12 points, 1.5 px, 5 frames.
+    fn default() -> Self {
+        DetectConfig {
+            high: 28,
+            low: 14,
+            min_points: 12,
+            tolerance_px: 1.5,
+            confirm_frames: 5,
+        }
+    }
+}
+
+/// Where the field of view comes from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FovConfig {
+    /// The whole input is valid (a scope whose image fills the sensor).
+    Full,
+    /// A fixed ellipse in model-input pixels.
+    Ellipse(FovEllipse),
+    /// A fixed circle in camera-frame pixels (centre convention): `(cx, cy, radius)`. The pipeline
+    /// maps it into the model's input through the crop/resize.
+    CircleInFrame {
+        /// Centre x, frame pixels.
+        cx: f32,
+        /// Centre y, frame pixels.
+        cy: f32,
+        /// Radius, frame pixels.
+        radius: f32,
+    },
+    /// Found from the black border, frame by frame, with hysteresis.
+    Detect(DetectConfig),
+}
+
+impl Default for FovConfig {
+    fn default() -> Self {
+        FovConfig::Detect(DetectConfig::default())
+    }
+}
+
+/// The mask in force: `None` means the whole input is valid.
+pub type FovMask = Option<FovEllipse>;
+
+/// The outcome of one detection, before it is committed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Observation {
+    /// No pixel was bright enough: nothing learnt.
+    Dark,
+    /// Lit but no black border: the whole input looks valid.
+    NoBorder,
+    /// An ellipse was fitted.
+    Found(FovEllipse),
+    /// Lit, with edges, but not enough consistent ones to fit.
+    Unfit,
+}
+
+/// Temporal state of the detector.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FovDetector {
+    config: DetectConfig,
+    current: FovMask,
+    initialised: bool,
+    candidate: FovMask,
+    count: u8,
+}
+
+impl FovDetector {
+    /// A detector with no mask yet.
+    ///
+    /// Errors: [`RuntimeError::BadConfig`] (`low > high`, `min_points < 6`, `confirm_frames == 0`,
+    /// a negative or NaN tolerance).
+    pub fn new(config: DetectConfig) -> Result<Self, RuntimeError> {
+        if config.low > config.high
+            || config.min_points < 6
+            || config.confirm_frames == 0
+            || !(config.tolerance_px >= 0.0)
+        {
+            return Err(RuntimeError::BadConfig);
+        }
+        Ok(FovDetector {
+            config,
+            current: None,
+            initialised: false,
+            candidate: None,
+            count: 0,
+        })
+    }
+
+    /// The mask in force.
+    pub fn current(&self) -> FovMask {
+        self.current
+    }
+
+    /// Looks at an RGB8 image, layout `[height, width, 3]`, rows `3 * width` bytes apart.
+    /// Does not change the detector.
+    pub fn observe(&self, rgb: &[u8], width: usize, height: usize) -> Observation {
+        observe(&self.config, rgb, width, height)
+    }
+
+    /// The mask that would be in force after committing `obs`, without committing it.
+    pub fn peek(&self, obs: &Observation) -> FovMask {
+        let mut d = *self;
+        d.commit(obs);
+        d.current
+    }
+
+    /// Takes an observation into the temporal hysteresis.
+    pub fn commit(&mut self, obs: &Observation) {
+        let seen: FovMask = match *obs {
+            Observation::Dark | Observation::Unfit => return,
+            Observation::NoBorder => None,
+            Observation::Found(e) => Some(e),
+        };
+        if !self.initialised {
+            self.current = seen;
+            self.initialised = true;
+            self.count = 0;
+            return;
+        }
+        let same = |a: &FovMask, b: &FovMask, tol: f32| match (a, b) {
+            (None, None) => true,
+            (Some(x), Some(y)) => x.distance(y) <= tol,
+            _ => false,
+        };
+        if same(&seen, &self.current, self.config.tolerance_px) {
+            self.count = 0;
+            return;
+        }
+        if self.count > 0 && same(&seen, &self.candidate, self.config.tolerance_px) {
+            self.count = self.count.saturating_add(1);
+        } else {
+            self.candidate = seen;
+            self.count = 1;
+        }
+        if self.count >= self.config.confirm_frames {
+            self.current = seen;
+            self.count = 0;
+        }
+    }
+}
+
+fn lum(rgb: &[u8], i: usize) -> u8 {
+    match rgb.get(3 * i..3 * i + 3) {
+        Some(p) => luma([p[0], p[1], p[2]]),
+        None => 0,
+    }
+}
+
+/// Scans a line of `n` pixels (index -> pixel index via `at`) from both ends; pushes the edges.
+/// Returns whether any pixel reached `high`, and whether the lit run touched an end.
+fn scan_line(
+    cfg: &DetectConfig,
+    n: usize,
+    lum_at: impl Fn(usize) -> u8,
+    mut edge: impl FnMut(f32),
+) -> (bool, bool) {
+    let first = (0..n).find(|&i| lum_at(i) >= cfg.high);
+    let Some(first) = first else {
+        return (false, false);
+    };
+    let last = (0..n).rev().find(|&i| lum_at(i) >= cfg.high).unwrap_or(first);
+    let mut a = first;
+    while a > 0 && lum_at(a - 1) >= cfg.low {
+        a -= 1;
+    }
+    let mut b = last;
+    while b + 1 < n && lum_at(b + 1) >= cfg.low {
+        b += 1;
+    }
+    let mut touched = false;
+    if a > 0 {
+        edge(a as f32 - 0.5);
+    } else {
+        touched = true;
+    }
+    if b + 1 < n {
+        edge(b as f32 + 0.5);
+    } else {
+        touched = true;
+    }
+    (true, touched)
+}
+
+/// Calls `edge(x, y)` for every edge point; returns (any line lit, lit lines, lit lines touching
+/// the border).
+fn edges(
+    cfg: &DetectConfig,
+    rgb: &[u8],
+    width: usize,
+    height: usize,
+    mut edge: impl FnMut(f32, f32),
+) -> (bool, usize, usize) {
+    let mut lit = false;
+    let mut touches = 0usize;
+    let mut lines = 0usize;
+    for y in 0..height {
+        let (l, t) = scan_line(cfg, width, |x| lum(rgb, y * width + x), |x| edge(x, y as f32));
+        lit |= l;
+        lines += usize::from(l);
+        touches += usize::from(t);
+    }
+    for x in 0..width {
+        let (l, t) = scan_line(cfg, height, |y| lum(rgb, y * width + x), |y| edge(x as f32, y));
+        lit |= l;
+        lines += usize::from(l);
+        touches += usize::from(t);
+    }
+    (lit, lines, touches)
+}
+
+fn observe(cfg: &DetectConfig, rgb: &[u8], width: usize, height: usize) -> Observation {
+    if width < 4 || height < 4 || rgb.len() < 3 * width * height {
+        return Observation::Unfit;
+    }
+    let mut count = 0usize;
+    let (lit, lines, touches) = edges(cfg, rgb, width, height, |_, _| count += 1);
+    if !lit {
+        return Observation::Dark;
+    }
+    if count < usize::from(cfg.min_points) {
+        // Lit lines reach the image border almost everywhere: no black border to find.
+        return if touches * 10 >= lines * 9 {
+            Observation::NoBorder
+        } else {
+            Observation::Unfit
+        };
+    }
+    let pass = |keep: Option<(FovEllipse, f32)>| {
+        let mut acc = Normal::default();
+        edges(cfg, rgb, width, height, |x, y| acc.add(x, y, keep));
+        acc.solve()
+    };
+    let Some(mut e) = pass(None) else {
+        return Observation::Unfit;
+    };
+    for _ in 0..2 {
+        match pass(Some((e, 2.0))) {
+            Some(n) => e = n,
+            None => return Observation::Unfit,
+        }
+    }
+    let mut inliers = 0usize;
+    edges(cfg, rgb, width, height, |x, y| {
+        inliers += usize::from(residual(&e, x, y) <= 2.0)
+    });
+    if inliers < usize::from(cfg.min_points) {
+        return Observation::Unfit;
+    }
+    Observation::Found(e)
+}
+
+/// Approximate geometric distance of a point from the ellipse, pixels.
+fn residual(e: &FovEllipse, x: f32, y: f32) -> f32 {
+    let a = (x - e.cx) / e.rx;
+    let b = (y - e.cy) / e.ry;
+    let r = libm::sqrtf(a * a + b * b);
+    (r - 1.0).abs() * e.rx.min(e.ry)
+}
+
+/// Normal equations of the least-squares fit of `x^2 + k y^2 + c x + d y + e = 0` (unknowns
+/// `[k, c, d, e]`, design row `[y^2, x, y, 1]`, target `-x^2`), in `f64`. Coordinates are taken
+/// relative to a fixed origin and scaled by 1/100 for conditioning.
+#[derive(Default)]
+struct Normal {
+    ata: [[f64; 4]; 4],
+    atb: [f64; 4],
+    n: usize,
+}
+
+const FIT_ORIGIN: f64 = 128.0;
+const FIT_SCALE: f64 = 100.0;
+
+impl Normal {
+    /// Adds a point, unless `keep` names an ellipse it is more than `tol` pixels from.
+    fn add(&mut self, px: f32, py: f32, keep: Option<(FovEllipse, f32)>) {
+        if let Some((e, tol)) = keep {
+            if residual(&e, px, py) > tol {
+                return;
+            }
+        }
+        let x = (f64::from(px) - FIT_ORIGIN) / FIT_SCALE;
+        let y = (f64::from(py) - FIT_ORIGIN) / FIT_SCALE;
+        let row = [y * y, x, y, 1.0];
+        let b = -x * x;
+        for i in 0..4 {
+            for j in 0..4 {
+                self.ata[i][j] += row[i] * row[j];
+            }
+            self.atb[i] += row[i] * b;
+        }
+        self.n += 1;
+    }
+
+    fn solve(&self) -> Option<FovEllipse> {
+        if self.n < 6 {
+            return None;
+        }
+        let [k, c, d, e] = solve4(self.ata, self.atb)?;
+        if !(k > 0.0) {
+            return None;
+        }
+        let cx = -c / 2.0;
+        let cy = -d / (2.0 * k);
+        let rx2 = cx * cx + k * cy * cy - e;
+        if !(rx2 > 0.0) {
+            return None;
+        }
+        let rx = libm::sqrt(rx2);
+        let ry = libm::sqrt(rx2 / k);
+        let out = FovEllipse {
+            cx: (cx * FIT_SCALE + FIT_ORIGIN) as f32,
+            cy: (cy * FIT_SCALE + FIT_ORIGIN) as f32,
+            rx: (rx * FIT_SCALE) as f32,
+            ry: (ry * FIT_SCALE) as f32,
+        };
+        out.valid().then_some(out)
+    }
+}
+
+/// Gaussian elimination with partial pivoting; `None` when singular.
+fn solve4(mut a: [[f64; 4]; 4], mut b: [f64; 4]) -> Option<[f64; 4]> {
+    for col in 0..4 {
+        let mut piv = col;
+        for r in col + 1..4 {
+            if a[r][col].abs() > a[piv][col].abs() {
+                piv = r;
+            }
+        }
+        if !(a[piv][col].abs() > 1e-12) {
+            return None;
+        }
+        a.swap(col, piv);
+        b.swap(col, piv);
+        for r in col + 1..4 {
+            let f = a[r][col] / a[col][col];
+            for c in col..4 {
+                a[r][c] -= f * a[col][c];
+            }
+            b[r] -= f * b[col];
+        }
+    }
+    let mut x = [0.0f64; 4];
+    for i in (0..4).rev() {
+        let mut v = b[i];
+        for j in i + 1..4 {
+            v -= a[i][j] * x[j];
+        }
+        x[i] = v / a[i][i];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const W: usize = 128;
+    const H: usize = 96;
+
+    /// A lit disc (with dark blobs inside, as a lumen) on black, plus sensor noise.
+    fn scope_image(e: &FovEllipse, level: u8) -> [u8; 3 * W * H] {
+        let mut img = [0u8; 3 * W * H];
+        let mut seed = 12345u32;
+        for y in 0..H {
+            for x in 0..W {
+                seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                let noise = (seed >> 29) as u8; // 0..7
+                let inside = e.contains(x as f32, y as f32);
+                let dx = x as f32 - e.cx;
+                let dy = y as f32 - e.cy;
+                let lumen = dx * dx + dy * dy < 100.0;
+                let v = if inside && !lumen { level } else { 0 } + noise;
+                img[3 * (y * W + x)..][..3].copy_from_slice(&[v, v.saturating_sub(10), v / 2 + 20]);
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn finds_a_circle_and_an_ellipse() {
+        for truth in [
+            FovEllipse {
+                cx: 63.5,
+                cy: 47.5,
+                rx: 44.0,
+                ry: 44.0,
+            },
+            FovEllipse {
+                cx: 60.0,
+                cy: 50.0,
+                rx: 50.0,
+                ry: 40.0,
+            },
+            // Wider than the image: only the top and bottom arcs and the sides are visible.
+            FovEllipse {
+                cx: 64.0,
+                cy: 48.0,
+                rx: 70.0,
+                ry: 46.0,
+            },
+        ] {
+            let img = scope_image(&truth, 120);
+            let d = FovDetector::new(DetectConfig::default()).unwrap();
+            match d.observe(&img, W, H) {
+                Observation::Found(e) => {
+                    assert!(e.distance(&truth) < 1.0, "{e:?} vs {truth:?}");
+                }
+                o => panic!("{o:?} for {truth:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn dark_and_borderless_frames() {
+        let d = FovDetector::new(DetectConfig::default()).unwrap();
+        let dark = [3u8; 3 * W * H];
+        assert_eq!(d.observe(&dark, W, H), Observation::Dark);
+        let lit = [90u8; 3 * W * H];
+        assert_eq!(d.observe(&lit, W, H), Observation::NoBorder);
+    }
+
+    #[test]
+    fn temporal_hysteresis() {
+        let a = FovEllipse {
+            cx: 63.5,
+            cy: 47.5,
+            rx: 44.0,
+            ry: 44.0,
+        };
+        let near = FovEllipse { cx: 64.3, ..a };
+        let far = FovEllipse { rx: 38.0, ry: 38.0, ..a };
+        let mut d = FovDetector::new(DetectConfig {
+            confirm_frames: 3,
+            ..DetectConfig::default()
+        })
+        .unwrap();
+        d.commit(&Observation::Found(a));
+        assert_eq!(d.current(), Some(a));
+        // Jitter within tolerance never changes the mask.
+        for _ in 0..10 {
+            d.commit(&Observation::Found(near));
+        }
+        assert_eq!(d.current(), Some(a));
+        // A real change needs three frames in a row; an interruption restarts the count.
+        d.commit(&Observation::Found(far));
+        d.commit(&Observation::Found(far));
+        d.commit(&Observation::Found(a));
+        d.commit(&Observation::Found(far));
+        d.commit(&Observation::Found(far));
+        assert_eq!(d.current(), Some(a));
+        assert_eq!(d.peek(&Observation::Found(far)), Some(far));
+        assert_eq!(d.current(), Some(a));
+        d.commit(&Observation::Found(far));
+        assert_eq!(d.current(), Some(far));
+        // Dark frames change nothing, even many.
+        for _ in 0..10 {
+            d.commit(&Observation::Dark);
+        }
+        assert_eq!(d.current(), Some(far));
+        assert!(FovDetector::new(DetectConfig {
+            low: 50,
+            high: 40,
+            ..DetectConfig::default()
+        })
+        .is_err());
+    }
+
+    #[test]
+    fn spans_match_contains() {
+        let e = FovEllipse {
+            cx: 20.3,
+            cy: 11.7,
+            rx: 15.2,
+            ry: 9.1,
+        };
+        for v in 0..24u32 {
+            let (a, b) = e.span(v, 40);
+            for u in 0..40u32 {
+                let inside = u >= a && u < b;
+                assert_eq!(inside, e.contains(u as f32, v as f32), "({u}, {v})");
+            }
+        }
+        let s = e.shrunk(2.0);
+        assert!((s.rx - 13.2).abs() < 1e-6 && (s.ry - 7.1).abs() < 1e-6);
+    }
+}
