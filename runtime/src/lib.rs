@@ -10,6 +10,7 @@ pub mod color;
 pub mod error;
 pub mod fov;
 pub mod frame;
+pub mod metrics;
 pub mod policy;
 pub mod resize;
 pub mod se3;
