@@ -56,8 +56,9 @@ pub enum RuntimeError {
     /// The camera's field of view, at these intrinsics, does not cover the model's: the crop that maps
     /// the camera onto the model's intrinsics would need pixels outside the frame.
     CannotCover,
-    /// The model's input size is one the pipeline cannot serve (zero, odd for the thumbnail grid, or
-    /// above [`crate::pipeline::MAX_INPUT_DIM`] pixels), or its training intrinsics are unusable.
+    /// The model's input is one the pipeline cannot serve (smaller than the 32 x 24 thumbnail grid,
+    /// above [`crate::pipeline::MAX_INPUT_DIM`] pixels, not 3 channels), or its training intrinsics
+    /// are unusable.
     UnsupportedModel,
     /// The configuration is inconsistent (a threshold out of range, an empty depth range, ...).
     BadConfig,
@@ -81,9 +82,8 @@ pub enum RuntimeError {
     },
     /// A metric was asked of inputs of different lengths, or of no valid samples.
     MetricInput,
-    /// The inference core refused (see [`dsn_core`] for the cause); the pipeline's state is unchanged
-    /// except as the core documents.
-    Core,
+    /// The inference core refused; see [`crate::Pipeline::process_timed`] for what is left changed.
+    Core(dsn_core::ExecError),
 }
 
 impl fmt::Display for RuntimeError {
@@ -129,7 +129,7 @@ impl fmt::Display for RuntimeError {
                 write!(f, "snapshot buffer holds {got} bytes, needs {needed}")
             }
             RuntimeError::MetricInput => write!(f, "metric inputs are empty or mismatched"),
-            RuntimeError::Core => write!(f, "the inference core refused"),
+            RuntimeError::Core(e) => write!(f, "the inference core refused: {e}"),
         }
     }
 }

@@ -11,6 +11,9 @@ pub mod error;
 pub mod fov;
 pub mod frame;
 pub mod metrics;
+#[cfg(feature = "std")]
+pub mod owned;
+pub mod pipeline;
 pub mod policy;
 pub mod resize;
 pub mod se3;
@@ -22,6 +25,7 @@ pub use error::RuntimeError;
 pub use fov::{DetectConfig, FovConfig, FovDetector, FovEllipse, FovMask};
 pub use frame::{Frame, PixelFormat};
 pub use resize::{CropResize, Intrinsics};
+pub use pipeline::{model_intrinsics, ArenaLayout, Config, DepthMap, Output, Pipeline};
 pub use policy::{PolicyConfig, ResetReason, StatePolicy, Thumbnail};
 pub use se3::Pose;
 pub use timing::{Clock, NoClock, StageTimings};

@@ -63,23 +63,35 @@ impl Thumbnail {
         Ok(t)
     }
 
-    /// Scene-change score against `other`: the mean absolute difference of the two thumbnails after
-    /// each has its own mean removed (so a global brightness change scores 0), in luma levels
-    /// [0, 255].
+    /// Scene-change score against `other`, unitless: the mean absolute difference of the two
+    /// thumbnails after each has its own mean removed, divided by their mean absolute deviation
+    /// (the average of the two, floored at [`SCORE_FLOOR`] luma levels so that flat, noisy frames
+    /// do not score high).
+    ///
+    /// 0 for the same image and for a pure brightness change; about 1.4 for two unrelated scenes of
+    /// similar contrast (for independent zero-mean values E|a - b| is sqrt(2) E|a|); 2 for an
+    /// inverted image.
     pub fn change_score(&self, other: &Thumbnail) -> f32 {
         let n = (THUMB_W * THUMB_H) as i64;
         let sa: i64 = self.cells.iter().map(|&v| i64::from(v)).sum();
         let sb: i64 = other.cells.iter().map(|&v| i64::from(v)).sum();
         // Work in units of 1/n luma level so everything stays integer.
-        let mut acc: i64 = 0;
+        let (mut diff, mut dev_a, mut dev_b) = (0i64, 0i64, 0i64);
         for (&a, &b) in self.cells.iter().zip(other.cells.iter()) {
             let da = i64::from(a) * n - sa;
             let db = i64::from(b) * n - sb;
-            acc += (da - db).abs();
+            diff += (da - db).abs();
+            dev_a += da.abs();
+            dev_b += db.abs();
         }
-        (acc as f64 / (n * n) as f64) as f32
+        let nn = (n * n) as f64;
+        let dev = (0.5 * (dev_a + dev_b) as f64 / nn).max(f64::from(SCORE_FLOOR));
+        (diff as f64 / nn / dev) as f32
     }
 }
+
+/// The least mean absolute deviation, luma levels, that [`Thumbnail::change_score`] divides by.
+pub const SCORE_FLOOR: f32 = 4.0;
 
 /// Why the state was reset before a frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -97,7 +109,7 @@ pub enum ResetReason {
     SequenceRestart,
     /// The frame differs from the previous one by more than [`PolicyConfig::scene_cut_threshold`].
     SceneCut {
-        /// The [`Thumbnail::change_score`], luma levels.
+        /// The [`Thumbnail::change_score`] (unitless).
         score: f32,
     },
 }
@@ -108,17 +120,17 @@ pub struct PolicyConfig {
     /// Largest accepted step between consecutive sequence numbers: 1 means any dropped frame resets,
     /// 3 tolerates two dropped frames. Must be >= 1.
     pub max_sequence_gap: u32,
-    /// Scene-cut threshold on [`Thumbnail::change_score`], luma levels; above it the state resets.
+    /// Scene-cut threshold on [`Thumbnail::change_score`] (unitless); above it the state resets.
     /// `f32::INFINITY` disables scene-cut detection. Must not be NaN or negative.
     pub scene_cut_threshold: f32,
 }
 
 impl Default for PolicyConfig {
-    /// Two dropped frames are bridged; a score above 28 luma levels is a cut.
+    /// Two dropped frames are bridged; a change score above 1.0 is a cut.
     fn default() -> Self {
         PolicyConfig {
             max_sequence_gap: 3,
-            scene_cut_threshold: 28.0,
+            scene_cut_threshold: 1.0,
         }
     }
 }
@@ -313,9 +325,21 @@ mod tests {
         let small = pattern(1, 1, 0).change_score(&pattern(0, 1, 0));
         let bright = pattern(0, 1, 25).change_score(&pattern(0, 1, 0));
         let cut = pattern(0, 7, 0).change_score(&pattern(0, 1, 0));
-        assert!(small < 10.0, "small motion scored {small}");
-        assert!(bright < 3.0, "brightness change scored {bright}");
-        assert!(cut > 28.0, "a different scene scored {cut}");
+        assert!(small < 0.3, "small motion scored {small}");
+        assert!(bright < 0.1, "brightness change scored {bright}");
+        assert!(cut > 1.0, "a different scene scored {cut}");
+        let mut inv = pattern(0, 1, 0);
+        inv.cells.iter_mut().for_each(|v| *v = 255 - *v);
+        let inv = inv.change_score(&pattern(0, 1, 0));
+        assert!((inv - 2.0).abs() < 0.05, "inverted scored {inv}");
+        // Flat frames with sensor noise stay below a cut thanks to the floor.
+        let mut flat_a = Thumbnail::default();
+        let mut flat_b = Thumbnail::default();
+        for (k, (a, b)) in flat_a.cells.iter_mut().zip(flat_b.cells.iter_mut()).enumerate() {
+            *a = 100 + (k * 7 % 5) as u8;
+            *b = 100 + (k * 3 % 5) as u8;
+        }
+        assert!(flat_a.change_score(&flat_b) < 1.0);
         assert!(matches!(
             p.decide(Some(11), &pattern(0, 7, 0)),
             Some(ResetReason::SceneCut { .. })
