@@ -1,6 +1,430 @@
-//! dsn-board: the binary that runs on an endoscope processing box.
-//!
-//! Today it only reports what it is; capture, display and simulation arrive with their issues.
-fn main() {
-    println!("dsn-board {}: not yet able to capture; see README.md", env!("CARGO_PKG_VERSION"));
+//! dsn-board: capture from a V4L2 camera (`run`), the simulated endoscope (`sim`, the default)
+//! or a Y4M file (`replay`), estimate depth and motion, draw the result, write telemetry.
+//! `ctl` lists and sets V4L2 controls (maintenance and tests).
+
+use clap::{Args, Parser, Subcommand};
+use dsn_board::app::{self, RunOptions};
+use dsn_board::capture::pattern::PatternSource;
+use dsn_board::capture::v4l2::{CameraConfig, V4l2Source};
+use dsn_board::capture::y4m::Y4mSource;
+use dsn_board::capture::FrameSource;
+use dsn_board::config::{self, ConfigError, ConfigFile, SinkKind};
+use dsn_board::frame::{PixelFormat, PREFERRED_FORMATS};
+use dsn_board::processor::{FrameProcessor, Passthrough};
+use dsn_board::sinks::fbdev::FbDevSink;
+use dsn_board::sinks::png::PngSink;
+use dsn_board::sinks::y4m::Y4mSink;
+use dsn_board::sinks::Sink;
+use dsn_board::stats::Counters;
+use dsn_board::telemetry::Telemetry;
+use dsn_board::{ctl, signals};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "dsn-board",
+    version,
+    about = "Dense depth and camera motion on an endoscope box"
+)]
+struct Cli {
+    /// Configuration file (TOML); flags override it.
+    #[arg(long, global = true)]
+    config: Option<PathBuf>,
+    /// Model blob (.dsn); default: the bundled model.
+    #[arg(long, global = true)]
+    model: Option<PathBuf>,
+    /// `model` runs the depth network; `passthrough` shows the camera image and no depth.
+    #[arg(long, global = true)]
+    processor: Option<String>,
+    /// Sinks for the drawn display: fbdev, png, y4m, none (repeat or comma-separate).
+    #[arg(long = "sink", global = true)]
+    sinks: Vec<String>,
+    /// Framebuffer device for the fbdev sink.
+    #[arg(long, global = true)]
+    fb: Option<PathBuf>,
+    /// Folder for PNG snapshots (and `last.png`).
+    #[arg(long, global = true)]
+    png_dir: Option<PathBuf>,
+    /// Write a PNG snapshot every N drawn frames (0 = only at the end).
+    #[arg(long, global = true)]
+    png_every: Option<u64>,
+    /// Y4M recording path for the y4m sink.
+    #[arg(long, global = true)]
+    y4m_out: Option<PathBuf>,
+    /// Display size WIDTHxHEIGHT when not drawing on a framebuffer.
+    #[arg(long, global = true)]
+    display: Option<String>,
+    /// Telemetry JSON lines: a path, or `-` for stdout.
+    #[arg(long, global = true)]
+    telemetry: Option<PathBuf>,
+    /// Period of `stats` telemetry lines, in ms.
+    #[arg(long, global = true)]
+    stats_ms: Option<u64>,
+    /// Stop after N drawn frames.
+    #[arg(long, global = true)]
+    frames: Option<u64>,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Capture from a V4L2 camera.
+    Run(RunArgs),
+    /// Use the simulated endoscope as the camera (the default command).
+    Sim(SimArgs),
+    /// Play a Y4M file as the camera.
+    Replay(ReplayArgs),
+    /// Use moving colour bars as the camera (no depth truth; for checking a display).
+    Pattern(PatternArgs),
+    /// List or set V4L2 controls by name.
+    Ctl(CtlArgs),
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// Camera device node.
+    #[arg(long)]
+    device: Option<PathBuf>,
+    /// Requested width in pixels.
+    #[arg(long)]
+    width: Option<u32>,
+    /// Requested height in pixels.
+    #[arg(long)]
+    height: Option<u32>,
+    /// Requested frames per second.
+    #[arg(long)]
+    fps: Option<u32>,
+    /// mmap buffers.
+    #[arg(long)]
+    buffers: Option<u32>,
+    /// Pixel formats in order of preference (fourcc, comma-separated).
+    #[arg(long)]
+    formats: Option<String>,
+    /// Delay between attempts to open a missing camera, in ms.
+    #[arg(long)]
+    retry_ms: Option<u64>,
+}
+
+#[derive(Args, Debug)]
+struct SimArgs {
+    /// Frames per second to render at (0 = as fast as possible).
+    #[arg(long, default_value_t = 30.0)]
+    fps: f64,
+    /// Seed of the simulated scene.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+#[derive(Args, Debug)]
+struct ReplayArgs {
+    /// The Y4M file.
+    path: PathBuf,
+    /// Frames per second (default: the file's; 0 = as fast as possible).
+    #[arg(long)]
+    fps: Option<f64>,
+    /// Start again at the end of the file.
+    #[arg(long = "loop")]
+    looping: bool,
+}
+
+#[derive(Args, Debug)]
+struct PatternArgs {
+    /// Pixel format of the pattern.
+    #[arg(long, default_value = "YUYV")]
+    format: String,
+    /// Size WIDTHxHEIGHT.
+    #[arg(long, default_value = "640x480")]
+    size: String,
+    /// Frames per second (0 = as fast as possible).
+    #[arg(long, default_value_t = 30.0)]
+    fps: f64,
+}
+
+#[derive(Args, Debug)]
+struct CtlArgs {
+    /// Device node.
+    #[arg(long, default_value = "/dev/video0")]
+    device: PathBuf,
+    #[command(subcommand)]
+    action: CtlAction,
+}
+
+#[derive(Subcommand, Debug)]
+enum CtlAction {
+    /// List the controls.
+    List,
+    /// Set controls: `NAME=VALUE` (or `NAME` alone for a button).
+    Set {
+        /// Assignments, applied in order.
+        assignments: Vec<String>,
+    },
+}
+
+/// A failure that stops the board before or instead of running.
+#[derive(Debug)]
+enum BoardError {
+    Config(ConfigError),
+    Setup(String),
+}
+
+impl From<ConfigError> for BoardError {
+    fn from(e: ConfigError) -> Self {
+        BoardError::Config(e)
+    }
+}
+
+impl core::fmt::Display for BoardError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            BoardError::Config(e) => write!(f, "configuration: {e}"),
+            BoardError::Setup(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match real_main(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("dsn-board: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
+    if let Some(Command::Ctl(args)) = &cli.command {
+        return Ok(run_ctl(args));
+    }
+    let file = match &cli.config {
+        Some(p) => ConfigFile::load(p)?,
+        None => ConfigFile::default(),
+    };
+    signals::install()
+        .map_err(|e| BoardError::Setup(format!("cannot install signal handlers: {e}")))?;
+    let counters = Arc::new(Counters::default());
+    let mode: &'static str = match &cli.command {
+        Some(Command::Run(_)) => "run",
+        Some(Command::Replay(_)) => "replay",
+        Some(Command::Pattern(_)) => "pattern",
+        Some(Command::Sim(_)) | None => "sim",
+        Some(Command::Ctl(_)) => unreachable!("handled above"),
+    };
+
+    // Output folder and telemetry.
+    let png_dir = cli
+        .png_dir
+        .clone()
+        .or(file.display.png_dir.clone())
+        .unwrap_or_else(|| PathBuf::from("out/board"));
+    let default_telemetry = if mode == "run" {
+        PathBuf::from("-")
+    } else {
+        png_dir.join("telemetry.jsonl")
+    };
+    let tpath = cli
+        .telemetry
+        .clone()
+        .or(file.telemetry.path.clone())
+        .unwrap_or(default_telemetry);
+    let telemetry = open_telemetry(&tpath)?;
+
+    // Sinks (the framebuffer, if any, decides the display size).
+    let sink_names = if !cli.sinks.is_empty() {
+        cli.sinks.clone()
+    } else if let Some(s) = &file.display.sinks {
+        s.clone()
+    } else if mode == "run" {
+        vec!["fbdev".to_string()]
+    } else {
+        vec!["png".to_string()]
+    };
+    let kinds = config::parse_sinks(&sink_names)?;
+    let mut display = match cli.display.as_deref() {
+        Some(s) => Some(config::parse_size(s)?),
+        None => match (file.display.width, file.display.height) {
+            (Some(w), Some(h)) => Some((w, h)),
+            _ => None,
+        },
+    };
+    let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    if kinds.contains(&SinkKind::Fbdev) {
+        let fb = cli
+            .fb
+            .clone()
+            .or(file.display.fb.clone())
+            .unwrap_or_else(|| PathBuf::from("/dev/fb0"));
+        let s = FbDevSink::open(&fb, file.display.graphics_tty.unwrap_or(true))
+            .map_err(|e| BoardError::Setup(format!("framebuffer {}: {e}", fb.display())))?;
+        let l = s.layout();
+        display.get_or_insert((l.width, l.height));
+        sinks.push(Box::new(s));
+    }
+    let (dw, dh) = display.unwrap_or((960, 540));
+    if kinds.contains(&SinkKind::Png) {
+        let every = cli.png_every.or(file.display.png_every).unwrap_or(0);
+        let s = PngSink::new(&png_dir, every, telemetry.clone())
+            .map_err(|e| BoardError::Setup(format!("png sink: {e}")))?;
+        sinks.push(Box::new(s));
+    }
+    if kinds.contains(&SinkKind::Y4m) {
+        let p = cli
+            .y4m_out
+            .clone()
+            .or(file.display.y4m_out.clone())
+            .unwrap_or_else(|| png_dir.join("display.y4m"));
+        let s = Y4mSink::create(&p, dw, dh, 30)
+            .map_err(|e| BoardError::Setup(format!("y4m sink: {e}")))?;
+        sinks.push(Box::new(s));
+    }
+
+    // Source.
+    let source: Box<dyn FrameSource> = match &cli.command {
+        Some(Command::Run(a)) => {
+            let cam = &file.camera;
+            let formats = match a.formats.as_ref().map(|s| vec![s.clone()]).or(cam.formats.clone()) {
+                Some(f) => config::parse_formats(&split_list(&f))?,
+                None => PREFERRED_FORMATS.to_vec(),
+            };
+            let cfg = CameraConfig {
+                device: a.device.clone().or(cam.device.clone()).unwrap_or_else(|| PathBuf::from("/dev/video0")),
+                width: a.width.or(cam.width).unwrap_or(640),
+                height: a.height.or(cam.height).unwrap_or(480),
+                fps: a.fps.or(cam.fps).unwrap_or(30),
+                buffers: a.buffers.or(cam.buffers).unwrap_or(4),
+                formats,
+                poll_timeout: Duration::from_millis(cam.poll_timeout_ms.unwrap_or(200).clamp(10, 1000)),
+                retry: Duration::from_millis(a.retry_ms.or(cam.retry_ms).unwrap_or(500)),
+                stall_after: Duration::from_secs(2),
+            };
+            Box::new(
+                V4l2Source::new(cfg, telemetry.clone(), counters.clone())
+                    .map_err(|e| BoardError::Setup(e.to_string()))?,
+            )
+        }
+        Some(Command::Replay(a)) => Box::new(
+            Y4mSource::open(&a.path, a.fps, a.looping)
+                .map_err(|e| BoardError::Setup(format!("{}: {e}", a.path.display())))?,
+        ),
+        Some(Command::Pattern(a)) => {
+            let f = config::parse_formats(&[a.format.clone()])?;
+            let (w, h) = config::parse_size(&a.size)?;
+            Box::new(PatternSource::new(f[0], w, h, None, a.fps))
+        }
+        Some(Command::Sim(_)) | None => {
+            return Err(BoardError::Setup(
+                "the simulated endoscope (dsn-sim) is not part of this build yet; use `pattern`, `replay` or `run`"
+                    .into(),
+            ))
+        }
+        Some(Command::Ctl(_)) => unreachable!("handled above"),
+    };
+
+    // Processor.
+    let choice = cli
+        .processor
+        .clone()
+        .or(file.model.processor.clone())
+        .unwrap_or_else(|| "model".into());
+    let processor: Box<dyn FrameProcessor> = match choice.as_str() {
+        "passthrough" => Box::new(Passthrough::new(640, 480)),
+        "model" => {
+            let _ = cli.model.clone().or(file.model.path.clone());
+            return Err(BoardError::Setup(
+                "the depth runtime is not part of this build yet; use --processor passthrough"
+                    .into(),
+            ));
+        }
+        other => {
+            return Err(BoardError::Setup(format!(
+                "unknown processor {other:?} (model or passthrough)"
+            )))
+        }
+    };
+
+    let opts = RunOptions {
+        mode,
+        max_frames: cli.frames.or(file.run.frames).filter(|&n| n > 0),
+        stats_every: Duration::from_millis(
+            cli.stats_ms
+                .or(file.telemetry.stats_ms)
+                .unwrap_or(1000)
+                .max(10),
+        ),
+        display: (dw, dh),
+        depth_range_mm: (
+            file.display.near_mm.unwrap_or(5.0),
+            file.display.far_mm.unwrap_or(120.0),
+        ),
+        print_summary: true,
+        ..RunOptions::default()
+    };
+    let _ = PixelFormat::Yuyv;
+    let summary = app::run(source, processor, sinks, telemetry, counters, opts);
+    Ok(if summary.reason == "error" {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn split_list(items: &[String]) -> Vec<String> {
+    items
+        .iter()
+        .flat_map(|s| s.split(','))
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .collect()
+}
+
+fn open_telemetry(path: &Path) -> Result<Telemetry, BoardError> {
+    if path == Path::new("-") {
+        return Ok(Telemetry::new(Box::new(std::io::stdout()), false));
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| BoardError::Setup(format!("telemetry folder {}: {e}", dir.display())))?;
+    }
+    let f = std::fs::File::create(path)
+        .map_err(|e| BoardError::Setup(format!("telemetry {}: {e}", path.display())))?;
+    Ok(Telemetry::new(Box::new(f), true))
+}
+
+fn run_ctl(args: &CtlArgs) -> ExitCode {
+    match &args.action {
+        CtlAction::List => match ctl::list(&args.device) {
+            Ok(list) => {
+                for c in list {
+                    println!(
+                        "{:#010x} {:<40} {:?} min {} max {} default {}",
+                        c.id, c.name, c.kind, c.minimum, c.maximum, c.default
+                    );
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("dsn-board ctl: {}: {e}", args.device.display());
+                ExitCode::from(1)
+            }
+        },
+        CtlAction::Set { assignments } => {
+            for a in assignments {
+                let res = ctl::parse_assignment(a)
+                    .and_then(|(n, v)| ctl::set(&args.device, n, v).map(|c| (c, v)));
+                match res {
+                    Ok((c, v)) => println!("set {:?} = {v}", c.name),
+                    Err(e) => {
+                        eprintln!("dsn-board ctl: {}: {a}: {e}", args.device.display());
+                        return ExitCode::from(1);
+                    }
+                }
+            }
+            ExitCode::SUCCESS
+        }
+    }
 }

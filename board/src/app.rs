@@ -1,0 +1,468 @@
+//! The board's threads: capture -> mailbox (newest wins) -> inference -> mailbox -> display
+//! and sinks, with telemetry throughout.
+//!
+//! - The capture thread owns the [`FrameSource`] and copies each frame into the writer's slot
+//!   of the frame mailbox.
+//! - The inference thread takes the newest frame, resets the processor's state when the
+//!   stream epoch changes or a gap is too long, and writes a [`ProcessedView`] into the view
+//!   mailbox. (The processor may run its layers on its own worker threads.)
+//! - The display stage (the calling thread) takes the newest view, draws it with the HUD and
+//!   hands the canvas to each sink; it writes `stats` telemetry every period.
+//!
+//! All buffers are allocated before the first frame; with stable frame sizes the steady state
+//! allocates nothing (see the counting-allocator test).
+
+use crate::capture::{FrameSource, Next};
+use crate::display::{Display, HudInfo};
+use crate::frame::{FrameBuf, FrameMeta, PixelFormat};
+use crate::mailbox::{mailbox, Take};
+use crate::processor::{FrameProcessor, ProcessedView};
+use crate::signals;
+use crate::sinks::Sink;
+use crate::stats::{Counters, DepthAccuracy, LatencyHistogram, SourceState, Summary};
+use crate::telemetry::{Event, Telemetry};
+use core::fmt::Write as _;
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Called after each drawn frame with the count of frames drawn so far.
+pub type FrameProbe = Box<dyn FnMut(u64) + Send>;
+
+/// How to run.
+pub struct RunOptions {
+    /// `run`, `sim`, `replay` or `pattern` (for telemetry).
+    pub mode: &'static str,
+    /// Stop after this many drawn frames.
+    pub max_frames: Option<u64>,
+    /// Period of `stats` telemetry.
+    pub stats_every: Duration,
+    /// Display size in pixels.
+    pub display: (u32, u32),
+    /// Depth colour range in mm.
+    pub depth_range_mm: (f32, f32),
+    /// Bytes to reserve in each frame buffer up front (0 = grow on the first frame).
+    pub frame_capacity: usize,
+    /// Set to stop the run (signals also stop it).
+    pub stop: Arc<AtomicBool>,
+    /// Observes each drawn frame (tests use it to measure the steady state).
+    pub probe: Option<FrameProbe>,
+    /// Print a human-readable summary to stdout at the end.
+    pub print_summary: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            mode: "run",
+            max_frames: None,
+            stats_every: Duration::from_secs(1),
+            display: (960, 540),
+            depth_range_mm: (5.0, 120.0),
+            frame_capacity: 0,
+            stop: Arc::new(AtomicBool::new(false)),
+            probe: None,
+            print_summary: false,
+        }
+    }
+}
+
+fn stopping(stop: &AtomicBool) -> bool {
+    stop.load(Relaxed) || signals::stop_requested()
+}
+
+struct InferenceReport {
+    accuracy: DepthAccuracy,
+    process_us_sum: u64,
+}
+
+/// Runs the board until the source ends, the frame limit is reached, `stop` is set or a
+/// signal arrives. Never panics on anything a source, processor or sink does.
+pub fn run(
+    mut source: Box<dyn FrameSource>,
+    mut processor: Box<dyn FrameProcessor>,
+    mut sinks: Vec<Box<dyn Sink>>,
+    telemetry: Telemetry,
+    counters: Arc<Counters>,
+    mut opts: RunOptions,
+) -> Summary {
+    let start = Instant::now();
+    let (dw, dh) = opts.display;
+    telemetry.emit(&Event::Start {
+        mode: opts.mode,
+        processor: processor.name(),
+        inference: processor.is_inference(),
+        version: env!("CARGO_PKG_VERSION"),
+        display: [dw, dh],
+    });
+    let stop = opts.stop.clone();
+    let cap = opts.frame_capacity;
+    let (proc_name, proc_inference) = (processor.name(), processor.is_inference());
+    let (mut frame_w, mut frame_r) = mailbox(|| FrameBuf::with_capacity(cap));
+    let blank = FrameMeta::new(PixelFormat::Grey, 1, 1);
+    let (mut view_w, mut view_r) = mailbox(|| ProcessedView::new(blank));
+    let source_failed = Arc::new(AtomicBool::new(false));
+
+    // Capture.
+    let capture = {
+        let (stop, counters, telemetry, failed) = (
+            stop.clone(),
+            counters.clone(),
+            telemetry.clone(),
+            source_failed.clone(),
+        );
+        std::thread::Builder::new()
+            .name("capture".into())
+            .spawn(move || {
+                while !stopping(&stop) {
+                    let r = {
+                        let mut slot = frame_w.slot();
+                        source.next_frame(&mut slot)
+                    };
+                    match r {
+                        Ok(Next::Frame) => {
+                            frame_w.publish();
+                        }
+                        Ok(Next::Idle) => {}
+                        Ok(Next::Ended) => break,
+                        Err(e) => {
+                            let text = e.to_string();
+                            telemetry.emit(&Event::SourceFailed {
+                                source: source.name(),
+                                reason: &text,
+                            });
+                            failed.store(true, Relaxed);
+                            break;
+                        }
+                    }
+                }
+                if !stopping(&stop) {
+                    counters.set_state(SourceState::Ended);
+                }
+                // Dropping the writer closes the mailbox; the source is closed here too.
+                drop(frame_w);
+                drop(source);
+            })
+    };
+
+    // Inference.
+    let inference = {
+        let (stop, counters, telemetry) = (stop.clone(), counters.clone(), telemetry.clone());
+        std::thread::Builder::new()
+            .name("inference".into())
+            .spawn(move || {
+                let mut report = InferenceReport {
+                    accuracy: DepthAccuracy::default(),
+                    process_us_sum: 0,
+                };
+                let mut last_epoch: Option<u32> = None;
+                let mut reason: heapless::String<96> = heapless::String::new();
+                while !stopping(&stop) {
+                    let frame = match frame_r.take(Duration::from_millis(100)) {
+                        Take::Item(f) => f,
+                        Take::Empty => continue,
+                        Take::Closed => break,
+                    };
+                    let meta = frame.meta;
+                    let why = match last_epoch {
+                        None => Some("start"),
+                        Some(e) if e != meta.epoch => Some("epoch"),
+                        _ if meta.dropped_before > processor.max_gap() => Some("gap"),
+                        _ => None,
+                    };
+                    if let Some(why) = why {
+                        processor.reset();
+                        counters.state_resets.fetch_add(1, Relaxed);
+                        telemetry.emit(&Event::StateReset {
+                            reason: why,
+                            epoch: meta.epoch,
+                            sequence: meta.sequence,
+                            gap: meta.dropped_before,
+                        });
+                    }
+                    last_epoch = Some(meta.epoch);
+                    let f = match frame.as_frame() {
+                        Ok(f) => f,
+                        Err(e) => {
+                            counters.process_errors.fetch_add(1, Relaxed);
+                            reason.clear();
+                            let _ = write!(reason, "{e}");
+                            telemetry.emit(&Event::ProcessError {
+                                sequence: meta.sequence,
+                                reason: &reason,
+                            });
+                            continue;
+                        }
+                    };
+                    let mut view = view_w.slot();
+                    view.meta = meta;
+                    let t0 = Instant::now();
+                    let res = processor.process(&f, &mut view);
+                    let us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
+                    view.process_us = us;
+                    view.abs_rel = None;
+                    if res.is_ok() && view.has_depth && frame.truth.present {
+                        let t = &frame.truth;
+                        if t.width == view.depth.width && t.height == view.depth.height {
+                            let n = t.width as usize * t.height as usize;
+                            if let Some(r) =
+                                report.accuracy.add(view.depth.values(), &t.depth_mm[..n])
+                            {
+                                view.abs_rel = Some(r as f32);
+                            }
+                        }
+                    }
+                    drop(view);
+                    drop(frame);
+                    match res {
+                        Ok(()) => {
+                            report.process_us_sum += us as u64;
+                            counters.processed.fetch_add(1, Relaxed);
+                            view_w.publish();
+                        }
+                        Err(e) => {
+                            counters.process_errors.fetch_add(1, Relaxed);
+                            reason.clear();
+                            let _ = write!(reason, "{e}");
+                            telemetry.emit(&Event::ProcessError {
+                                sequence: meta.sequence,
+                                reason: &reason,
+                            });
+                        }
+                    }
+                }
+                drop(view_w);
+                let superseded = frame_r.counts().1;
+                (report, superseded)
+            })
+    };
+
+    // Display and sinks, on this thread.
+    let mut display = Display::new(dw, dh, opts.depth_range_mm.0, opts.depth_range_mm.1);
+    let mut hist = LatencyHistogram::default();
+    let mut sink_failed = [false; 8];
+    let mut period_start = Instant::now();
+    let (mut period_frames, mut period_lat_us, mut period_proc_us) = (0u64, 0u64, 0u64);
+    let (mut hud_fps, mut hud_lat) = (0.0f64, 0.0f64);
+    let mut last_idle_draw = Instant::now();
+    let mut last_seq = (0u32, 0u32);
+    let mut centre: Option<f32> = None;
+    let mut reason = "signal";
+    loop {
+        if stopping(&stop) {
+            if opts
+                .max_frames
+                .is_some_and(|m| counters.displayed.load(Relaxed) >= m)
+            {
+                reason = "frame_limit";
+            }
+            break;
+        }
+        let hud_base = HudInfo {
+            fps: hud_fps,
+            latency_ms: hud_lat,
+            dropped: counters.dropped.load(Relaxed),
+            errors: counters.error_buffers.load(Relaxed),
+            state: counters.state(),
+            processor: "",
+            inference: false,
+            recoveries: counters.stream_restarts.load(Relaxed) + counters.reconnects.load(Relaxed),
+        };
+        match view_r.take(Duration::from_millis(100)) {
+            Take::Item(view) => {
+                let latency_us = view.meta.received_at.elapsed().as_micros() as u64;
+                let hud = HudInfo {
+                    processor: proc_name,
+                    inference: proc_inference,
+                    ..hud_base
+                };
+                display.render(Some(&view), &hud);
+                centre = if view.has_depth {
+                    view.depth.centre_mm()
+                } else {
+                    None
+                };
+                last_seq = (view.meta.sequence, view.meta.epoch);
+                period_proc_us += view.process_us as u64;
+                drop(view);
+                let index = counters.displayed.load(Relaxed);
+                for (i, s) in sinks.iter_mut().enumerate() {
+                    if let Err(e) = s.write(display.canvas(), index) {
+                        counters.sink_errors.fetch_add(1, Relaxed);
+                        if !sink_failed.get(i).copied().unwrap_or(true) {
+                            sink_failed[i] = true;
+                            let text = e.to_string();
+                            telemetry.emit(&Event::SinkError {
+                                sink: s.name(),
+                                reason: &text,
+                            });
+                        }
+                    }
+                }
+                let total_latency = latency_us;
+                hist.record_us(total_latency);
+                period_frames += 1;
+                period_lat_us += total_latency;
+                let shown = counters.displayed.fetch_add(1, Relaxed) + 1;
+                if let Some(p) = opts.probe.as_mut() {
+                    p(shown);
+                }
+                if opts.max_frames.is_some_and(|m| shown >= m) {
+                    reason = "frame_limit";
+                    stop.store(true, Relaxed);
+                    break;
+                }
+            }
+            Take::Empty => {
+                // No new frame: while the camera is away, keep the screen saying so.
+                if counters.state() != SourceState::Streaming
+                    && last_idle_draw.elapsed() >= Duration::from_millis(250)
+                {
+                    last_idle_draw = Instant::now();
+                    let hud = HudInfo {
+                        processor: proc_name,
+                        inference: proc_inference,
+                        ..hud_base
+                    };
+                    display.render(None, &hud);
+                    for s in sinks.iter_mut().filter(|s| s.wants_idle_frames()) {
+                        let _ = s.write(display.canvas(), counters.displayed.load(Relaxed));
+                    }
+                }
+            }
+            Take::Closed => {
+                reason = if source_failed.load(Relaxed) {
+                    "error"
+                } else {
+                    "source_ended"
+                };
+                break;
+            }
+        }
+        let el = period_start.elapsed();
+        if el >= opts.stats_every {
+            let secs = el.as_secs_f64();
+            hud_fps = period_frames as f64 / secs;
+            hud_lat = if period_frames > 0 {
+                period_lat_us as f64 / period_frames as f64 / 1000.0
+            } else {
+                0.0
+            };
+            let proc_ms = if period_frames > 0 {
+                period_proc_us as f64 / period_frames as f64 / 1000.0
+            } else {
+                0.0
+            };
+            telemetry.emit(&Event::Stats {
+                state: counters.state(),
+                captured: counters.captured.load(Relaxed),
+                processed: counters.processed.load(Relaxed),
+                displayed: counters.displayed.load(Relaxed),
+                dropped: counters.dropped.load(Relaxed),
+                error_buffers: counters.error_buffers.load(Relaxed),
+                superseded: view_r.counts().1,
+                fps: hud_fps,
+                latency_ms: hud_lat,
+                process_ms: proc_ms,
+                centre_depth_mm: centre,
+                sequence: last_seq.0,
+                epoch: last_seq.1,
+            });
+            period_start = Instant::now();
+            period_frames = 0;
+            period_lat_us = 0;
+            period_proc_us = 0;
+        }
+    }
+    stop.store(true, Relaxed);
+    let _ = capture.map(|h| h.join());
+    let (report, superseded) = match inference.map(|h| h.join()) {
+        Ok(Ok(r)) => r,
+        _ => (
+            InferenceReport {
+                accuracy: DepthAccuracy::default(),
+                process_us_sum: 0,
+            },
+            0,
+        ),
+    };
+    for s in sinks.iter_mut() {
+        if let Err(e) = s.finish(display.canvas()) {
+            counters.sink_errors.fetch_add(1, Relaxed);
+            let text = e.to_string();
+            telemetry.emit(&Event::SinkError {
+                sink: s.name(),
+                reason: &text,
+            });
+        }
+    }
+    drop(sinks);
+    let seconds = start.elapsed().as_secs_f64();
+    let c = &counters;
+    let processed = c.processed.load(Relaxed);
+    let displayed = c.displayed.load(Relaxed);
+    let summary = Summary {
+        reason,
+        seconds,
+        captured: c.captured.load(Relaxed),
+        dropped: c.dropped.load(Relaxed),
+        superseded,
+        error_buffers: c.error_buffers.load(Relaxed),
+        short_buffers: c.short_buffers.load(Relaxed),
+        processed,
+        process_errors: c.process_errors.load(Relaxed),
+        displayed,
+        stream_restarts: c.stream_restarts.load(Relaxed),
+        disconnects: c.disconnects.load(Relaxed),
+        reconnects: c.reconnects.load(Relaxed),
+        seq_wraps: c.seq_wraps.load(Relaxed),
+        state_resets: c.state_resets.load(Relaxed),
+        sink_errors: c.sink_errors.load(Relaxed),
+        display_fps: displayed as f64 / seconds.max(1e-9),
+        process_fps: processed as f64 / seconds.max(1e-9),
+        latency_ms_mean: hist.mean_ms(),
+        latency_ms_p50: hist.quantile_ms(0.5),
+        latency_ms_p95: hist.quantile_ms(0.95),
+        process_ms_mean: if processed > 0 {
+            report.process_us_sum as f64 / processed as f64 / 1000.0
+        } else {
+            0.0
+        },
+        depth_abs_rel: report.accuracy.abs_rel(),
+        depth_rmse_mm: report.accuracy.rmse_mm(),
+        depth_frames_compared: report.accuracy.frames,
+    };
+    telemetry.emit(&Event::Stop { summary: &summary });
+    if opts.print_summary {
+        print_summary(&summary);
+    }
+    summary
+}
+
+/// Prints the summary for a person.
+pub fn print_summary(s: &Summary) {
+    println!("dsn-board stopped ({}) after {:.1} s", s.reason, s.seconds);
+    println!(
+        "  frames: {} captured, {} processed, {} displayed; {} dropped by the camera, {} superseded in the mailbox",
+        s.captured, s.processed, s.displayed, s.dropped, s.superseded
+    );
+    println!(
+        "  speed: {:.1} fps displayed, {:.1} fps processed, {:.2} ms per frame in the processor",
+        s.display_fps, s.process_fps, s.process_ms_mean
+    );
+    println!(
+        "  latency (frame received -> drawn): mean {:.1} ms, p50 {} ms, p95 {} ms",
+        s.latency_ms_mean, s.latency_ms_p50, s.latency_ms_p95
+    );
+    println!(
+        "  faults: {} error buffers, {} short buffers, {} stream restarts, {} disconnects, {} reconnects, {} sequence wraps, {} state resets",
+        s.error_buffers, s.short_buffers, s.stream_restarts, s.disconnects, s.reconnects, s.seq_wraps, s.state_resets
+    );
+    match (s.depth_abs_rel, s.depth_rmse_mm) {
+        (Some(a), Some(r)) => println!(
+            "  depth accuracy against the simulator's truth over {} frames: abs-rel {:.4}, RMSE {:.2} mm",
+            s.depth_frames_compared, a, r
+        ),
+        _ => println!("  depth accuracy: not measured (no depth or no truth)"),
+    }
+}

@@ -1,0 +1,871 @@
+//! A V4L2 camera: mmap streaming with format negotiation, frame interval, poll with a timeout,
+//! and recovery from everything a camera can do.
+//!
+//! This uses the v4l crate's bindings and ioctl wrappers (`v4l::v4l_sys`, `v4l::v4l2`), and
+//! manages the buffer queue itself, because the crate's higher-level stream and device types
+//! have known pitfalls for a box that must never crash (v4l 0.14):
+//! - its stream hands out the whole mmap buffer, not `bytesused` of it: here every frame is cut
+//!   to `bytesused` (and refused if shorter than the format needs);
+//! - after a failed dequeue its stream re-queues the buffer it last handed out, which the
+//!   driver may still hold: here each buffer's owner (driver or board) is tracked, and only a
+//!   buffer the board owns is ever queued;
+//! - its stream and buffer arena panic when stream-off or unmapping fails, its device handle
+//!   panics when `close` fails, and its format and capability conversions panic on values a
+//!   driver may report (an unknown colorspace, a non-UTF-8 card name): here every teardown
+//!   error is logged and ignored, and driver data is converted without panicking.
+//!
+//! Faults and what the source does:
+//! - camera missing at start (ENOENT, ENODEV, EACCES, ...): retry every `retry`, logging why;
+//! - camera gone mid-stream (ENODEV, ENXIO): close everything, wait for it, reopen, new epoch;
+//! - a buffer flagged `V4L2_BUF_FLAG_ERROR`: skipped and counted;
+//! - EIO (or any other streaming error): stream off, re-queue every buffer, stream on, new
+//!   epoch; if that fails, close and reopen;
+//! - sequence gaps are counted as dropped frames; wrap-around is not a loss.
+
+use super::{FrameSource, Next, SourceError};
+use crate::frame::{FrameBuf, FrameMeta, PixelFormat, PREFERRED_FORMATS};
+use crate::seq::SequenceTracker;
+use crate::stats::{Counters, SourceState};
+use crate::telemetry::{errno_name, Event, Telemetry};
+use std::io;
+use std::os::raw::{c_int, c_void};
+use std::path::PathBuf;
+use std::sync::atomic::Ordering::Relaxed;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use v4l::v4l2;
+use v4l::v4l2::vidioc;
+use v4l::v4l_sys as sys;
+
+/// How to open and run the camera.
+#[derive(Clone, Debug)]
+pub struct CameraConfig {
+    /// Device node, e.g. `/dev/video0`.
+    pub device: PathBuf,
+    /// Requested width in pixels (the driver picks the nearest it supports).
+    pub width: u32,
+    /// Requested height in pixels.
+    pub height: u32,
+    /// Requested frames per second (0 = leave the driver's default interval).
+    pub fps: u32,
+    /// mmap buffers to request (at least 2).
+    pub buffers: u32,
+    /// Pixel formats in order of preference (only ones the board supports).
+    pub formats: Vec<PixelFormat>,
+    /// Longest wait for one frame in one call, before returning [`Next::Idle`].
+    pub poll_timeout: Duration,
+    /// Delay between attempts to open a missing camera.
+    pub retry: Duration,
+    /// After this long without a frame while streaming, a `stall` event is written.
+    pub stall_after: Duration,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        CameraConfig {
+            device: PathBuf::from("/dev/video0"),
+            width: 640,
+            height: 480,
+            fps: 30,
+            buffers: 4,
+            formats: PREFERRED_FORMATS.to_vec(),
+            poll_timeout: Duration::from_millis(200),
+            retry: Duration::from_millis(500),
+            stall_after: Duration::from_secs(2),
+        }
+    }
+}
+
+/// An ioctl on `fd` with `arg`, errors as `io::Error`.
+fn ioctl<T>(fd: c_int, request: vidioc::_IOC_TYPE, arg: &mut T) -> io::Result<()> {
+    // SAFETY: `arg` is a live, exclusively borrowed value of the struct type the request
+    // encodes (each caller pairs the request with its matching v4l2 struct), so the kernel
+    // reads and writes only memory we own for the duration of the call.
+    unsafe { v4l2::ioctl(fd, request, arg as *mut T as *mut c_void) }
+}
+
+fn errno(e: &io::Error) -> i32 {
+    e.raw_os_error().unwrap_or(libc::EIO)
+}
+
+/// A zeroed v4l2 struct.
+fn zeroed<T: Copy>() -> T {
+    // SAFETY: only used for the plain-data `v4l2_*` C structs from the bindings (integers,
+    // arrays, unions of those and raw pointers), for which all-zero bytes are a valid value
+    // and the value the V4L2 API expects for unused fields.
+    unsafe { std::mem::zeroed() }
+}
+
+fn c_text(bytes: &[u8]) -> &str {
+    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+    match std::str::from_utf8(&bytes[..end]) {
+        Ok(s) => s,
+        Err(e) => std::str::from_utf8(&bytes[..e.valid_up_to()]).unwrap_or(""),
+    }
+}
+
+/// An open file descriptor, closed on drop (a failing close is ignored, never a panic).
+#[derive(Debug)]
+struct Fd(c_int);
+
+impl Drop for Fd {
+    fn drop(&mut self) {
+        // Errors from close cannot be acted on; the descriptor is released either way.
+        let _ = v4l2::close(self.0);
+    }
+}
+
+/// One mmap'ed driver buffer.
+#[derive(Debug)]
+struct Mapping {
+    ptr: *mut c_void,
+    len: usize,
+}
+
+// SAFETY: the mapping is plain process memory owned by the `Stream` that created it; it is
+// only read by the thread that owns the stream, and unmapped once in `Stream::teardown`.
+unsafe impl Send for Mapping {}
+
+/// What the camera negotiated.
+#[derive(Clone, Copy, Debug)]
+pub struct Negotiated {
+    /// Pixel format.
+    pub format: PixelFormat,
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Bytes per line.
+    pub stride: usize,
+    /// Bytes a frame needs.
+    pub frame_bytes: usize,
+    /// Frame interval in seconds as `[numerator, denominator]` (`[0, 0]` if unknown).
+    pub interval: [u32; 2],
+    /// Buffers in the queue.
+    pub buffers: u32,
+}
+
+/// Why opening failed: the errno (or a name like `format`) and the step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OpenError {
+    /// errno name, or `caps` / `format` / `buffers` when the device is not usable.
+    pub errno: &'static str,
+    /// Which step failed.
+    pub during: &'static str,
+    /// The raw errno (0 when not an OS error).
+    pub code: i32,
+}
+
+impl OpenError {
+    fn os(e: &io::Error, during: &'static str) -> Self {
+        let code = errno(e);
+        OpenError {
+            errno: errno_name(code),
+            during,
+            code,
+        }
+    }
+    fn usable(errno: &'static str, during: &'static str) -> Self {
+        OpenError {
+            errno,
+            during,
+            code: 0,
+        }
+    }
+}
+
+/// An open, configured camera with its buffers mapped.
+struct Stream {
+    fd: Fd,
+    maps: Vec<Mapping>,
+    /// `queued[i]`: the driver owns buffer `i`.
+    queued: Vec<bool>,
+    streaming: bool,
+    fmt: Negotiated,
+    driver: [u8; 16],
+    card: [u8; 32],
+}
+
+const BUF_TYPE: u32 = sys::v4l2_buf_type_V4L2_BUF_TYPE_VIDEO_CAPTURE;
+const MEMORY: u32 = sys::v4l2_memory_V4L2_MEMORY_MMAP;
+
+impl Stream {
+    fn open(cfg: &CameraConfig) -> Result<Stream, OpenError> {
+        let fd = v4l2::open(
+            &cfg.device,
+            libc::O_RDWR | libc::O_NONBLOCK | libc::O_CLOEXEC,
+        )
+        .map_err(|e| OpenError::os(&e, "open"))?;
+        let mut s = Stream {
+            fd: Fd(fd),
+            maps: Vec::new(),
+            queued: Vec::new(),
+            streaming: false,
+            fmt: Negotiated {
+                format: PixelFormat::Grey,
+                width: 0,
+                height: 0,
+                stride: 0,
+                frame_bytes: 0,
+                interval: [0, 0],
+                buffers: 0,
+            },
+            driver: [0; 16],
+            card: [0; 32],
+        };
+        s.configure(cfg)?;
+        Ok(s)
+    }
+
+    fn configure(&mut self, cfg: &CameraConfig) -> Result<(), OpenError> {
+        let fd = self.fd.0;
+        let mut cap: sys::v4l2_capability = zeroed();
+        ioctl(fd, vidioc::VIDIOC_QUERYCAP, &mut cap).map_err(|e| OpenError::os(&e, "querycap"))?;
+        self.driver = cap.driver;
+        self.card = cap.card;
+        let caps = if cap.capabilities & sys::V4L2_CAP_DEVICE_CAPS != 0 {
+            cap.device_caps
+        } else {
+            cap.capabilities
+        };
+        if caps & sys::V4L2_CAP_VIDEO_CAPTURE == 0 || caps & sys::V4L2_CAP_STREAMING == 0 {
+            return Err(OpenError::usable("caps", "not a streaming capture device"));
+        }
+
+        // Formats the device offers, then the first of ours in order of preference.
+        let mut offered: heapless::Vec<[u8; 4], 64> = heapless::Vec::new();
+        for index in 0..64 {
+            let mut d: sys::v4l2_fmtdesc = zeroed();
+            d.index = index;
+            d.type_ = BUF_TYPE;
+            if ioctl(fd, vidioc::VIDIOC_ENUM_FMT, &mut d).is_err() {
+                break;
+            }
+            let _ = offered.push(d.pixelformat.to_le_bytes());
+        }
+        let want = cfg
+            .formats
+            .iter()
+            .copied()
+            .find(|f| offered.contains(&f.fourcc()))
+            .ok_or(OpenError::usable(
+                "format",
+                "no supported pixel format offered",
+            ))?;
+
+        let mut f: sys::v4l2_format = zeroed();
+        f.type_ = BUF_TYPE;
+        // `pix` is the union member the kernel reads for a VIDEO_CAPTURE format.
+        f.fmt.pix.width = cfg.width;
+        f.fmt.pix.height = cfg.height;
+        f.fmt.pix.pixelformat = u32::from_le_bytes(want.fourcc());
+        f.fmt.pix.field = sys::v4l2_field_V4L2_FIELD_NONE;
+        ioctl(fd, vidioc::VIDIOC_S_FMT, &mut f).map_err(|e| OpenError::os(&e, "s_fmt"))?;
+        // SAFETY: the kernel filled the `pix` member for a VIDEO_CAPTURE format; all its
+        // fields are plain integers, valid for any bit pattern.
+        let pix = unsafe { f.fmt.pix };
+        let format = PixelFormat::from_fourcc(pix.pixelformat.to_le_bytes()).ok_or(
+            OpenError::usable("format", "driver substituted an unsupported format"),
+        )?;
+        let stride = if pix.bytesperline == 0 {
+            format.min_stride(pix.width)
+        } else {
+            pix.bytesperline as usize
+        };
+        let meta = FrameMeta {
+            stride,
+            ..FrameMeta::new(format, pix.width, pix.height)
+        };
+        let frame_bytes = meta
+            .required_bytes()
+            .map_err(|_| OpenError::usable("format", "bad size or stride"))?;
+
+        // Frame interval: best effort (not every driver can set one).
+        let mut interval = [0, 0];
+        if cfg.fps > 0 {
+            let mut p: sys::v4l2_streamparm = zeroed();
+            p.type_ = BUF_TYPE;
+            // `capture` is the member the kernel reads for a VIDEO_CAPTURE stream.
+            p.parm.capture.timeperframe.numerator = 1;
+            p.parm.capture.timeperframe.denominator = cfg.fps;
+            let _ = ioctl(fd, vidioc::VIDIOC_S_PARM, &mut p);
+        }
+        let mut p: sys::v4l2_streamparm = zeroed();
+        p.type_ = BUF_TYPE;
+        if ioctl(fd, vidioc::VIDIOC_G_PARM, &mut p).is_ok() {
+            // SAFETY: the kernel filled the `capture` member; plain integers.
+            let t = unsafe { p.parm.capture.timeperframe };
+            interval = [t.numerator, t.denominator];
+        }
+
+        // Buffers.
+        let mut rb: sys::v4l2_requestbuffers = zeroed();
+        rb.count = cfg.buffers.max(2);
+        rb.type_ = BUF_TYPE;
+        rb.memory = MEMORY;
+        ioctl(fd, vidioc::VIDIOC_REQBUFS, &mut rb).map_err(|e| OpenError::os(&e, "reqbufs"))?;
+        if rb.count < 2 {
+            return Err(OpenError::usable(
+                "buffers",
+                "driver gave fewer than 2 buffers",
+            ));
+        }
+        for index in 0..rb.count {
+            let mut b: sys::v4l2_buffer = zeroed();
+            b.index = index;
+            b.type_ = BUF_TYPE;
+            b.memory = MEMORY;
+            ioctl(fd, vidioc::VIDIOC_QUERYBUF, &mut b)
+                .map_err(|e| OpenError::os(&e, "querybuf"))?;
+            // SAFETY: `offset` is the member the kernel fills for MMAP buffers.
+            let offset = unsafe { b.m.offset };
+            // SAFETY: maps `length` bytes of the driver buffer at the offset the driver gave
+            // for this fd; the result is checked and only used through `Mapping`, whose
+            // length is the mapped length.
+            let ptr = unsafe {
+                v4l2::mmap(
+                    std::ptr::null_mut(),
+                    b.length as usize,
+                    libc::PROT_READ | libc::PROT_WRITE,
+                    libc::MAP_SHARED,
+                    fd,
+                    offset as libc::off_t,
+                )
+            }
+            .map_err(|e| OpenError::os(&e, "mmap"))?;
+            self.maps.push(Mapping {
+                ptr,
+                len: b.length as usize,
+            });
+            self.queued.push(false);
+        }
+        self.fmt = Negotiated {
+            format,
+            width: pix.width,
+            height: pix.height,
+            stride,
+            frame_bytes,
+            interval,
+            buffers: rb.count,
+        };
+        Ok(())
+    }
+
+    /// Queues every buffer the board owns, then streams on.
+    fn start(&mut self) -> io::Result<()> {
+        for i in 0..self.maps.len() {
+            if !self.queued[i] {
+                self.queue(i as u32)?;
+            }
+        }
+        let mut t = BUF_TYPE as c_int;
+        ioctl(self.fd.0, vidioc::VIDIOC_STREAMON, &mut t)?;
+        self.streaming = true;
+        Ok(())
+    }
+
+    /// Streams off. Per the V4L2 API this returns every buffer to the board, even when the
+    /// call fails on a device that is gone (its queue is torn down either way).
+    fn stop(&mut self) -> io::Result<()> {
+        let mut t = BUF_TYPE as c_int;
+        let r = ioctl(self.fd.0, vidioc::VIDIOC_STREAMOFF, &mut t);
+        self.streaming = false;
+        self.queued.iter_mut().for_each(|q| *q = false);
+        r
+    }
+
+    fn queue(&mut self, index: u32) -> io::Result<()> {
+        let i = index as usize;
+        if i >= self.maps.len() || self.queued[i] {
+            // Never queue a buffer the driver already holds.
+            return Ok(());
+        }
+        let mut b: sys::v4l2_buffer = zeroed();
+        b.index = index;
+        b.type_ = BUF_TYPE;
+        b.memory = MEMORY;
+        ioctl(self.fd.0, vidioc::VIDIOC_QBUF, &mut b)?;
+        self.queued[i] = true;
+        Ok(())
+    }
+
+    /// Dequeues a filled buffer. On error no buffer changes owner.
+    fn dequeue(&mut self) -> io::Result<sys::v4l2_buffer> {
+        let mut b: sys::v4l2_buffer = zeroed();
+        b.type_ = BUF_TYPE;
+        b.memory = MEMORY;
+        ioctl(self.fd.0, vidioc::VIDIOC_DQBUF, &mut b)?;
+        let i = b.index as usize;
+        if i >= self.maps.len() {
+            return Err(io::Error::from_raw_os_error(libc::EINVAL));
+        }
+        self.queued[i] = false;
+        Ok(b)
+    }
+
+    /// Waits up to `timeout` for the fd; returns `revents` (0 on timeout).
+    fn poll(&self, timeout: Duration) -> io::Result<i16> {
+        let mut p = [libc::pollfd {
+            fd: self.fd.0,
+            events: libc::POLLIN | libc::POLLPRI,
+            revents: 0,
+        }];
+        let ms = timeout.as_millis().min(i32::MAX as u128) as c_int;
+        // SAFETY: `p` is a valid array of one pollfd for the duration of the call.
+        let r = unsafe { libc::poll(p.as_mut_ptr(), 1, ms) };
+        if r < 0 {
+            return Err(io::Error::last_os_error());
+        }
+        Ok(if r == 0 { 0 } else { p[0].revents })
+    }
+
+    fn buffer(&self, index: usize, bytes: usize) -> &[u8] {
+        let m = &self.maps[index];
+        // SAFETY: `m.ptr` is a live mapping of `m.len` bytes (unmapped only in teardown,
+        // which takes `&mut self`); the board owns this buffer (it was just dequeued and is
+        // not queued again until the borrow ends), so the driver does not write it meanwhile.
+        unsafe { std::slice::from_raw_parts(m.ptr as *const u8, bytes.min(m.len)) }
+    }
+
+    /// Stream off, unmap, free the buffers; every error is collected, none is fatal.
+    fn teardown(&mut self, log: &mut dyn FnMut(&'static str, &io::Error)) {
+        if self.streaming {
+            if let Err(e) = self.stop() {
+                log("streamoff", &e);
+            }
+        }
+        for m in self.maps.drain(..) {
+            // SAFETY: `m` was returned by a successful mmap of `m.len` bytes and is unmapped
+            // exactly once here (it is removed from `maps`); no borrow of it outlives this
+            // `&mut self` call.
+            if let Err(e) = unsafe { v4l2::munmap(m.ptr, m.len) } {
+                log("munmap", &e);
+            }
+        }
+        self.queued.clear();
+        let mut rb: sys::v4l2_requestbuffers = zeroed();
+        rb.type_ = BUF_TYPE;
+        rb.memory = MEMORY;
+        if let Err(e) = ioctl(self.fd.0, vidioc::VIDIOC_REQBUFS, &mut rb) {
+            log("reqbufs0", &e);
+        }
+    }
+}
+
+impl Drop for Stream {
+    fn drop(&mut self) {
+        self.teardown(&mut |_, _| {});
+    }
+}
+
+/// Names of the teardown errors worth reporting (ENODEV is expected after a disconnect).
+fn report_teardown(t: &Telemetry) -> impl FnMut(&'static str, &io::Error) + '_ {
+    move |during, e| {
+        if errno(e) != libc::ENODEV {
+            t.emit(&Event::StreamError {
+                errno: errno_name(errno(e)),
+                during,
+            });
+        }
+    }
+}
+
+/// A V4L2 camera as a [`FrameSource`].
+pub struct V4l2Source {
+    cfg: CameraConfig,
+    device_text: String,
+    telemetry: Telemetry,
+    counters: Arc<Counters>,
+    stream: Option<Stream>,
+    seq: SequenceTracker,
+    epoch: u32,
+    ever_opened: bool,
+    attempts: u32,
+    last_failure: Option<OpenError>,
+    next_attempt: Instant,
+    last_frame: Instant,
+    stalled: bool,
+    /// Polls that reported an error condition but dequeued nothing, in a row.
+    idle_errors: u32,
+}
+
+impl V4l2Source {
+    /// A camera source; nothing is opened until the first [`FrameSource::next_frame`].
+    pub fn new(
+        cfg: CameraConfig,
+        telemetry: Telemetry,
+        counters: Arc<Counters>,
+    ) -> Result<Self, SourceError> {
+        use std::os::unix::ffi::OsStrExt;
+        if cfg.device.as_os_str().as_bytes().contains(&0) {
+            return Err(SourceError::Config(
+                "device path contains a NUL byte".into(),
+            ));
+        }
+        if cfg.formats.is_empty() {
+            return Err(SourceError::Config("no pixel formats allowed".into()));
+        }
+        let device_text = cfg.device.display().to_string();
+        counters.set_state(SourceState::Starting);
+        Ok(V4l2Source {
+            cfg,
+            device_text,
+            telemetry,
+            counters,
+            stream: None,
+            seq: SequenceTracker::new(),
+            epoch: 0,
+            ever_opened: false,
+            attempts: 0,
+            last_failure: None,
+            next_attempt: Instant::now(),
+            last_frame: Instant::now(),
+            stalled: false,
+            idle_errors: 0,
+        })
+    }
+
+    /// The negotiated format, while the camera is open.
+    pub fn negotiated(&self) -> Option<Negotiated> {
+        self.stream.as_ref().map(|s| s.fmt)
+    }
+
+    /// The current stream epoch (increments at every stream start).
+    pub fn epoch(&self) -> u32 {
+        self.epoch
+    }
+
+    fn try_open(&mut self) -> Next {
+        let now = Instant::now();
+        if now < self.next_attempt {
+            std::thread::sleep((self.next_attempt - now).min(self.cfg.poll_timeout));
+            return Next::Idle;
+        }
+        let result = Stream::open(&self.cfg).and_then(|mut s| {
+            s.start().map_err(|e| OpenError::os(&e, "streamon"))?;
+            Ok(s)
+        });
+        match result {
+            Ok(s) => {
+                let f = s.fmt;
+                self.telemetry.emit(&Event::CameraOpened {
+                    device: &self.device_text,
+                    driver: c_text(&s.driver),
+                    card: c_text(&s.card),
+                    format: f.format.name(),
+                    width: f.width,
+                    height: f.height,
+                    stride: f.stride,
+                    interval: f.interval,
+                    buffers: f.buffers,
+                    reconnect: self.ever_opened,
+                });
+                if self.ever_opened {
+                    self.counters.reconnects.fetch_add(1, Relaxed);
+                }
+                self.ever_opened = true;
+                self.attempts = 0;
+                self.last_failure = None;
+                self.stream = Some(s);
+                self.begin_epoch();
+                Next::Idle
+            }
+            Err(e) => {
+                self.attempts = self.attempts.saturating_add(1);
+                self.counters.set_state(SourceState::Waiting);
+                // Log the first failure, every change of reason, and then sparsely.
+                if self.last_failure != Some(e) || self.attempts.is_power_of_two() {
+                    self.telemetry.emit(&Event::CameraUnavailable {
+                        device: &self.device_text,
+                        errno: e.errno,
+                        reason: e.during,
+                        attempt: self.attempts,
+                        retry_ms: self.cfg.retry.as_millis() as u32,
+                    });
+                }
+                self.last_failure = Some(e);
+                self.next_attempt = Instant::now() + self.cfg.retry;
+                Next::Idle
+            }
+        }
+    }
+
+    fn begin_epoch(&mut self) {
+        self.epoch = self.epoch.wrapping_add(1);
+        self.seq.restart();
+        self.last_frame = Instant::now();
+        self.stalled = false;
+        self.idle_errors = 0;
+        self.counters.set_state(SourceState::Streaming);
+        self.telemetry.emit(&Event::Streaming { epoch: self.epoch });
+    }
+
+    /// The camera is gone: close everything and wait for it to come back.
+    fn lose(&mut self, e: &io::Error, during: &'static str) {
+        let d = self.counters.disconnects.fetch_add(1, Relaxed) + 1;
+        self.telemetry.emit(&Event::CameraLost {
+            errno: errno_name(errno(e)),
+            during,
+            disconnects: d,
+        });
+        if let Some(mut s) = self.stream.take() {
+            s.teardown(&mut report_teardown(&self.telemetry));
+        }
+        self.counters.set_state(SourceState::Waiting);
+        self.next_attempt = Instant::now();
+    }
+
+    /// A streaming error: stream off, re-queue everything, stream on; reopen if that fails.
+    fn restart(&mut self, e: &io::Error, during: &'static str) {
+        let code = errno(e);
+        if is_gone(code) {
+            return self.lose(e, during);
+        }
+        self.telemetry.emit(&Event::StreamError {
+            errno: errno_name(code),
+            during,
+        });
+        let Some(s) = self.stream.as_mut() else {
+            return;
+        };
+        let _ = s.stop();
+        match s.start() {
+            Ok(()) => {
+                let r = self.counters.stream_restarts.fetch_add(1, Relaxed) + 1;
+                self.telemetry.emit(&Event::StreamRestarted {
+                    epoch: self.epoch.wrapping_add(1),
+                    restarts: r,
+                });
+                self.begin_epoch();
+            }
+            Err(e2) if is_gone(errno(&e2)) => self.lose(&e2, "streamon"),
+            Err(e2) => {
+                self.telemetry.emit(&Event::StreamError {
+                    errno: errno_name(errno(&e2)),
+                    during: "restart",
+                });
+                if let Some(mut s) = self.stream.take() {
+                    s.teardown(&mut report_teardown(&self.telemetry));
+                }
+                self.counters.set_state(SourceState::Waiting);
+                self.next_attempt = Instant::now() + self.cfg.retry;
+            }
+        }
+    }
+
+    fn handle_buffer(&mut self, b: sys::v4l2_buffer, dst: &mut FrameBuf) -> Next {
+        let received_at = Instant::now();
+        self.last_frame = received_at;
+        self.stalled = false;
+        self.idle_errors = 0;
+        let step = self.seq.observe(b.sequence);
+        if step.dropped > 0 {
+            let total = self
+                .counters
+                .dropped
+                .fetch_add(step.dropped as u64, Relaxed)
+                + step.dropped as u64;
+            self.telemetry.emit(&Event::FramesDropped {
+                sequence: b.sequence,
+                dropped: step.dropped,
+                total,
+            });
+        }
+        if step.wrapped {
+            self.counters.seq_wraps.fetch_add(1, Relaxed);
+            let from = b.sequence.wrapping_sub(step.dropped).wrapping_sub(1);
+            self.telemetry.emit(&Event::SequenceWrap {
+                from,
+                to: b.sequence,
+            });
+        }
+        if step.discontinuity {
+            self.telemetry.emit(&Event::SequenceDiscontinuity {
+                from: 0,
+                to: b.sequence,
+            });
+        }
+        let Some(s) = self.stream.as_mut() else {
+            return Next::Idle;
+        };
+        let f = s.fmt;
+        let index = b.index;
+        let mut out = Next::Idle;
+        if b.flags & sys::V4L2_BUF_FLAG_ERROR != 0 {
+            let total = self.counters.error_buffers.fetch_add(1, Relaxed) + 1;
+            self.telemetry.emit(&Event::BufferError {
+                sequence: b.sequence,
+                index,
+                total,
+            });
+        } else if (b.bytesused as usize) < f.frame_bytes {
+            self.counters.short_buffers.fetch_add(1, Relaxed);
+            self.telemetry.emit(&Event::ShortBuffer {
+                sequence: b.sequence,
+                bytes: b.bytesused as usize,
+                need: f.frame_bytes,
+            });
+        } else {
+            // Cut to bytesused, then to what the format needs.
+            let bytes = s.buffer(index as usize, b.bytesused as usize);
+            let meta = FrameMeta {
+                format: f.format,
+                width: f.width,
+                height: f.height,
+                stride: f.stride,
+                sequence: b.sequence,
+                timestamp_us: (b.timestamp.tv_sec as u64)
+                    .wrapping_mul(1_000_000)
+                    .wrapping_add(b.timestamp.tv_usec as u64),
+                epoch: self.epoch,
+                dropped_before: step.dropped,
+                received_at,
+            };
+            dst.fill(meta, &bytes[..f.frame_bytes]);
+            out = Next::Frame;
+        }
+        // Hand the buffer back to the driver.
+        if let Err(e) = s.queue(index) {
+            self.restart(&e, "qbuf");
+        }
+        out
+    }
+}
+
+fn is_gone(code: i32) -> bool {
+    matches!(
+        code,
+        libc::ENODEV | libc::ENXIO | libc::ESHUTDOWN | libc::EBADF
+    )
+}
+
+impl FrameSource for V4l2Source {
+    fn name(&self) -> &'static str {
+        "v4l2"
+    }
+
+    fn next_frame(&mut self, dst: &mut FrameBuf) -> Result<Next, SourceError> {
+        let Some(s) = self.stream.as_mut() else {
+            return Ok(self.try_open());
+        };
+        let revents = match s.poll(self.cfg.poll_timeout) {
+            Ok(r) => r,
+            Err(e) if errno(&e) == libc::EINTR => return Ok(Next::Idle),
+            Err(e) => {
+                self.restart(&e, "poll");
+                return Ok(Next::Idle);
+            }
+        };
+        if revents == 0 {
+            let since = self.last_frame.elapsed();
+            if since >= self.cfg.stall_after && !self.stalled {
+                self.stalled = true;
+                self.telemetry.emit(&Event::Stall {
+                    since_ms: since.as_millis() as u64,
+                });
+            }
+            return Ok(Next::Idle);
+        }
+        match s.dequeue() {
+            Ok(b) => Ok(self.handle_buffer(b, dst)),
+            Err(e) => {
+                let code = errno(&e);
+                if code == libc::EAGAIN || code == libc::EINTR {
+                    // Woken without a buffer. An error condition that dequeues nothing, poll
+                    // after poll, is a broken stream: restart it rather than spin.
+                    if revents & (libc::POLLERR | libc::POLLHUP) != 0 {
+                        self.idle_errors += 1;
+                        if self.idle_errors >= 3 {
+                            self.idle_errors = 0;
+                            self.restart(&e, "poll");
+                        } else {
+                            std::thread::sleep(Duration::from_millis(10));
+                        }
+                    }
+                    Ok(Next::Idle)
+                } else {
+                    self.restart(&e, "dqbuf");
+                    Ok(Next::Idle)
+                }
+            }
+        }
+    }
+}
+
+impl Drop for V4l2Source {
+    fn drop(&mut self) {
+        if let Some(mut s) = self.stream.take() {
+            s.teardown(&mut report_teardown(&self.telemetry));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn c_text_stops_at_nul_and_survives_bad_utf8() {
+        assert_eq!(c_text(b"vivid\0\0\0"), "vivid");
+        assert_eq!(c_text(b"ab\xffcd\0"), "ab");
+        assert_eq!(c_text(b"full"), "full");
+    }
+
+    #[test]
+    fn missing_camera_waits_and_reports_why() {
+        let buf = std::sync::Arc::new(std::sync::Mutex::new(Vec::<u8>::new()));
+        struct W(std::sync::Arc<std::sync::Mutex<Vec<u8>>>);
+        impl io::Write for W {
+            fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+                self.0.lock().unwrap().extend_from_slice(b);
+                Ok(b.len())
+            }
+            fn flush(&mut self) -> io::Result<()> {
+                Ok(())
+            }
+        }
+        let t = Telemetry::new(Box::new(W(buf.clone())), false);
+        let counters = Arc::new(Counters::default());
+        let cfg = CameraConfig {
+            device: PathBuf::from("/nonexistent/video-dsn-test"),
+            retry: Duration::from_millis(1),
+            poll_timeout: Duration::from_millis(1),
+            ..CameraConfig::default()
+        };
+        let mut src = V4l2Source::new(cfg, t, counters.clone()).unwrap();
+        let mut f = FrameBuf::with_capacity(0);
+        for _ in 0..5 {
+            assert_eq!(src.next_frame(&mut f).unwrap(), Next::Idle);
+        }
+        assert_eq!(counters.state(), SourceState::Waiting);
+        let text = String::from_utf8(buf.lock().unwrap().clone()).unwrap();
+        let first: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+        assert_eq!(first["event"], "camera_unavailable");
+        assert_eq!(first["errno"], "ENOENT");
+        assert_eq!(first["reason"], "open");
+    }
+
+    #[test]
+    fn a_non_camera_device_is_refused_without_panicking() {
+        // /dev/null opens but answers no V4L2 ioctl.
+        let cfg = CameraConfig {
+            device: PathBuf::from("/dev/null"),
+            ..CameraConfig::default()
+        };
+        let e = Stream::open(&cfg).err().expect("must fail");
+        assert_eq!(e.during, "querycap");
+        assert_eq!(e.errno, "ENOTTY");
+    }
+
+    #[test]
+    fn nul_in_path_is_a_config_error() {
+        let cfg = CameraConfig {
+            device: PathBuf::from("/dev/vid\0eo0"),
+            ..CameraConfig::default()
+        };
+        assert!(matches!(
+            V4l2Source::new(cfg, Telemetry::discard(), Arc::new(Counters::default())),
+            Err(SourceError::Config(_))
+        ));
+    }
+}

@@ -1,0 +1,21 @@
+//! dsn-board: the Linux program that runs on an endoscope processing box.
+//!
+//! A frame flows: capture ([`capture`]) -> a one-slot mailbox where the newest frame wins
+//! ([`mailbox`]) -> the per-frame work behind [`processor::FrameProcessor`] -> display
+//! ([`display`]) and sinks ([`sinks`]), with telemetry as JSON lines ([`telemetry`]). The threads
+//! are started by [`app::run`]. `unsafe` appears only at the V4L2, framebuffer and signal
+//! boundaries.
+
+pub mod app;
+pub mod capture;
+pub mod config;
+pub mod ctl;
+pub mod display;
+pub mod frame;
+pub mod mailbox;
+pub mod processor;
+pub mod seq;
+pub mod signals;
+pub mod sinks;
+pub mod stats;
+pub mod telemetry;
