@@ -1,1 +1,34 @@
-//! dsn-core
+//! dsn-core: the `no_std`, no-alloc inference core of dsn, an edge implementation of DenseSLAMNet
+//! (a DispNet-style U-Net with ConvLSTM cells that predicts disparity and camera motion per frame).
+//!
+//! - [`Model::parse`] validates a blob (format v1, docs/blob-format.md) in place from `&[u8]`;
+//!   every way the bytes can be wrong is a [`BlobError`], never a panic.
+//! - [`Executor`] runs one time step over a caller-provided arena: a persistent region holds the
+//!   ConvLSTM state across frames (reset, snapshot and restore are explicit), a scratch region the
+//!   activations.
+//! - [`kernels`] holds the reference kernels (f32 in this build).
+//!
+//! Layouts are `[H, W, C]`; units: disparity in 1/mm, rotations in radians, translations in mm.
+#![no_std]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+#[cfg(target_endian = "big")]
+compile_error!("dsn blobs are little endian and are read in place; big-endian targets are not supported");
+
+pub mod arena;
+pub mod blob;
+pub mod crc32;
+pub mod error;
+pub mod exec;
+pub mod kernels;
+pub mod layer;
+pub mod tensor;
+mod validate;
+
+pub use arena::{as_bytes, as_bytes_mut, blocks_for, AlignedBytes, Block64};
+pub use blob::{Header, Intrinsics, Meta, Model};
+pub use error::{BlobError, ExecError};
+pub use exec::Executor;
+pub use layer::{Activation, LayerDesc, Op, Precision, NO_TENSOR};
+pub use tensor::{DType, Region, TensorDesc, TensorView};

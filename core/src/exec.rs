@@ -1,0 +1,262 @@
+//! The graph executor: runs a validated [`Model`] one time step at a time over a caller-provided
+//! arena, keeping the ConvLSTM state in the arena's persistent region between steps.
+//!
+//! Arena layout: `[persistent | pad to 64 | scratch]`, sizes from the blob ([`Model::arena_len`]).
+
+use crate::arena::split_many;
+use crate::blob::Model;
+use crate::error::ExecError;
+use crate::kernels::{activation, concat, conv, heads, lstm, ShapeError};
+use crate::layer::{LayerDesc, Op, Precision};
+use crate::tensor::{DType, Region, TensorDesc, TensorView};
+
+/// Runs a model. Holds the model (a cheap copy) and borrows the arena for its lifetime.
+pub struct Executor<'m, 'a> {
+    model: Model<'m>,
+    arena: &'a mut [u8],
+}
+
+impl From<ShapeError> for ExecError {
+    fn from(_: ShapeError) -> Self {
+        ExecError::Internal("kernel shape check failed")
+    }
+}
+
+fn f32s(bytes: &[u8]) -> Result<&[f32], ExecError> {
+    bytemuck::try_cast_slice(bytes).map_err(|_| ExecError::Internal("misaligned f32 tensor"))
+}
+
+fn f32s_mut(bytes: &mut [u8]) -> Result<&mut [f32], ExecError> {
+    bytemuck::try_cast_slice_mut(bytes).map_err(|_| ExecError::Internal("misaligned f32 tensor"))
+}
+
+impl<'m, 'a> Executor<'m, 'a> {
+    /// Binds `model` to `arena` (at least [`Model::arena_len`] bytes, 64-byte aligned) and resets the
+    /// state to zero.
+    pub fn new(model: &Model<'m>, arena: &'a mut [u8]) -> Result<Self, ExecError> {
+        let needed = model.arena_len();
+        if arena.len() < needed {
+            return Err(ExecError::ArenaTooSmall { needed, given: arena.len() });
+        }
+        if !(arena.as_ptr() as usize).is_multiple_of(64) {
+            return Err(ExecError::ArenaMisaligned);
+        }
+        let arena = &mut arena[..needed];
+        let mut exec = Executor { model: *model, arena };
+        exec.reset_state();
+        Ok(exec)
+    }
+
+    /// The model this executor runs.
+    pub fn model(&self) -> &Model<'m> {
+        &self.model
+    }
+
+    /// Byte range `(start, len)` of an arena tensor inside the arena.
+    fn range(&self, t: &TensorDesc) -> Result<(usize, usize), ExecError> {
+        let base = match t.region {
+            Region::Persistent => 0,
+            Region::Scratch => self.model.scratch_base(),
+            Region::Weights => return Err(ExecError::Internal("weight tensor used as activation")),
+        };
+        Ok((base + t.offset as usize, t.len as usize))
+    }
+
+    fn desc(&self, t: u16) -> Result<TensorDesc, ExecError> {
+        self.model.tensor(t as usize).map_err(|_| ExecError::NoSuchTensor(t as usize))
+    }
+
+    /// Sets every state tensor to the encoding of 0.0 (the start of a sequence).
+    pub fn reset_state(&mut self) {
+        let p = self.model.persistent_len();
+        self.arena[..p].fill(0);
+    }
+
+    /// Bytes of one state snapshot (the persistent region).
+    pub fn state_len(&self) -> usize {
+        self.model.persistent_len()
+    }
+
+    /// Copies the state into `out` (exactly [`Self::state_len`] bytes).
+    pub fn snapshot_state(&self, out: &mut [u8]) -> Result<(), ExecError> {
+        let n = self.state_len();
+        if out.len() != n {
+            return Err(ExecError::SnapshotSize { needed: n, given: out.len() });
+        }
+        out.copy_from_slice(&self.arena[..n]);
+        Ok(())
+    }
+
+    /// Replaces the state with a snapshot taken by [`Self::snapshot_state`] of the same model.
+    pub fn restore_state(&mut self, snapshot: &[u8]) -> Result<(), ExecError> {
+        let n = self.state_len();
+        if snapshot.len() != n {
+            return Err(ExecError::SnapshotSize { needed: n, given: snapshot.len() });
+        }
+        self.arena[..n].copy_from_slice(snapshot);
+        Ok(())
+    }
+
+    /// A view of any arena tensor (activations or state) as the last step left it.
+    pub fn tensor(&self, index: usize) -> Result<TensorView<'_>, ExecError> {
+        let t = self.model.tensor(index).map_err(|_| ExecError::NoSuchTensor(index))?;
+        let (start, len) = self.range(&t)?;
+        let bytes = self.arena.get(start..start + len).ok_or(ExecError::Internal("tensor outside arena"))?;
+        match t.dtype {
+            DType::F32 => Ok(TensorView::F32(f32s(bytes)?)),
+            _ => Err(ExecError::Unsupported { layer: usize::MAX, why: "quantized tensor views" }),
+        }
+    }
+
+    fn tensor_f32_mut(&mut self, index: usize) -> Result<&mut [f32], ExecError> {
+        let t = self.model.tensor(index).map_err(|_| ExecError::NoSuchTensor(index))?;
+        if t.dtype != DType::F32 {
+            return Err(ExecError::BadInput { why: "tensor is not f32" });
+        }
+        let (start, len) = self.range(&t)?;
+        let bytes = self.arena.get_mut(start..start + len).ok_or(ExecError::Internal("tensor outside arena"))?;
+        f32s_mut(bytes)
+    }
+
+    /// State tensor `k` (h0, c0, h1, c1, ... in table order), `[H, W, C]`.
+    pub fn state_tensor(&self, k: usize) -> Result<TensorView<'_>, ExecError> {
+        let i = self.model.state_tensor(k).ok_or(ExecError::NoSuchTensor(k))?;
+        self.tensor(i)
+    }
+
+    /// Mutable f32 elements of state tensor `k`, `[H, W, C]` (for tests and state import).
+    pub fn state_f32_mut(&mut self, k: usize) -> Result<&mut [f32], ExecError> {
+        let i = self.model.state_tensor(k).ok_or(ExecError::NoSuchTensor(k))?;
+        self.tensor_f32_mut(i)
+    }
+
+    /// The f32 input tensor `[H, W, 3]`, RGB in [0, 1], for callers that already have float pixels.
+    pub fn input_f32_mut(&mut self) -> Result<&mut [f32], ExecError> {
+        self.tensor_f32_mut(self.model.meta().input_tensor as usize)
+    }
+
+    /// Writes input row `y` from `W` RGB8 pixels (`rgb8.len() == 3 * W`), converting to the input
+    /// tensor's precision: value / 255 for f32.
+    pub fn write_input_row(&mut self, y: usize, rgb8: &[u8]) -> Result<(), ExecError> {
+        let meta = *self.model.meta();
+        let (h, w) = (meta.input_height as usize, meta.input_width as usize);
+        if y >= h {
+            return Err(ExecError::BadInput { why: "row index past the input height" });
+        }
+        if rgb8.len() != 3 * w {
+            return Err(ExecError::BadInput { why: "row length is not 3 * input width" });
+        }
+        let input = self.input_f32_mut()?;
+        for (o, &v) in input[y * 3 * w..(y + 1) * 3 * w].iter_mut().zip(rgb8) {
+            *o = v as f32 / 255.0;
+        }
+        Ok(())
+    }
+
+    /// The disparity of the last step, `[H, W]`, 1/mm (depth_mm = 1 / disparity).
+    pub fn disparity(&self) -> Result<TensorView<'_>, ExecError> {
+        self.tensor(self.model.meta().disparity_tensor as usize)
+    }
+
+    /// The camera motion of the last step: rx, ry, rz (rad, R = Rz * Ry * Rx) and tx, ty, tz (mm), the
+    /// pose of the current camera in the previous camera's frame.
+    pub fn pose(&self) -> Result<[f32; 6], ExecError> {
+        let v = self.tensor(self.model.meta().pose_tensor as usize)?;
+        let mut out = [0f32; 6];
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = v.get(k).ok_or(ExecError::Internal("pose tensor"))?;
+        }
+        Ok(out)
+    }
+
+    /// Runs one time step: reads the input tensor and the state, writes every activation, the outputs
+    /// and the new state.
+    pub fn run(&mut self) -> Result<(), ExecError> {
+        for i in 0..self.model.layer_count() {
+            let l = self.model.layer(i).map_err(|_| ExecError::Internal("layer record"))?;
+            if l.precision != Precision::F32 {
+                return Err(ExecError::Unsupported { layer: i, why: "only f32 layers run in this build" });
+            }
+            self.run_layer(&l)?;
+        }
+        Ok(())
+    }
+
+    fn weights(&self, l: &LayerDesc) -> Result<(&'m [f32], &'m [f32]), ExecError> {
+        let w = self.desc(l.weight)?;
+        let b = self.desc(l.bias)?;
+        let model = self.model;
+        Ok((
+            model.weight_f32(&w).ok_or(ExecError::Internal("weights"))?,
+            model.weight_f32(&b).ok_or(ExecError::Internal("bias"))?,
+        ))
+    }
+
+    fn run_layer(&mut self, l: &LayerDesc) -> Result<(), ExecError> {
+        let x = self.desc(l.inputs[0])?;
+        let (h, w, cin) = x.hwc();
+        match l.op {
+            Op::Conv | Op::ConvTranspose | Op::DisparityHead | Op::PoseHead => {
+                let y = self.desc(l.outputs[0])?;
+                let (ho, wo, cout) = y.hwc();
+                let (wt, bias) = self.weights(l)?;
+                let meta = *self.model.meta();
+                let ranges = [self.range(&x)?, self.range(&y)?];
+                let [xb, yb] = split_many(self.arena, ranges)?;
+                let (xs, ys) = (f32s(xb)?, f32s_mut(yb)?);
+                let g = conv::ConvGeometry {
+                    in_hw: (h, w),
+                    out_hw: (ho, wo),
+                    kernel: l.kernel as usize,
+                    stride: l.stride as usize,
+                    pad: l.pad as usize,
+                    cout,
+                    act: l.act,
+                };
+                let src = conv::Source { data: xs, channels: cin };
+                match l.op {
+                    Op::Conv => conv::conv2d_f32(&[src], &g, wt, bias, ys)?,
+                    Op::ConvTranspose => conv::conv_transpose2d_f32(src, &g, wt, bias, ys)?,
+                    Op::DisparityHead => {
+                        heads::disparity_head_f32(xs, cin, (h, w), g.kernel, wt, bias, meta.disp_a, meta.disp_b, ys)?
+                    }
+                    _ => heads::pose_head_f32(xs, cin, h * w, wt, bias, &meta.pose_scale, ys)?,
+                }
+            }
+            Op::Concat => {
+                let b = self.desc(l.inputs[1])?;
+                let y = self.desc(l.outputs[0])?;
+                let ranges = [self.range(&x)?, self.range(&b)?, self.range(&y)?];
+                let [ab, bb, yb] = split_many(self.arena, ranges)?;
+                concat::concat_f32(f32s(ab)?, cin, f32s(bb)?, b.dims[2] as usize, h * w, f32s_mut(yb)?)?;
+            }
+            Op::Activation => {
+                let y = self.desc(l.outputs[0])?;
+                let ranges = [self.range(&x)?, self.range(&y)?];
+                let [xb, yb] = split_many(self.arena, ranges)?;
+                activation::activation_f32(l.act, f32s(xb)?, f32s_mut(yb)?)?;
+            }
+            Op::ConvLstm => {
+                let hs = self.desc(l.inputs[1])?;
+                let cs = self.desc(l.inputs[2])?;
+                let gates = self.desc(l.inputs[3])?;
+                let (wt, bias) = self.weights(l)?;
+                let ranges = [self.range(&x)?, self.range(&hs)?, self.range(&cs)?, self.range(&gates)?];
+                let [xb, hb, cb, gb] = split_many(self.arena, ranges)?;
+                lstm::conv_lstm_f32(
+                    f32s(xb)?,
+                    cin,
+                    f32s_mut(hb)?,
+                    f32s_mut(cb)?,
+                    hs.dims[2] as usize,
+                    (h, w),
+                    l.kernel as usize,
+                    wt,
+                    bias,
+                    f32s_mut(gb)?,
+                )?;
+            }
+        }
+        Ok(())
+    }
+}

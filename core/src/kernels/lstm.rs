@@ -1,0 +1,73 @@
+//! ConvLSTM cell, f32 reference. Gate order i, j, f, o (the forget bias is folded into the f bias).
+
+use super::activation::{sigmoid_f32, tanh_f32};
+use super::conv::{conv2d_f32, ConvGeometry, Source};
+use super::{ensure, ShapeError};
+use crate::layer::Activation;
+
+/// One ConvLSTM step over `[H, W]` with `C` state channels:
+/// `g = conv([x, h])` into `gates` (`[H, W, 4C]`, scratch), then in place
+/// `c = c * sigmoid(f) + sigmoid(i) * tanh(j)` and `h = tanh(c) * sigmoid(o)`.
+/// `weights` is `[K, K, Cx + C, 4C]`, `bias` `[4C]`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_lstm_f32(
+    x: &[f32],
+    cx: usize,
+    h: &mut [f32],
+    c: &mut [f32],
+    channels: usize,
+    hw: (usize, usize),
+    kernel: usize,
+    weights: &[f32],
+    bias: &[f32],
+    gates: &mut [f32],
+) -> Result<(), ShapeError> {
+    let pixels = hw.0 * hw.1;
+    ensure(h.len() == pixels * channels && c.len() == h.len() && gates.len() == 4 * h.len())?;
+    let g = ConvGeometry {
+        in_hw: hw,
+        out_hw: hw,
+        kernel,
+        stride: 1,
+        pad: kernel / 2,
+        cout: 4 * channels,
+        act: Activation::None,
+    };
+    conv2d_f32(&[Source { data: x, channels: cx }, Source { data: h, channels }], &g, weights, bias, gates)?;
+    lstm_update_f32(gates, h, c, channels)
+}
+
+/// The elementwise half of the cell: reads `gates` `[P, 4C]`, updates `h` and `c` `[P, C]` in place.
+pub fn lstm_update_f32(gates: &[f32], h: &mut [f32], c: &mut [f32], channels: usize) -> Result<(), ShapeError> {
+    ensure(channels > 0 && h.len() == c.len() && gates.len() == 4 * h.len() && h.len().is_multiple_of(channels))?;
+    let rows = gates.chunks_exact(4 * channels).zip(h.chunks_exact_mut(channels)).zip(c.chunks_exact_mut(channels));
+    for ((g, hp), cp) in rows {
+        let (gi, rest) = g.split_at(channels);
+        let (gj, rest) = rest.split_at(channels);
+        let (gf, go) = rest.split_at(channels);
+        for ch in 0..channels {
+            let cn = cp[ch] * sigmoid_f32(gf[ch]) + sigmoid_f32(gi[ch]) * tanh_f32(gj[ch]);
+            cp[ch] = cn;
+            hp[ch] = tanh_f32(cn) * sigmoid_f32(go[ch]);
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn update_by_hand() {
+        // One pixel, one channel: i = 0, j = 0.5, f = 2, o = -1, c = 0.3.
+        let gates = [0.0, 0.5, 2.0, -1.0];
+        let mut h = [0.9];
+        let mut c = [0.3];
+        lstm_update_f32(&gates, &mut h, &mut c, 1).unwrap();
+        let s = |v: f64| 1.0 / (1.0 + (-v).exp());
+        let cn = 0.3 * s(2.0) + s(0.0) * 0.5f64.tanh();
+        assert!((c[0] as f64 - cn).abs() < 1e-6);
+        assert!((h[0] as f64 - cn.tanh() * s(-1.0)).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,195 @@
+"""DenseSLAMNet: a DispNet-style U-Net with ConvLSTM cells, one frame per step.
+
+The network takes one RGB frame (N, 3, H, W) with values in [0, 1] plus the ConvLSTM state of the
+previous frame, and returns
+  * disparity (N, 1, H, W) in 1/mm: sigmoid(x) * DISP_A + DISP_B, so depth_mm = 1 / disparity;
+  * pose (N, 6): rx, ry, rz (radians, R = Rz @ Ry @ Rx) and tx, ty, tz (mm): the pose of the current
+    camera expressed in the previous camera's frame (OpenCV axes: x right, y down, z forward);
+  * the new state, one (h, c) pair per ConvLSTM cell.
+
+Shape (see the repo's docs/model.md and shared DESIGN section 2): seven encoder levels, each a stride-2
+conv and a stride-1 block with the level's kernel (7, 5, then 3); the blocks of levels 3, 4 and 5
+(1/8, 1/16, 1/32 resolution) are ConvLSTM cells. The decoder goes back up with stride-2 transposed
+convs (kernel 3), cropped to the skip's size, a concat with the skip and a 3x3 conv; the last skip is
+the input image itself. The pose head is a 1x1 conv to 6 channels on the bottleneck, a spatial mean
+and a fixed per-component scale. Every conv is followed by LeakyReLU(0.1) except the two heads.
+No BatchNorm anywhere, so the export needs no folding.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+#: Channel widths of the seven encoder levels for each preset.
+PRESETS: dict[str, list[int]] = {
+    "paper": [32, 64, 128, 256, 512, 512, 512],
+    "edge": [16, 32, 64, 128, 128, 128, 128],
+    "tiny": [8, 16, 32, 64, 64, 64, 64],
+}
+#: Kernel size of each encoder level (both of its convs).
+KERNELS = [7, 5, 3, 3, 3, 3, 3]
+#: Encoder levels (0-based) whose stride-1 block is a ConvLSTM cell: 1/8, 1/16, 1/32.
+LSTM_LEVELS = (2, 3, 4)
+#: LeakyReLU negative slope used after every conv but the heads.
+LEAKY_SLOPE = 0.1
+#: Disparity affine: disparity = sigmoid(x) * DISP_A + DISP_B, in 1/mm (depth 3.3 mm .. 200 mm).
+DISP_A = 0.3
+DISP_B = 0.005
+#: Pose output scale per component: rotation (rad) then translation (mm).
+POSE_SCALE = [0.01, 0.01, 0.01, 1.0, 1.0, 1.0]
+#: Input size (rows, columns) of every preset.
+INPUT_SIZE = (192, 256)
+#: Pinhole intrinsics of the training camera at INPUT_SIZE, pixels: fx, fy, cx, cy.
+INTRINSICS = (128.0, 128.0, 128.0, 96.0)
+
+
+def conv(cin: int, cout: int, k: int, stride: int) -> nn.Conv2d:
+    """A conv with 'same' padding (k // 2)."""
+    return nn.Conv2d(cin, cout, k, stride=stride, padding=k // 2)
+
+
+class ConvLSTMCell(nn.Module):
+    """ConvLSTM cell, gate order i, j, f, o; the forget bias 1.0 is folded into the f bias.
+
+    g = conv([x, h]); c' = c * sigmoid(f) + sigmoid(i) * tanh(j); h' = tanh(c') * sigmoid(o).
+    """
+
+    def __init__(self, channels: int, k: int):
+        super().__init__()
+        self.channels = channels
+        self.gates = conv(2 * channels, 4 * channels, k, 1)
+
+    def forward(self, x, h, c):
+        g = self.gates(torch.cat([x, h], dim=1))
+        i, j, f, o = torch.split(g, self.channels, dim=1)
+        c_new = c * torch.sigmoid(f) + torch.sigmoid(i) * torch.tanh(j)
+        h_new = torch.tanh(c_new) * torch.sigmoid(o)
+        return h_new, c_new
+
+
+class DenseSLAMNet(nn.Module):
+    """The one-time-step network. ``lstm`` False gives CNN-SINGLE (plain convs instead of cells)."""
+
+    def __init__(self, preset: str = "edge", in_channels: int = 3, lstm: bool = True):
+        super().__init__()
+        widths = PRESETS[preset]
+        self.preset = preset
+        self.widths = widths
+        self.lstm = lstm
+        self.down = nn.ModuleList()
+        self.block = nn.ModuleList()
+        cin = in_channels
+        for level, (w, k) in enumerate(zip(widths, KERNELS)):
+            self.down.append(conv(cin, w, k, 2))
+            if lstm and level in LSTM_LEVELS:
+                self.block.append(ConvLSTMCell(w, 3))
+            else:
+                self.block.append(conv(w, w, k, 1))
+            cin = w
+        # Decoder: levels 5 .. 0 take the skip of the same encoder level; the last stage goes to full
+        # resolution with the image as its skip.
+        self.up = nn.ModuleList()
+        self.merge = nn.ModuleList()
+        cin = widths[-1]
+        for level in range(len(widths) - 2, -1, -1):
+            w = widths[level]
+            self.up.append(nn.ConvTranspose2d(cin, w, 3, stride=2, padding=1, output_padding=1))
+            self.merge.append(conv(2 * w, w, 3, 1))
+            cin = w
+        w_full = max(widths[0] // 2, 4)
+        self.up.append(nn.ConvTranspose2d(cin, w_full, 3, stride=2, padding=1, output_padding=1))
+        self.merge.append(conv(w_full + in_channels, w_full, 3, 1))
+        self.disp = conv(w_full, 1, 3, 1)
+        self.pose = nn.Conv2d(widths[-1], 6, 1)
+        self.register_buffer("pose_scale", torch.tensor(POSE_SCALE).view(1, 6))
+
+    def state_shapes(self, height: int = INPUT_SIZE[0], width: int = INPUT_SIZE[1]):
+        """Shapes (C, H, W) of each cell's h (and c) for an input of height x width."""
+        shapes = []
+        h, w = height, width
+        for level, c in enumerate(self.widths):
+            h, w = (h + 1) // 2, (w + 1) // 2
+            if self.lstm and level in LSTM_LEVELS:
+                shapes.append((c, h, w))
+        return shapes
+
+    def zero_state(self, batch: int = 1, height: int = INPUT_SIZE[0], width: int = INPUT_SIZE[1]):
+        """A zero state: a flat list h0, c0, h1, c1, ..."""
+        state = []
+        for c, h, w in self.state_shapes(height, width):
+            state += [torch.zeros(batch, c, h, w), torch.zeros(batch, c, h, w)]
+        return state
+
+    def forward(self, image, *state):
+        act = lambda t: F.leaky_relu(t, LEAKY_SLOPE)  # noqa: E731
+        x = image
+        skips = []
+        new_state = []
+        cell = 0
+        for level in range(len(self.widths)):
+            x = act(self.down[level](x))
+            blk = self.block[level]
+            if isinstance(blk, ConvLSTMCell):
+                h, c = blk(x, state[2 * cell], state[2 * cell + 1])
+                new_state += [h, c]
+                cell += 1
+                x = h
+            else:
+                x = act(blk(x))
+            skips.append(x)
+        bottleneck = x
+        targets = skips[-2::-1] + [image]
+        for up, merge, skip in zip(self.up, self.merge, targets):
+            x = act(up(x))
+            x = x[:, :, : skip.shape[2], : skip.shape[3]]
+            x = act(merge(torch.cat([x, skip], dim=1)))
+        disparity = torch.sigmoid(self.disp(x)) * DISP_A + DISP_B
+        pose = self.pose(bottleneck).mean(dim=(2, 3)) * self.pose_scale
+        return (disparity, pose, *new_state)
+
+
+def init_weights(model: nn.Module, seed: int) -> None:
+    """Seeded He initialisation for LeakyReLU, biases small; forget-gate bias +1.0."""
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        for m in model.modules():
+            if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+                w = m.weight
+                fan_in = w.shape[1] * w.shape[2] * w.shape[3]
+                if isinstance(m, nn.ConvTranspose2d):
+                    # Each output sees about a quarter of the taps at stride 2.
+                    fan_in = w.shape[0] * w.shape[2] * w.shape[3] / 4
+                std = (2.0 / (1 + LEAKY_SLOPE**2) / fan_in) ** 0.5
+                w.copy_(torch.randn(w.shape, generator=gen) * std)
+                m.bias.copy_((torch.rand(m.bias.shape, generator=gen) - 0.5) * 0.1)
+        for m in model.modules():
+            if isinstance(m, ConvLSTMCell):
+                m.gates.bias[2 * m.channels : 3 * m.channels] += 1.0
+        # Heads: modest outputs so random models give varied, unsaturated disparity and pose.
+        model.disp.weight.mul_(0.5)
+        model.pose.weight.mul_(0.5)
+
+
+def count(model: DenseSLAMNet, height: int = INPUT_SIZE[0], width: int = INPUT_SIZE[1]):
+    """(parameters, multiply-accumulates of one step) for an input of height x width."""
+    params = sum(p.numel() for p in model.parameters())
+    macs = 0
+    hooks = []
+
+    def hook(m, inp, out):
+        nonlocal macs
+        if isinstance(m, nn.Conv2d):
+            macs += out.numel() * m.in_channels * m.kernel_size[0] * m.kernel_size[1]
+        elif isinstance(m, nn.ConvTranspose2d):
+            macs += inp[0].numel() * m.out_channels * m.kernel_size[0] * m.kernel_size[1]
+
+    for m in model.modules():
+        if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+            hooks.append(m.register_forward_hook(hook))
+    with torch.no_grad():
+        model(torch.zeros(1, 3, height, width), *model.zero_state(1, height, width))
+    for h in hooks:
+        h.remove()
+    return params, macs
