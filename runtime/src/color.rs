@@ -103,7 +103,10 @@ mod tests {
     #[test]
     fn black_white_and_grey_are_neutral() {
         assert_eq!(yuv_to_rgb(16, 128, 128, YuvRange::Limited), [0, 0, 0]);
-        assert_eq!(yuv_to_rgb(235, 128, 128, YuvRange::Limited), [255, 255, 255]);
+        assert_eq!(
+            yuv_to_rgb(235, 128, 128, YuvRange::Limited),
+            [255, 255, 255]
+        );
         assert_eq!(yuv_to_rgb(0, 128, 128, YuvRange::Full), [0, 0, 0]);
         assert_eq!(yuv_to_rgb(255, 128, 128, YuvRange::Full), [255, 255, 255]);
         let g = yuv_to_rgb(126, 128, 128, YuvRange::Limited);

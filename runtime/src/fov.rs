@@ -46,13 +46,13 @@ impl FovEllipse {
     pub fn span(&self, v: u32, width: u32) -> (u32, u32) {
         let b = (v as f32 - self.cy) / self.ry;
         let q = 1.0 - b * b;
-        if !(q >= 0.0) {
+        if q.is_nan() || q < 0.0 {
             return (0, 0);
         }
         let half = self.rx * libm::sqrtf(q);
         let lo = libm::ceilf(self.cx - half).max(0.0);
         let hi = (libm::floorf(self.cx + half) + 1.0).min(width as f32);
-        if !(hi > lo) {
+        if hi.is_nan() || lo.is_nan() || hi <= lo {
             return (0, 0);
         }
         (lo as u32, hi as u32)
@@ -177,7 +177,8 @@ impl FovDetector {
         if config.low > config.high
             || config.min_points < 6
             || config.confirm_frames == 0
-            || !(config.tolerance_px >= 0.0)
+            || config.tolerance_px.is_nan()
+            || config.tolerance_px < 0.0
         {
             return Err(RuntimeError::BadConfig);
         }
@@ -262,7 +263,10 @@ fn scan_line(
     let Some(first) = first else {
         return (false, false);
     };
-    let last = (0..n).rev().find(|&i| lum_at(i) >= cfg.high).unwrap_or(first);
+    let last = (0..n)
+        .rev()
+        .find(|&i| lum_at(i) >= cfg.high)
+        .unwrap_or(first);
     let mut a = first;
     while a > 0 && lum_at(a - 1) >= cfg.low {
         a -= 1;
@@ -298,13 +302,23 @@ fn edges(
     let mut touches = 0usize;
     let mut lines = 0usize;
     for y in 0..height {
-        let (l, t) = scan_line(cfg, width, |x| lum(rgb, y * width + x), |x| edge(x, y as f32));
+        let (l, t) = scan_line(
+            cfg,
+            width,
+            |x| lum(rgb, y * width + x),
+            |x| edge(x, y as f32),
+        );
         lit |= l;
         lines += usize::from(l);
         touches += usize::from(t);
     }
     for x in 0..width {
-        let (l, t) = scan_line(cfg, height, |y| lum(rgb, y * width + x), |y| edge(x as f32, y));
+        let (l, t) = scan_line(
+            cfg,
+            height,
+            |y| lum(rgb, y * width + x),
+            |y| edge(x as f32, y),
+        );
         lit |= l;
         lines += usize::from(l);
         touches += usize::from(t);
@@ -400,13 +414,13 @@ impl Normal {
             return None;
         }
         let [k, c, d, e] = solve4(self.ata, self.atb)?;
-        if !(k > 0.0) {
+        if k.is_nan() || k <= 0.0 {
             return None;
         }
         let cx = -c / 2.0;
         let cy = -d / (2.0 * k);
         let rx2 = cx * cx + k * cy * cy - e;
-        if !(rx2 > 0.0) {
+        if rx2.is_nan() || rx2 <= 0.0 {
             return None;
         }
         let rx = libm::sqrt(rx2);
@@ -422,6 +436,7 @@ impl Normal {
 }
 
 /// Gaussian elimination with partial pivoting; `None` when singular.
+#[allow(clippy::needless_range_loop)]
 fn solve4(mut a: [[f64; 4]; 4], mut b: [f64; 4]) -> Option<[f64; 4]> {
     for col in 0..4 {
         let mut piv = col;
@@ -430,7 +445,8 @@ fn solve4(mut a: [[f64; 4]; 4], mut b: [f64; 4]) -> Option<[f64; 4]> {
                 piv = r;
             }
         }
-        if !(a[piv][col].abs() > 1e-12) {
+        let p = a[piv][col].abs();
+        if p.is_nan() || p <= 1e-12 {
             return None;
         }
         a.swap(col, piv);
@@ -532,7 +548,11 @@ mod tests {
             ry: 44.0,
         };
         let near = FovEllipse { cx: 64.3, ..a };
-        let far = FovEllipse { rx: 38.0, ry: 38.0, ..a };
+        let far = FovEllipse {
+            rx: 38.0,
+            ry: 38.0,
+            ..a
+        };
         let mut d = FovDetector::new(DetectConfig {
             confirm_frames: 3,
             ..DetectConfig::default()

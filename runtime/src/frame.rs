@@ -40,7 +40,10 @@ impl PixelFormat {
 
     /// Whether the format stores YCbCr (and so depends on [`YuvRange`]).
     pub const fn is_yuv(self) -> bool {
-        matches!(self, PixelFormat::Yuyv | PixelFormat::Uyvy | PixelFormat::Nv12)
+        matches!(
+            self,
+            PixelFormat::Yuyv | PixelFormat::Uyvy | PixelFormat::Nv12
+        )
     }
 
     /// The smallest row stride, in bytes, for a row of `width` pixels (first plane).
@@ -82,8 +85,8 @@ fn check_size(format: PixelFormat, width: u32, height: u32) -> Result<(), Runtim
     let odd_w = matches!(
         format,
         PixelFormat::Yuyv | PixelFormat::Uyvy | PixelFormat::Nv12
-    ) && width % 2 != 0;
-    let odd_h = format == PixelFormat::Nv12 && height % 2 != 0;
+    ) && !width.is_multiple_of(2);
+    let odd_h = format == PixelFormat::Nv12 && !height.is_multiple_of(2);
     if odd_w || odd_h {
         return Err(RuntimeError::OddDimension {
             format,
@@ -127,7 +130,10 @@ impl<'a> Frame<'a> {
         check_stride(stride, format.min_stride(w))?;
         if format == PixelFormat::Nv12 {
             let y_len = stride.saturating_mul(h);
-            check_len(data.len(), y_len.saturating_add(plane_need(stride, h / 2, w)))?;
+            check_len(
+                data.len(),
+                y_len.saturating_add(plane_need(stride, h / 2, w)),
+            )?;
             let (y, uv) = data.split_at(y_len);
             return Ok(Frame {
                 format,
@@ -314,12 +320,7 @@ impl Fetch for Nv12 {
     #[inline]
     fn fetch(row: RowRef<'_>, x: usize, range: YuvRange) -> [u8; 3] {
         let c = x & !1;
-        yuv_to_rgb(
-            byte(row.p0, x),
-            byte(row.p1, c),
-            byte(row.p1, c + 1),
-            range,
-        )
+        yuv_to_rgb(byte(row.p0, x), byte(row.p1, c), byte(row.p1, c + 1), range)
     }
 }
 
@@ -377,7 +378,10 @@ mod tests {
         ));
         assert_eq!(
             Frame::new(PixelFormat::Rgb24, 4, 4, 11, &buf).unwrap_err(),
-            RuntimeError::StrideTooSmall { stride: 11, min: 12 }
+            RuntimeError::StrideTooSmall {
+                stride: 11,
+                min: 12
+            }
         );
         // 3 full rows of stride 16 plus one row of 12 bytes.
         assert!(Frame::new(PixelFormat::Rgb24, 4, 4, 16, &buf[..60]).is_ok());

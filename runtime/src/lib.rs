@@ -24,11 +24,11 @@ pub use color::YuvRange;
 pub use error::RuntimeError;
 pub use fov::{DetectConfig, FovConfig, FovDetector, FovEllipse, FovMask};
 pub use frame::{Frame, PixelFormat};
-pub use resize::{CropResize, Intrinsics};
 pub use pipeline::{model_intrinsics, ArenaLayout, Config, DepthMap, Output, Pipeline};
 pub use policy::{PolicyConfig, ResetReason, StatePolicy, Thumbnail};
+pub use resize::{CropResize, Intrinsics};
 pub use se3::Pose;
-pub use timing::{Clock, NoClock, StageTimings};
 #[cfg(feature = "std")]
 pub use timing::StdClock;
+pub use timing::{Clock, NoClock, StageTimings};
 pub use trajectory::{PoseHistory, PoseRecord, Trajectory};

@@ -107,7 +107,7 @@ fn each_valid(
         return Err(RuntimeError::MetricInput);
     }
     for (i, (&p, &g)) in pred_mm.iter().zip(gt_mm.iter()).enumerate() {
-        let keep = mask.map_or(true, |m| m[i] != 0);
+        let keep = mask.is_none_or(|m| m[i] != 0);
         if keep && valid(p, g) {
             f(f64::from(p), f64::from(g));
         }
@@ -166,7 +166,12 @@ pub fn sc_inv_by_range(
     edges_mm: &[f32],
 ) -> Result<heapless::Vec<RangeMetric, MAX_RANGES>, RuntimeError> {
     let bins = edges_mm.len().saturating_sub(1);
-    if bins == 0 || bins > MAX_RANGES || edges_mm.windows(2).any(|w| !(w[0] < w[1])) {
+    if bins == 0
+        || bins > MAX_RANGES
+        || edges_mm
+            .windows(2)
+            .any(|w| w[0].is_nan() || w[1].is_nan() || w[0] >= w[1])
+    {
         return Err(RuntimeError::BadConfig);
     }
     let mut sums = [Sums::default(); MAX_RANGES];
@@ -317,6 +322,7 @@ fn angle(r: &M3) -> f64 {
 }
 
 /// Largest-eigenvalue eigenvector of a symmetric 4x4 matrix (cyclic Jacobi).
+#[allow(clippy::needless_range_loop)]
 fn top_eigenvector(mut a: [[f64; 4]; 4]) -> [f64; 4] {
     let mut v = [[0.0f64; 4]; 4];
     for (i, row) in v.iter_mut().enumerate() {
@@ -459,10 +465,7 @@ fn align(est: &[Pose], gt: &[Pose], how: Alignment) -> (f64, M3, V3) {
 ///
 /// Errors: [`RuntimeError::MetricInput`] (different lengths, none, or a non-finite pose).
 pub fn ate(est: &[Pose], gt: &[Pose], alignment: Alignment) -> Result<Ate, RuntimeError> {
-    if est.len() != gt.len()
-        || est.is_empty()
-        || est.iter().chain(gt).any(|p| !p.is_finite())
-    {
+    if est.len() != gt.len() || est.is_empty() || est.iter().chain(gt).any(|p| !p.is_finite()) {
         return Err(RuntimeError::MetricInput);
     }
     // Passes over the poses keep the memory bounded without copying: the alignment needs means
@@ -637,7 +640,13 @@ mod tests {
     }
 
     fn square() -> [Pose; 4] {
-        [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 10.0, 0.0], [0.0, 10.0, 5.0]].map(|t| Pose {
+        [
+            [0.0, 0.0, 0.0],
+            [10.0, 0.0, 0.0],
+            [10.0, 10.0, 0.0],
+            [0.0, 10.0, 5.0],
+        ]
+        .map(|t| Pose {
             r: Pose::IDENTITY.r,
             t,
         })

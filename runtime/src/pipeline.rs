@@ -304,7 +304,7 @@ impl<'m, 'a> Pipeline<'m, 'a> {
                 got: arena.len(),
             });
         }
-        if arena.as_ptr() as usize % ARENA_ALIGN != 0 {
+        if !(arena.as_ptr() as usize).is_multiple_of(ARENA_ALIGN) {
             return Err(RuntimeError::ArenaMisaligned);
         }
         let model_k = model_intrinsics(&meta);

@@ -275,7 +275,10 @@ mod tests {
 
     fn started(cfg: PolicyConfig) -> StatePolicy {
         let mut p = StatePolicy::new(cfg).unwrap();
-        assert_eq!(p.decide(Some(10), &pattern(0, 1, 0)), Some(ResetReason::Start));
+        assert_eq!(
+            p.decide(Some(10), &pattern(0, 1, 0)),
+            Some(ResetReason::Start)
+        );
         p.commit(Some(10), &pattern(0, 1, 0));
         p
     }
@@ -335,7 +338,12 @@ mod tests {
         // Flat frames with sensor noise stay below a cut thanks to the floor.
         let mut flat_a = Thumbnail::default();
         let mut flat_b = Thumbnail::default();
-        for (k, (a, b)) in flat_a.cells.iter_mut().zip(flat_b.cells.iter_mut()).enumerate() {
+        for (k, (a, b)) in flat_a
+            .cells
+            .iter_mut()
+            .zip(flat_b.cells.iter_mut())
+            .enumerate()
+        {
             *a = 100 + (k * 7 % 5) as u8;
             *b = 100 + (k * 3 % 5) as u8;
         }

@@ -305,8 +305,14 @@ mod tests {
         )
         .unwrap();
         let (l, t, w, h) = m.crop_rect();
-        assert!((l - 64.0).abs() < 1e-3 && (t - 48.0).abs() < 1e-3, "{l} {t}");
-        assert!((w - 512.0).abs() < 1e-3 && (h - 384.0).abs() < 1e-3, "{w} {h}");
+        assert!(
+            (l - 64.0).abs() < 1e-3 && (t - 48.0).abs() < 1e-3,
+            "{l} {t}"
+        );
+        assert!(
+            (w - 512.0).abs() < 1e-3 && (h - 384.0).abs() < 1e-3,
+            "{w} {h}"
+        );
         let (u, v) = m.source_of(127.5, 95.5);
         assert!((u - 319.5).abs() < 1e-3 && (v - 239.5).abs() < 1e-3);
     }
@@ -348,7 +354,12 @@ mod tests {
     fn exact_full_frame_cover_is_accepted() {
         let m = CropResize::from_rect(640, 480, 0.0, 0.0, 640.0, 480.0, 256, 192).unwrap();
         let (l, t, w, h) = m.crop_rect();
-        assert!(l.abs() < 1e-3 && t.abs() < 1e-3 && (w - 640.0).abs() < 1e-2 && (h - 480.0).abs() < 1e-2);
+        assert!(
+            l.abs() < 1e-3
+                && t.abs() < 1e-3
+                && (w - 640.0).abs() < 1e-2
+                && (h - 480.0).abs() < 1e-2
+        );
         assert!(CropResize::from_rect(640, 480, -1.0, 0.0, 640.0, 480.0, 256, 192).is_err());
     }
 

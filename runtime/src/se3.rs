@@ -278,7 +278,10 @@ mod tests {
             .flatten()
             .zip(b.r.iter().flatten())
             .all(|(x, y)| (x - y).abs() <= tol)
-            && a.t.iter().zip(b.t.iter()).all(|(x, y)| (x - y).abs() <= tol * 100.0)
+            && a.t
+                .iter()
+                .zip(b.t.iter())
+                .all(|(x, y)| (x - y).abs() <= tol * 100.0)
     }
 
     #[test]

@@ -152,6 +152,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn ten_thousand_steps_stay_a_rotation_and_track_a_double_reference() {
         // A fixed, awkward relative motion (all three axes), integrated 10,000 times in f32 with
         // re-orthonormalisation, against the same product computed in f64 from the same matrix.

@@ -5,7 +5,7 @@ mod common;
 use common::{arena, blob_bytes, test_image, Reference, TinyNet};
 use dsn_core::{as_bytes_mut, Model};
 use dsn_runtime::{
-    Config, FovConfig, FovEllipse, Frame, Intrinsics, PixelFormat, Pipeline, Pose, ResetReason,
+    Config, FovConfig, FovEllipse, Frame, Intrinsics, Pipeline, PixelFormat, Pose, ResetReason,
     RuntimeError,
 };
 
@@ -90,7 +90,12 @@ fn matches_a_float_reference_frame_by_frame() {
             .chain(out.relative.t.iter())
             .zip(rel.r.iter().flatten().chain(rel.t.iter()))
         {
-            assert!((a - b).abs() < 1e-4, "frame {i}: {:?} vs {:?}", out.relative, rel);
+            assert!(
+                (a - b).abs() < 1e-4,
+                "frame {i}: {:?} vs {:?}",
+                out.relative,
+                rel
+            );
         }
         world = world.compose(&out.relative).orthonormalized();
         for (a, b) in out.world.t.iter().zip(world.t.iter()) {
@@ -126,12 +131,20 @@ fn every_reset_trigger_zeroes_the_state() {
     // What a fresh state gives for pan frame 5: the yardstick for "the state was reset".
     let fresh = depth_after(&model, &[pan(5)]);
     let warm = depth_after(&model, &[pan(3), pan(4), pan(5)]);
-    assert_ne!(fresh, warm, "the network must have memory for this test to mean anything");
+    assert_ne!(
+        fresh, warm,
+        "the network must have memory for this test to mean anything"
+    );
 
     let mut seq = 10u32;
     let run = |p: &mut Pipeline<'_, '_>, data: &[u8], seq: u32| {
         let out = p.process(&rgb_frame(data).with_sequence(seq)).unwrap();
-        (out.reset, out.segment, out.depth.depth_mm().to_vec(), out.world)
+        (
+            out.reset,
+            out.segment,
+            out.depth.depth_mm().to_vec(),
+            out.world,
+        )
     };
     let (r, s, _, _) = run(&mut p, &pan(3), seq);
     assert_eq!((r, s), (Some(ResetReason::Start), 0));
@@ -184,7 +197,8 @@ fn snapshot_and_restore_replay_exactly() {
     let mut mem = arena(Pipeline::arena_len(&model, &cfg).unwrap());
     let mut p = Pipeline::new(&model, cfg, as_bytes_mut(&mut mem)).unwrap();
     for i in 0..4 {
-        p.process(&rgb_frame(&pan(i)).with_sequence(i as u32)).unwrap();
+        p.process(&rgb_frame(&pan(i)).with_sequence(i as u32))
+            .unwrap();
     }
     let mut snap = vec![0u8; p.snapshot_len()];
     assert!(matches!(
@@ -195,8 +209,16 @@ fn snapshot_and_restore_replay_exactly() {
     let frames_at_snap = p.frames();
     let mut first = Vec::new();
     for i in 4..7 {
-        let o = p.process(&rgb_frame(&pan(i)).with_sequence(i as u32)).unwrap();
-        first.push((o.depth.depth_mm().to_vec(), o.world, o.relative, o.reset, o.frame));
+        let o = p
+            .process(&rgb_frame(&pan(i)).with_sequence(i as u32))
+            .unwrap();
+        first.push((
+            o.depth.depth_mm().to_vec(),
+            o.world,
+            o.relative,
+            o.reset,
+            o.frame,
+        ));
     }
     // A corrupted snapshot is refused and changes nothing.
     let mut bad = snap.clone();
@@ -204,14 +226,25 @@ fn snapshot_and_restore_replay_exactly() {
     bad[last] ^= 1;
     let before = (p.frames(), *p.trajectory());
     assert_eq!(p.restore(&bad), Err(RuntimeError::BadSnapshot));
-    assert_eq!(p.restore(&snap[..snap.len() - 1]), Err(RuntimeError::BadSnapshot));
+    assert_eq!(
+        p.restore(&snap[..snap.len() - 1]),
+        Err(RuntimeError::BadSnapshot)
+    );
     assert_eq!((p.frames(), *p.trajectory()), before);
 
     p.restore(&snap).unwrap();
     assert_eq!(p.frames(), frames_at_snap);
     for (k, i) in (4..7).enumerate() {
-        let o = p.process(&rgb_frame(&pan(i)).with_sequence(i as u32)).unwrap();
-        let again = (o.depth.depth_mm().to_vec(), o.world, o.relative, o.reset, o.frame);
+        let o = p
+            .process(&rgb_frame(&pan(i)).with_sequence(i as u32))
+            .unwrap();
+        let again = (
+            o.depth.depth_mm().to_vec(),
+            o.world,
+            o.relative,
+            o.reset,
+            o.frame,
+        );
         assert_eq!(again, first[k], "frame {i} after restore");
     }
 
@@ -237,8 +270,10 @@ fn a_bad_frame_is_refused_and_changes_nothing() {
     let mut a = Pipeline::new(&model, cfg, as_bytes_mut(&mut mem_a)).unwrap();
     let mut b = Pipeline::new(&model, cfg, as_bytes_mut(&mut mem_b)).unwrap();
     for i in 0..3 {
-        a.process(&rgb_frame(&pan(i)).with_sequence(i as u32)).unwrap();
-        b.process(&rgb_frame(&pan(i)).with_sequence(i as u32)).unwrap();
+        a.process(&rgb_frame(&pan(i)).with_sequence(i as u32))
+            .unwrap();
+        b.process(&rgb_frame(&pan(i)).with_sequence(i as u32))
+            .unwrap();
     }
     // A frame of the wrong size (and with a sequence number that would otherwise reset).
     let small = test_image(64, 48, 3);
@@ -256,7 +291,14 @@ fn a_bad_frame_is_refused_and_changes_nothing() {
     ));
     // Malformed frames never become a Frame at all.
     let data = pan(3);
-    assert!(Frame::new(PixelFormat::Rgb24, 128, 96, 3 * 128, &data[..data.len() - 1]).is_err());
+    assert!(Frame::new(
+        PixelFormat::Rgb24,
+        128,
+        96,
+        3 * 128,
+        &data[..data.len() - 1]
+    )
+    .is_err());
     assert!(Frame::new(PixelFormat::Rgb24, 128, 96, 3 * 127, &data).is_err());
     assert!(Frame::new(PixelFormat::Yuyv, 127, 96, 256, &data).is_err());
     assert_eq!(a.frames(), 3);
@@ -347,8 +389,14 @@ fn field_of_view_masks_input_and_depth() {
         let out = p.process(&rgb_frame(&data)).unwrap();
         let e: FovEllipse = out.fov.expect("a mask");
         // Frame radius 40 at scale 1/2 is 20 input pixels, minus the 1 px margin.
-        assert!((e.rx - 19.0).abs() < 0.8 && (e.ry - 19.0).abs() < 0.8, "{fov:?}: {e:?}");
-        assert!((e.cx - 31.5).abs() < 0.5 && (e.cy - 23.5).abs() < 0.5, "{fov:?}: {e:?}");
+        assert!(
+            (e.rx - 19.0).abs() < 0.8 && (e.ry - 19.0).abs() < 0.8,
+            "{fov:?}: {e:?}"
+        );
+        assert!(
+            (e.cx - 31.5).abs() < 0.5 && (e.cy - 23.5).abs() < 0.5,
+            "{fov:?}: {e:?}"
+        );
         let valid = out.depth.valid();
         let depth = out.depth.depth_mm();
         for y in 0..H as usize {
@@ -381,7 +429,13 @@ fn depth_range_marks_pixels_invalid() {
     let mut mem = arena(Pipeline::arena_len(&model, &cfg).unwrap());
     let mut p = Pipeline::new(&model, cfg, as_bytes_mut(&mut mem)).unwrap();
     let out = p.process(&rgb_frame(&pan(0))).unwrap();
-    for (i, (&d, &v)) in out.depth.depth_mm().iter().zip(out.depth.valid()).enumerate() {
+    for (i, (&d, &v)) in out
+        .depth
+        .depth_mm()
+        .iter()
+        .zip(out.depth.valid())
+        .enumerate()
+    {
         assert_eq!(v == 1, all[i] >= median, "pixel {i}");
         if v == 1 {
             assert_eq!(d, all[i]);

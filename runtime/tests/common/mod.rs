@@ -130,20 +130,22 @@ impl TinyNet {
             name_offset: 0,
             name_len: 0,
         };
-        let wt = |dims: [u16; 4], (off, len): (u32, u32)| t(Region::Weights, dims, off as usize, len as usize);
+        let wt = |dims: [u16; 4], (off, len): (u32, u32)| {
+            t(Region::Weights, dims, off as usize, len as usize)
+        };
         let tensors = [
-            t(Region::Scratch, [h, w, 3, 1], s_input, input_len),      // 0 input
-            t(Region::Persistent, [h, w, c, 1], p_h, h_len),           // 1 h
-            t(Region::Persistent, [h, w, c, 1], p_c, h_len),           // 2 c
-            t(Region::Scratch, [h, w, 4 * c, 1], s_gates, gates_len),  // 3 gates
-            t(Region::Scratch, [h, w, 1, 1], s_disp, disp_len),        // 4 disparity
-            t(Region::Scratch, [1, 1, 6, 1], s_pose, pose_len),        // 5 pose
-            wt([1, 1, 3 + c, 4 * c], lw),                              // 6
-            wt([4 * c, 1, 1, 1], lb),                                  // 7
-            wt([1, 1, c, 1], dw),                                      // 8
-            wt([1, 1, 1, 1], db),                                      // 9
-            wt([1, 1, c, 6], pw),                                      // 10
-            wt([6, 1, 1, 1], pb),                                      // 11
+            t(Region::Scratch, [h, w, 3, 1], s_input, input_len), // 0 input
+            t(Region::Persistent, [h, w, c, 1], p_h, h_len),      // 1 h
+            t(Region::Persistent, [h, w, c, 1], p_c, h_len),      // 2 c
+            t(Region::Scratch, [h, w, 4 * c, 1], s_gates, gates_len), // 3 gates
+            t(Region::Scratch, [h, w, 1, 1], s_disp, disp_len),   // 4 disparity
+            t(Region::Scratch, [1, 1, 6, 1], s_pose, pose_len),   // 5 pose
+            wt([1, 1, 3 + c, 4 * c], lw),                         // 6
+            wt([4 * c, 1, 1, 1], lb),                             // 7
+            wt([1, 1, c, 1], dw),                                 // 8
+            wt([1, 1, 1, 1], db),                                 // 9
+            wt([1, 1, c, 6], pw),                                 // 10
+            wt([6, 1, 1, 1], pb),                                 // 11
         ];
         let layer = |op, inputs: [u16; 4], outputs: [u16; 2], weight, bias| LayerDesc {
             op,
@@ -292,12 +294,13 @@ impl<'n> Reference<'n> {
                 self.h[p * cu + k] = cn.tanh() * sigmoid(o);
             }
             let hp = &self.h[p * cu..(p + 1) * cu];
-            let v = net.disp_b as f64
-                + (0..cu).map(|k| hp[k] * net.disp_w[k] as f64).sum::<f64>();
+            let v = net.disp_b as f64 + (0..cu).map(|k| hp[k] * net.disp_w[k] as f64).sum::<f64>();
             disp[p] = sigmoid(v) * net.disp_a as f64 + net.disp_bias as f64;
             for (q, s) in pose_sum.iter_mut().enumerate() {
                 *s += net.pose_b[q] as f64
-                    + (0..cu).map(|k| hp[k] * net.pose_w[k * 6 + q] as f64).sum::<f64>();
+                    + (0..cu)
+                        .map(|k| hp[k] * net.pose_w[k * 6 + q] as f64)
+                        .sum::<f64>();
             }
         }
         let mut pose = [0.0; 6];
