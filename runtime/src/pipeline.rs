@@ -36,7 +36,7 @@ pub const POSE_HISTORY_LEN: usize = 256;
 pub const ARENA_ALIGN: usize = 64;
 
 const fn align_up(n: usize) -> usize {
-    n.div_ceil(ARENA_ALIGN) * ARENA_ALIGN
+    n.div_ceil(ARENA_ALIGN).saturating_mul(ARENA_ALIGN)
 }
 
 /// Settings of a [`Pipeline`]. Build with [`Config::new`] and adjust fields.
@@ -137,9 +137,12 @@ impl ArenaLayout {
         }
     }
 
-    /// Total bytes.
+    /// Total bytes (saturating: a total of `usize::MAX` cannot be allocated and is refused).
     pub const fn total(&self) -> usize {
-        self.core + self.depth + self.image + self.valid
+        self.core
+            .saturating_add(self.depth)
+            .saturating_add(self.image)
+            .saturating_add(self.valid)
     }
 }
 
