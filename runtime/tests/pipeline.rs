@@ -442,3 +442,37 @@ fn depth_range_marks_pixels_invalid() {
         }
     }
 }
+
+/// A clock that advances 7 us every time it is read.
+struct Ticker(std::cell::Cell<u64>);
+
+impl dsn_runtime::Clock for Ticker {
+    fn now_us(&self) -> u64 {
+        let t = self.0.get();
+        self.0.set(t + 7);
+        t
+    }
+}
+
+#[test]
+fn stage_timings_come_from_the_callers_clock() {
+    let net = TinyNet::new(H, W, 2);
+    let blob = net.blob();
+    let model = Model::parse(blob_bytes(&blob)).unwrap();
+    let cfg = camera_config();
+    let mut mem = arena(Pipeline::arena_len(&model, &cfg).unwrap());
+    let mut p = Pipeline::new(&model, cfg, as_bytes_mut(&mut mem)).unwrap();
+    let clock = Ticker(std::cell::Cell::new(1000));
+    let t = p
+        .process_timed(&rgb_frame(&pan(0)), &clock)
+        .unwrap()
+        .timings;
+    // One read at the start and one per stage: every stage saw exactly one tick.
+    assert_eq!(
+        [t.resize_us, t.mask_us, t.quantize_us, t.infer_us, t.post_us],
+        [7; 5]
+    );
+    assert_eq!(t.total_us, 35);
+    let t = p.process(&rgb_frame(&pan(1))).unwrap().timings;
+    assert_eq!(t, dsn_runtime::StageTimings::default());
+}
