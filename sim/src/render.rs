@@ -1,0 +1,605 @@
+//! The renderer: rasterise a mesh of the visible lumen for a first guess of every pixel's depth,
+//! refine it with a Newton step on the exact wall function, then shade with a tip light.
+
+use crate::config::SimConfig;
+use crate::error::SimError;
+use crate::path::PathGen;
+use crate::pose::Pose;
+use crate::rng::Rng;
+use crate::texture::{Texture, DS_TEX, TW};
+use crate::tube::{Deform, Tube, PERIOD_MM};
+use core::f32::consts::PI;
+
+/// Segments around each mesh ring.
+const NSEG: usize = 40;
+/// Near clipping distance of the rasteriser, mm.
+const NEAR_MM: f32 = 0.5;
+/// Entries of the tone-mapping table (indexed by the square root of linear radiance).
+const LUT_N: usize = 4096;
+/// Largest linear radiance the tone table covers.
+const LUT_MAX: f32 = 4.0;
+/// Light power: a wall facing the tip 15 mm away gets linear irradiance about 0.45 at exposure 1.
+const LIGHT: f32 = 220.0;
+
+/// What [`Simulator::render_next`] says about the frame it rendered.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameInfo {
+    /// Frame index, from 0.
+    pub index: u64,
+    /// Timestamp in seconds, `index / fps`.
+    pub timestamp_s: f64,
+    /// Camera-to-world pose (OpenCV camera axes, translation in mm).
+    pub pose: Pose,
+    /// Whether the camera jumped (a discontinuity of the path) just before this frame.
+    pub jumped: bool,
+}
+
+#[derive(Clone, Copy, Default)]
+struct CamVert {
+    x: f32,
+    y: f32,
+    z: f32,
+}
+
+/// The camera of one rendered instant, in the tube's local frame.
+#[derive(Clone, Copy)]
+struct View {
+    /// Camera centre, mm.
+    cam: [f32; 3],
+    /// Camera x, y and z axes in the tube frame.
+    ex: [f32; 3],
+    ey: [f32; 3],
+    ez: [f32; 3],
+    /// Deformation at this instant.
+    def: Deform,
+}
+
+#[derive(Clone, Copy, Default)]
+struct ScreenVert {
+    x: f32,
+    y: f32,
+    iz: f32,
+}
+
+/// A simulated endoscope: call [`Simulator::render_next`] once per frame.
+pub struct Simulator {
+    cfg: SimConfig,
+    tube: Tube,
+    tex: Texture,
+    path: PathGen,
+    next: u64,
+    prev_pose: Option<Pose>,
+    /// Per pixel: ray x, ray y (camera frame, z = 1), 1 / ray length, light gain (0 outside the
+    /// FOV).
+    rays: Vec<[f32; 4]>,
+    /// Per row: first and last column inside the round field of view (empty when first > last).
+    spans: Vec<(i32, i32)>,
+    first_row: i32,
+    last_row: i32,
+    inv_z: Vec<f32>,
+    accum: Vec<f32>,
+    depth_tmp: Vec<f32>,
+    ring_trig: Vec<[f32; 6]>,
+    verts: Vec<CamVert>,
+    lut: Vec<f32>,
+    sigma: Vec<f32>,
+}
+
+/// Fast atan2 in radians, `[-pi, pi]`, max error about 1e-5 rad; plain arithmetic only.
+#[inline]
+pub(crate) fn atan2_approx(y: f32, x: f32) -> f32 {
+    let ax = x.abs();
+    let ay = y.abs();
+    let mx = ax.max(ay);
+    if mx == 0.0 {
+        return 0.0;
+    }
+    let a = ax.min(ay) / mx;
+    let s = a * a;
+    // Minimax polynomial for atan on [0, 1].
+    let mut r = ((((-0.004_054_058 * s + 0.021_856_20) * s - 0.055_909_887) * s + 0.096_420_05)
+        * s
+        - 0.139_289_82)
+        * s
+        + 0.199_668_53;
+    r = ((r * s - 0.333_329_5) * s) * a + a;
+    if ay > ax {
+        r = 0.5 * PI - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 {
+        -r
+    } else {
+        r
+    }
+}
+
+fn tone(x: f64) -> f64 {
+    // Soft shoulder, then display gamma.
+    let y = 1.0 - libm::exp(-1.4 * x);
+    255.0 * libm::pow(y.max(0.0), 1.0 / 2.2)
+}
+
+impl Simulator {
+    /// A simulator for `cfg` (validated here). Builds the lumen and its texture; no frame is
+    /// rendered yet.
+    pub fn new(cfg: SimConfig) -> Result<Simulator, SimError> {
+        cfg.validate()?;
+        let tube = Tube::new(&cfg);
+        Ok(Self::with_tube(cfg, tube))
+    }
+
+    fn with_tube(cfg: SimConfig, tube: Tube) -> Simulator {
+        let (h, w) = (cfg.size.height as usize, cfg.size.width as usize);
+        let k = cfg.intrinsics;
+        let r_fov = cfg.fov_circle * 0.5 * cfg.size.width as f64;
+        let (ccx, ccy) = (
+            0.5 * (cfg.size.width as f64 - 1.0),
+            0.5 * (cfg.size.height as f64 - 1.0),
+        );
+        let mut rays = vec![[0f32; 4]; h * w];
+        let mut spans = vec![(0i32, -1i32); h];
+        let (mut first_row, mut last_row) = (h as i32, -1i32);
+        for v in 0..h {
+            for u in 0..w {
+                let x = (u as f64 - k.cx) / k.fx;
+                let y = (v as f64 - k.cy) / k.fy;
+                let dn = (x * x + y * y + 1.0).sqrt();
+                let inv_dn = 1.0 / dn;
+                let du = u as f64 - ccx;
+                let dv = v as f64 - ccy;
+                let rho = (du * du + dv * dv).sqrt();
+                let inside = rho <= r_fov;
+                let gain = if inside {
+                    // Spot falloff of the light guide (cos^3 off the axis), lens vignetting
+                    // towards the rim, and a one-pixel soft edge of the round field of view.
+                    let cos_a = 1.0 / dn;
+                    let spot = cos_a * cos_a * cos_a;
+                    let q = rho / r_fov;
+                    let vig = 1.0 - 0.35 * q * q;
+                    let edge = (r_fov - rho + 0.5).clamp(0.0, 1.0);
+                    spot * vig * edge
+                } else {
+                    0.0
+                };
+                rays[v * w + u] = [x as f32, y as f32, inv_dn as f32, gain as f32];
+                if inside {
+                    let sp = &mut spans[v];
+                    if sp.0 > sp.1 {
+                        *sp = (u as i32, u as i32);
+                    } else {
+                        sp.1 = u as i32;
+                    }
+                    first_row = first_row.min(v as i32);
+                    last_row = last_row.max(v as i32);
+                }
+            }
+        }
+        let ring_trig = (0..NSEG)
+            .map(|j| {
+                let th = 2.0 * core::f64::consts::PI * j as f64 / NSEG as f64;
+                [
+                    libm::cos(th) as f32,
+                    libm::sin(th) as f32,
+                    libm::cos(2.0 * th) as f32,
+                    libm::sin(2.0 * th) as f32,
+                    libm::cos(3.0 * th) as f32,
+                    libm::sin(3.0 * th) as f32,
+                ]
+            })
+            .collect();
+        let lut = (0..LUT_N)
+            .map(|i| {
+                let q = i as f64 / (LUT_N - 1) as f64;
+                tone(q * q * LUT_MAX as f64) as f32
+            })
+            .collect();
+        // Noise: shot noise growing with the square root of the signal plus a read-noise floor,
+        // `noise` levels at mid grey.
+        let sigma = (0..256)
+            .map(|v| (cfg.noise * libm::sqrt((v as f64 + 12.0) / (128.0 + 12.0))) as f32)
+            .collect();
+        Simulator {
+            tex: Texture::new(cfg.seed),
+            path: PathGen::new(&cfg),
+            tube,
+            next: 0,
+            prev_pose: None,
+            rays,
+            spans,
+            first_row,
+            last_row,
+            inv_z: vec![0.0; h * w],
+            accum: vec![0.0; 3 * h * w],
+            depth_tmp: vec![0.0; h * w],
+            ring_trig,
+            verts: Vec::new(),
+            lut,
+            sigma,
+            cfg,
+        }
+    }
+
+    /// A simulator whose lumen is a straight tube of constant radius `radius_mm` around the z
+    /// axis, for analytic checks; `cfg.tube` is ignored.
+    #[cfg(test)]
+    pub(crate) fn straight(cfg: SimConfig, radius_mm: f32) -> Simulator {
+        Self::with_tube(cfg, Tube::straight(radius_mm))
+    }
+
+    /// The settings this simulator was made with.
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    /// Index of the frame the next [`Simulator::render_next`] call renders.
+    pub fn next_index(&self) -> u64 {
+        self.next
+    }
+
+    /// Renders the next frame into caller buffers: `rgb` is RGB8 interleaved `[H, W, 3]`
+    /// row-major (`3 * H * W` bytes) and `depth_mm` is `[H, W]` depth (z in the camera frame) in
+    /// millimetres, 0 where invalid (outside the round field of view, or lumen farther than
+    /// `max_depth_mm`). No allocation, no disk access.
+    pub fn render_next(&mut self, rgb: &mut [u8], depth_mm: &mut [f32]) -> Result<FrameInfo, SimError> {
+        self.check_buffers(rgb, depth_mm)?;
+        let i = self.next;
+        let t = i as f64 / self.cfg.fps;
+        let (pose, jumped) = self.path.pose(i, &self.tube);
+        let samples = self.cfg.motion_blur.max(1);
+        self.accum.fill(0.0);
+        let blur_from = match self.prev_pose {
+            Some(p) if samples > 1 && !jumped => Some(p),
+            _ => None,
+        };
+        match blur_from {
+            Some(prev) => {
+                // Exposure over the last half frame interval; the last sample is the frame's own
+                // pose, whose depth is returned.
+                let wgt = 1.0 / samples as f32;
+                let dt = 1.0 / self.cfg.fps;
+                for k in 0..samples {
+                    let a = 0.5 + 0.5 * (k + 1) as f64 / samples as f64;
+                    let p = prev.lerp(&pose, a);
+                    let ts = t - (1.0 - a) * dt;
+                    let last = k + 1 == samples;
+                    self.render_view_linear(&p, ts, wgt, last);
+                }
+            }
+            None => self.render_view_linear(&pose, t, 1.0, true),
+        }
+        self.finish(i, rgb, depth_mm);
+        self.prev_pose = Some(pose);
+        self.next += 1;
+        Ok(FrameInfo {
+            index: i,
+            timestamp_s: t,
+            pose,
+            jumped,
+        })
+    }
+
+    /// Renders the view from an arbitrary camera-to-world `pose` (mm) at time `t_s` seconds into
+    /// caller buffers (same layout as [`Simulator::render_next`]), without motion blur and without
+    /// advancing the sequence. Sensor noise is drawn as for frame `noise_index`.
+    pub fn render_view(
+        &mut self,
+        pose: &Pose,
+        t_s: f64,
+        noise_index: u64,
+        rgb: &mut [u8],
+        depth_mm: &mut [f32],
+    ) -> Result<(), SimError> {
+        self.check_buffers(rgb, depth_mm)?;
+        if !(t_s.is_finite() && pose.t.iter().all(|v| v.is_finite()) && pose.q.iter().all(|v| v.is_finite())) {
+            return Err(SimError::InvalidConfig("pose and time must be finite".into()));
+        }
+        self.accum.fill(0.0);
+        self.render_view_linear(pose, t_s, 1.0, true);
+        self.finish(noise_index, rgb, depth_mm);
+        Ok(())
+    }
+
+    fn check_buffers(&self, rgb: &[u8], depth: &[f32]) -> Result<(), SimError> {
+        let n = self.cfg.size.pixels();
+        if rgb.len() != 3 * n {
+            return Err(SimError::BufferSize {
+                what: "rgb",
+                expected: 3 * n,
+                got: rgb.len(),
+            });
+        }
+        if depth.len() != n {
+            return Err(SimError::BufferSize {
+                what: "depth_mm",
+                expected: n,
+                got: depth.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Tone-maps the accumulated radiance, adds sensor noise and writes the caller buffers.
+    fn finish(&mut self, index: u64, rgb: &mut [u8], depth_mm: &mut [f32]) {
+        let mut rng = Rng::new(self.cfg.seed, 0x6e6f_6973_0000_0000 ^ index); // "nois"
+        let noisy = self.cfg.noise > 0.0;
+        let scale = (LUT_N - 1) as f32 / LUT_MAX.sqrt();
+        for (p, ray) in self.rays.iter().enumerate() {
+            let out = &mut rgb[3 * p..3 * p + 3];
+            if ray[3] <= 0.0 {
+                out.fill(0);
+                depth_mm[p] = 0.0;
+                continue;
+            }
+            depth_mm[p] = self.depth_tmp[p];
+            let g = if noisy { rng.gauss3() } else { [0.0; 3] };
+            for c in 0..3 {
+                let lin = self.accum[3 * p + c].max(0.0);
+                let idx = ((lin.sqrt() * scale) as usize).min(LUT_N - 1);
+                let v = self.lut[idx];
+                let s = self.sigma[(v as usize).min(255)];
+                out[c] = (v + s * g[c] + 0.5).clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+
+    /// Renders linear radiance from `pose` at time `t_s`, adding `weight` times it into `accum`;
+    /// writes `depth_tmp` when `keep_depth`.
+    fn render_view_linear(&mut self, pose: &Pose, t_s: f64, weight: f32, keep_depth: bool) {
+        let cfg = self.cfg;
+        let def: Deform = self.tube.deform_at(t_s, cfg.deform_amplitude, cfg.seed);
+        // Work in the tube's local frame: shift z by whole periods so that f32 keeps precision.
+        let shift = PERIOD_MM * (pose.t[2] / PERIOD_MM).floor();
+        let m = pose.matrix();
+        let cam = [pose.t[0] as f32, pose.t[1] as f32, (pose.t[2] - shift) as f32];
+        // Columns of the camera-to-world rotation: camera x, y, z axes in the world.
+        let col = |j: usize| [m[0][j] as f32, m[1][j] as f32, m[2][j] as f32];
+        let view = View {
+            cam,
+            ex: col(0),
+            ey: col(1),
+            ez: col(2),
+            def,
+        };
+        let nr = self.build_mesh(&view);
+        self.rasterise_mesh(nr);
+        self.shade(&view, weight, keep_depth);
+    }
+
+    /// Builds the mesh rings (camera-frame vertices in `verts`) over the stretch of lumen the
+    /// camera can see, finer near the camera. Returns the number of rings.
+    #[inline(never)]
+    fn build_mesh(&mut self, view: &View) -> usize {
+        let cfg = self.cfg;
+        let View { cam, ex, ey, ez, def } = *view;
+        let reach = (cfg.max_depth_mm * 1.1 + 10.0) as f32;
+        let s_cam = cam[2];
+        let mut ring_s: [f32; 512] = [0.0; 512];
+        let mut nr = 0usize;
+        let mut s = ((s_cam - reach) / 4.0).floor() * 4.0;
+        while s <= s_cam + reach && nr < ring_s.len() {
+            ring_s[nr] = s;
+            nr += 1;
+            let d = (s - s_cam).abs();
+            let step = if d < 12.0 {
+                0.5
+            } else if d < 32.0 {
+                1.0
+            } else if d < 70.0 {
+                2.0
+            } else {
+                4.0
+            };
+            s = ((s / step).floor() + 1.0) * step;
+        }
+        self.verts.clear();
+        for &s in &ring_s[..nr] {
+            let (v, x0, y0) = self.tube.ring(s);
+            for trig in &self.ring_trig {
+                let r = Tube::ring_point(&v, trig, &def);
+                let d = [x0 + r * trig[0] - cam[0], y0 + r * trig[1] - cam[1], s - cam[2]];
+                self.verts.push(CamVert {
+                    x: d[0] * ex[0] + d[1] * ex[1] + d[2] * ex[2],
+                    y: d[0] * ey[0] + d[1] * ey[1] + d[2] * ey[2],
+                    z: d[0] * ez[0] + d[1] * ez[1] + d[2] * ez[2],
+                });
+            }
+        }
+        nr
+    }
+
+    /// Rasterises the mesh's inverse depth into `inv_z`, clipping at the near plane.
+    #[inline(never)]
+    fn rasterise_mesh(&mut self, nr: usize) {
+        let k = self.cfg.intrinsics;
+        let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
+        let iz_far = 1.0 / self.cfg.max_depth_mm as f32;
+        self.inv_z.fill(iz_far);
+        let proj = |p: CamVert| ScreenVert {
+            x: fx * p.x / p.z + cx,
+            y: fy * p.y / p.z + cy,
+            iz: 1.0 / p.z,
+        };
+        for r in 0..nr.saturating_sub(1) {
+            for j in 0..NSEG {
+                let j1 = (j + 1) % NSEG;
+                let a = self.verts[r * NSEG + j];
+                let b = self.verts[r * NSEG + j1];
+                let c = self.verts[(r + 1) * NSEG + j1];
+                let d = self.verts[(r + 1) * NSEG + j];
+                for tri in [[a, b, c], [a, c, d]] {
+                    let near = tri.iter().filter(|v| v.z >= NEAR_MM).count();
+                    if near == 3 {
+                        self.raster(proj(tri[0]), proj(tri[1]), proj(tri[2]));
+                    } else if near > 0 {
+                        // Clip against the near plane (Sutherland-Hodgman, one plane).
+                        let mut poly = [CamVert::default(); 4];
+                        let mut n = 0;
+                        for e in 0..3 {
+                            let p = tri[e];
+                            let q = tri[(e + 1) % 3];
+                            let pin = p.z >= NEAR_MM;
+                            let qin = q.z >= NEAR_MM;
+                            if pin {
+                                poly[n] = p;
+                                n += 1;
+                            }
+                            if pin != qin {
+                                let t = (NEAR_MM - p.z) / (q.z - p.z);
+                                poly[n] = CamVert {
+                                    x: p.x + t * (q.x - p.x),
+                                    y: p.y + t * (q.y - p.y),
+                                    z: NEAR_MM,
+                                };
+                                n += 1;
+                            }
+                        }
+                        for f in 1..n.saturating_sub(1) {
+                            self.raster(proj(poly[0]), proj(poly[f]), proj(poly[f + 1]));
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Refines every covered pixel's depth with a Newton step on the exact wall and shades it.
+    #[inline(never)]
+    fn shade(&mut self, view: &View, weight: f32, keep_depth: bool) {
+        let cfg = self.cfg;
+        let View { cam, ex, ey, ez, def } = *view;
+        let max_depth = cfg.max_depth_mm as f32;
+        let iz_far = 1.0 / max_depth;
+        let w = cfg.size.width as usize;
+        let tex_x = TW as f32 / (2.0 * PI);
+        let tex_y = 1.0 / DS_TEX;
+        let light = LIGHT * cfg.exposure as f32;
+        for row in self.first_row.max(0)..=self.last_row {
+            let (lo, hi) = self.spans[row as usize];
+            for colm in lo..=hi {
+                let p = row as usize * w + colm as usize;
+                let ray = self.rays[p];
+                let iz = self.inv_z[p];
+                if iz <= iz_far {
+                    if keep_depth {
+                        self.depth_tmp[p] = 0.0;
+                    }
+                    continue;
+                }
+                let z0 = 1.0 / iz;
+                let dw = [
+                    ray[0] * ex[0] + ray[1] * ey[0] + ez[0],
+                    ray[0] * ex[1] + ray[1] * ey[1] + ez[1],
+                    ray[0] * ex[2] + ray[1] * ey[2] + ez[2],
+                ];
+                let p0 = [cam[0] + z0 * dw[0], cam[1] + z0 * dw[1], cam[2] + z0 * dw[2]];
+                let e = self.tube.eval(p0, &def);
+                let slope = e.grad[0] * dw[0] + e.grad[1] * dw[1] + e.grad[2] * dw[2];
+                let mut dz = 0.0;
+                if slope > 1e-3 {
+                    let step = -e.f / slope;
+                    if step.abs() <= 0.05 * z0 + 0.2 {
+                        dz = step;
+                    }
+                }
+                let z1 = z0 + dz;
+                if z1 >= max_depth {
+                    if keep_depth {
+                        self.depth_tmp[p] = 0.0;
+                    }
+                    continue;
+                }
+                if keep_depth {
+                    self.depth_tmp[p] = z1;
+                }
+                let iz1 = if dz == 0.0 { iz } else { 1.0 / z1 };
+                // Surface point, texture coordinates, normal (inwards) with the mucosa's bumps.
+                let u1 = e.u + dz * dw[0];
+                let v1 = e.v + dz * dw[1];
+                let arc = e.arc + dz * dw[2] * e.arc_s;
+                let th = atan2_approx(v1, u1);
+                let (alb, bump) = self.tex.sample(th * tex_x, arc * tex_y);
+                let inv_gl = 1.0
+                    / (e.grad[0] * e.grad[0] + e.grad[1] * e.grad[1] + e.grad[2] * e.grad[2])
+                        .sqrt()
+                        .max(1e-6);
+                let inv_rr = 1.0 / (u1 * u1 + v1 * v1).sqrt().max(1e-6);
+                let (tc, ts) = (-v1 * inv_rr, u1 * inv_rr);
+                let kb = 0.6;
+                let n = [
+                    -e.grad[0] * inv_gl + kb * bump[0] * tc,
+                    -e.grad[1] * inv_gl + kb * bump[0] * ts,
+                    -e.grad[2] * inv_gl + kb * bump[1],
+                ];
+                let nn = n[0] * n[0] + n[1] * n[1] + n[2] * n[2];
+                // The light sits at the tip: the light direction is the reversed view ray
+                // (ray[2] holds 1 / |ray|).
+                let ndl0 = -(n[0] * dw[0] + n[1] * dw[1] + n[2] * dw[2]) * ray[2];
+                let ndl = if ndl0 > 0.0 { ndl0 / nn.sqrt().max(1e-6) } else { 0.0 };
+                let irr = light * ray[3] * ray[2] * ray[2] * iz1 * iz1;
+                // Mucosa is translucent: wrap the diffuse term a little.
+                let diff = irr * (0.85 * ndl + 0.15);
+                let n2 = ndl * ndl;
+                let n4 = n2 * n2;
+                let n8 = n4 * n4;
+                let n16 = n8 * n8;
+                let n32 = n16 * n16;
+                let n64 = n32 * n32;
+                let spec = irr * alb[3] * (1.6 * n64 + 0.08 * n8);
+                let out = &mut self.accum[3 * p..3 * p + 3];
+                out[0] += weight * (alb[0] * diff + spec);
+                out[1] += weight * (alb[1] * diff + 0.96 * spec);
+                out[2] += weight * (alb[2] * diff + 0.93 * spec);
+            }
+        }
+    }
+
+    /// Rasterises one triangle's inverse depth into `inv_z` (nearest wins). Triangles facing away
+    /// (the far side of folds) are skipped.
+    #[inline]
+    fn raster(&mut self, a: ScreenVert, b: ScreenVert, c: ScreenVert) {
+        let area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
+        if !(area > 0.0) {
+            return;
+        }
+        let ymin = a.y.min(b.y).min(c.y).ceil().max(self.first_row as f32);
+        let ymax = a.y.max(b.y).max(c.y).floor().min(self.last_row as f32);
+        if ymin > ymax {
+            return;
+        }
+        let xmin = a.x.min(b.x).min(c.x).ceil().max(0.0);
+        let xmax = a.x.max(b.x).max(c.x).floor();
+        let inv_area = 1.0 / area;
+        let eps = -1e-5 * area;
+        let w = self.cfg.size.width as usize;
+        for y in ymin as i32..=ymax as i32 {
+            let (lo, hi) = self.spans[y as usize];
+            let x0 = xmin.max(lo as f32);
+            let x1 = xmax.min(hi as f32);
+            if x0 > x1 {
+                continue;
+            }
+            let py = y as f32;
+            // Edge functions at the first pixel of the row, then stepped along it.
+            let mut e0 = (c.x - b.x) * (py - b.y) - (c.y - b.y) * (x0 - b.x);
+            let mut e1 = (a.x - c.x) * (py - c.y) - (a.y - c.y) * (x0 - c.x);
+            let mut e2 = (b.x - a.x) * (py - a.y) - (b.y - a.y) * (x0 - a.x);
+            let (d0, d1, d2) = (-(c.y - b.y), -(a.y - c.y), -(b.y - a.y));
+            let row = y as usize * w;
+            for x in x0 as i32..=x1 as i32 {
+                if e0 >= eps && e1 >= eps && e2 >= eps {
+                    let iz = (e0 * a.iz + e1 * b.iz + e2 * c.iz) * inv_area;
+                    let dst = &mut self.inv_z[row + x as usize];
+                    if iz > *dst {
+                        *dst = iz;
+                    }
+                }
+                e0 += d0;
+                e1 += d1;
+                e2 += d2;
+            }
+        }
+    }
+}

@@ -1,0 +1,266 @@
+//! Procedural mucosa: a tileable albedo, wetness and bump map with a vessel network.
+//!
+//! The tile covers the full circumference (`TW` texels around) and `TH * DS_TEX` mm along the
+//! lumen, and repeats along it. It is built once per sequence from the seed.
+
+use crate::rng::{mix64, Rng};
+use crate::tube::floor_i32;
+
+/// Texels around the circumference.
+pub(crate) const TW: usize = 512;
+/// Texels along the axis.
+pub(crate) const TH: usize = 1024;
+/// Axial size of a texel in millimetres.
+pub(crate) const DS_TEX: f32 = 0.25;
+
+/// Axial length of the tile in millimetres.
+pub(crate) const TILE_MM: f64 = TH as f64 * DS_TEX as f64;
+
+/// The mucosa texture tile.
+pub(crate) struct Texture {
+    /// Texels packed little-endian into u64 for the fixed-point bilinear lookup.
+    texels: Vec<u64>,
+}
+
+fn smooth(t: f32) -> f32 {
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// Tileable value noise with `gx` by `gy` lattice cells over the tile, in [0, 1].
+struct Noise {
+    seed: u64,
+    gx: usize,
+    gy: usize,
+}
+
+impl Noise {
+    fn lattice(&self, i: usize, j: usize) -> f32 {
+        let h = mix64(self.seed ^ ((i % self.gx) as u64) ^ (((j % self.gy) as u64) << 32));
+        (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
+    }
+
+    /// Noise at texel `(x, y)` of the tile.
+    fn at(&self, x: f32, y: f32) -> f32 {
+        let fx = x * self.gx as f32 / TW as f32;
+        let fy = y * self.gy as f32 / TH as f32;
+        let ix = fx.floor();
+        let iy = fy.floor();
+        let tx = smooth(fx - ix);
+        let ty = smooth(fy - iy);
+        let i = (ix as i64).rem_euclid(self.gx as i64) as usize;
+        let j = (iy as i64).rem_euclid(self.gy as i64) as usize;
+        let a = self.lattice(i, j);
+        let b = self.lattice(i + 1, j);
+        let c = self.lattice(i, j + 1);
+        let d = self.lattice(i + 1, j + 1);
+        let top = a + (b - a) * tx;
+        let bot = c + (d - c) * tx;
+        top + (bot - top) * ty
+    }
+}
+
+struct Vessel {
+    x: f32,
+    y: f32,
+    heading: f32,
+    width: f32,
+    depth: f32,
+    steps: u32,
+}
+
+impl Texture {
+    /// Builds the tile for `seed`.
+    pub fn new(seed: u64) -> Texture {
+        let mut rng = Rng::new(seed, 0x7465_78); // "tex"
+        let n1 = Noise { seed: rng.next_u64(), gx: 8, gy: 16 };
+        let n2 = Noise { seed: rng.next_u64(), gx: 32, gy: 64 };
+        let n3 = Noise { seed: rng.next_u64(), gx: 128, gy: 256 };
+        let n4 = Noise { seed: rng.next_u64(), gx: 256, gy: 512 };
+        let nw = Noise { seed: rng.next_u64(), gx: 64, gy: 128 };
+        // Base hue of this patient's mucosa.
+        let hue = rng.range(-1.0, 1.0) as f32;
+        let base = [0.80 + 0.06 * hue, 0.17 - 0.03 * hue, 0.13 - 0.02 * hue];
+
+        let mut albedo = vec![[0f32; 3]; TW * TH];
+        let mut height = vec![0f32; TW * TH];
+        for y in 0..TH {
+            for x in 0..TW {
+                let (xf, yf) = (x as f32, y as f32);
+                let low = n1.at(xf, yf) - 0.5;
+                let mid = n2.at(xf, yf) - 0.5;
+                let fine = n3.at(xf, yf) - 0.5;
+                let grain = n4.at(xf, yf) - 0.5;
+                let bright = 1.0 + 0.35 * low + 0.15 * mid + 0.08 * fine;
+                let red = 0.06 * mid;
+                let a = &mut albedo[y * TW + x];
+                a[0] = (base[0] + red) * bright;
+                a[1] = (base[1] - 0.5 * red) * bright * (1.0 + 0.3 * grain);
+                a[2] = base[2] * bright * (1.0 + 0.2 * grain);
+                height[y * TW + x] = 0.9 * fine + 0.15 * grain + 1.2 * mid;
+            }
+        }
+
+        // Vessels: wandering, branching curves; deep ones wide, faint and bluish, superficial
+        // ones thin and red.
+        let mut todo: Vec<Vessel> = Vec::new();
+        let count = 14 + rng.below(8) as usize;
+        for _ in 0..count {
+            todo.push(Vessel {
+                x: rng.range(0.0, TW as f64) as f32,
+                y: rng.range(0.0, TH as f64) as f32,
+                heading: rng.range(0.0, core::f64::consts::TAU) as f32,
+                width: rng.range(1.6, 3.6) as f32,
+                depth: rng.range(0.0, 1.0) as f32,
+                steps: 250 + rng.below(350) as u32,
+            });
+        }
+        let mut drawn = 0usize;
+        while let Some(mut v) = todo.pop() {
+            drawn += 1;
+            if drawn > 400 {
+                break;
+            }
+            let mut turn = 0.0f32;
+            for step in 0..v.steps {
+                turn = 0.85 * turn + 0.09 * rng.sym(1.0) as f32;
+                v.heading += turn;
+                let (sn, cs) = (libm::sinf(v.heading), libm::cosf(v.heading));
+                v.x += 0.8 * cs;
+                v.y += 0.8 * sn;
+                Self::stamp(&mut albedo, &mut height, v.x, v.y, v.width, v.depth);
+                if v.width > 0.7 && step > 20 && rng.below(70) == 0 {
+                    todo.push(Vessel {
+                        x: v.x,
+                        y: v.y,
+                        heading: v.heading + rng.sym(1.3) as f32,
+                        width: v.width * rng.range(0.45, 0.8) as f32,
+                        depth: (v.depth + rng.sym(0.2) as f32).clamp(0.0, 1.0),
+                        steps: (v.steps as f64 * rng.range(0.3, 0.7)) as u32,
+                    });
+                }
+                v.width *= 0.999;
+            }
+        }
+        // Capillary meshwork: many short thin segments.
+        for _ in 0..900 {
+            let mut x = rng.range(0.0, TW as f64) as f32;
+            let mut y = rng.range(0.0, TH as f64) as f32;
+            let mut h = rng.range(0.0, core::f64::consts::TAU) as f32;
+            let n = 10 + rng.below(30);
+            for _ in 0..n {
+                h += rng.sym(0.5) as f32;
+                x += 0.7 * libm::cosf(h);
+                y += 0.7 * libm::sinf(h);
+                Self::stamp(&mut albedo, &mut height, x, y, 0.55, 0.15);
+            }
+        }
+
+        // Texel bytes: linear albedo R, G, B, wetness, bump slopes around and along (as `u8 - 128`),
+        // two spare bytes.
+        let mut texels = vec![[0u8; 8]; TW * TH];
+        for y in 0..TH {
+            for x in 0..TW {
+                let i = y * TW + x;
+                let a = albedo[i];
+                let xr = (x + 1) % TW;
+                let xl = (x + TW - 1) % TW;
+                let yd = (y + 1) % TH;
+                let yu = (y + TH - 1) % TH;
+                let gx = height[y * TW + xr] - height[y * TW + xl];
+                let gy = height[yd * TW + x] - height[yu * TW + x];
+                let wet = 0.45 + 0.55 * nw.at(x as f32, y as f32);
+                let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+                let sq = |v: f32| ((v * 100.0).clamp(-127.0, 127.0) + 128.0 + 0.5) as u8;
+                texels[i] = [q(a[0]), q(a[1]), q(a[2]), q(wet), sq(gx), sq(gy), 0, 0];
+            }
+        }
+        // Store in 4x4 blocks so that the four taps of a lookup, and the lookups of neighbouring
+        // pixels, share cache lines.
+        let mut blocked = vec![0u64; TW * TH];
+        for y in 0..TH {
+            for x in 0..TW {
+                blocked[Self::index(x, y)] = u64::from_le_bytes(texels[y * TW + x]);
+            }
+        }
+        Texture { texels: blocked }
+    }
+
+    fn stamp(albedo: &mut [[f32; 3]], height: &mut [f32], x: f32, y: f32, width: f32, depth: f32) {
+        let r = 0.5 * width + 1.0;
+        let x0 = (x - r).floor() as i64;
+        let x1 = (x + r).ceil() as i64;
+        let y0 = (y - r).floor() as i64;
+        let y1 = (y + r).ceil() as i64;
+        // Colour of the vessel: superficial red-purple, deep bluish and faint.
+        let col = [
+            0.30 - 0.10 * depth,
+            0.025 + 0.03 * depth,
+            0.045 + 0.08 * depth,
+        ];
+        let opacity = 0.9 - 0.5 * depth;
+        for yy in y0..=y1 {
+            for xx in x0..=x1 {
+                let dx = xx as f32 - x;
+                let dy = yy as f32 - y;
+                let d = (dx * dx + dy * dy).sqrt();
+                let cover = (0.5 * width + 0.5 - d).clamp(0.0, 1.0) * opacity;
+                if cover <= 0.0 {
+                    continue;
+                }
+                let i = yy.rem_euclid(TH as i64) as usize * TW + xx.rem_euclid(TW as i64) as usize;
+                let a = &mut albedo[i];
+                // Keep the strongest coverage already drawn: overlapping stamps of one curve do
+                // not darken further.
+                for k in 0..3 {
+                    let target = a[k] * (1.0 - cover) + col[k] * cover;
+                    if target < a[k] {
+                        a[k] = target;
+                    }
+                }
+                let ridge = 0.25 * cover * (1.0 - depth);
+                if height[i] < ridge {
+                    height[i] = ridge;
+                }
+            }
+        }
+    }
+
+    /// Position of texel `(x, y)` in the blocked layout.
+    #[inline(always)]
+    fn index(x: usize, y: usize) -> usize {
+        (((y >> 2) * (TW >> 2) + (x >> 2)) << 4) | ((y & 3) << 2) | (x & 3)
+    }
+
+    /// Bilinear lookup at `(x, y)` texels (wrapping), in fixed point with 1/16-texel steps:
+    /// returns albedo R, G, B in [0, 1], wetness in [0, 1] and bump slopes `(around, along)`.
+    #[inline(always)]
+    pub fn sample(&self, x: f32, y: f32) -> ([f32; 4], [f32; 2]) {
+        let xs = floor_i32(x * 16.0);
+        let ys = floor_i32(y * 16.0);
+        let wx = (xs & 15) as u64;
+        let wy = (ys & 15) as u64;
+        let ix = ((xs >> 4) & (TW as i32 - 1)) as usize;
+        let iy = ((ys >> 4) & (TH as i32 - 1)) as usize;
+        let ix1 = (ix + 1) & (TW - 1);
+        let iy1 = (iy + 1) & (TH - 1);
+        let a = self.texels[Self::index(ix, iy)];
+        let b = self.texels[Self::index(ix1, iy)];
+        let c = self.texels[Self::index(ix, iy1)];
+        let d = self.texels[Self::index(ix1, iy1)];
+        let wa = (16 - wx) * (16 - wy);
+        let wb = wx * (16 - wy);
+        let wc = (16 - wx) * wy;
+        let wd = wx * wy;
+        // Four 16-bit lanes per word: each lane sums to at most 255 * 256, so lanes never carry.
+        const M: u64 = 0x00ff_00ff_00ff_00ff;
+        let lo = wa * (a & M) + wb * (b & M) + wc * (c & M) + wd * (d & M);
+        let hi = wa * ((a >> 8) & M) + wb * ((b >> 8) & M) + wc * ((c >> 8) & M) + wd * ((d >> 8) & M);
+        let ch = |w: u64, k: u32| ((w >> (16 * k)) & 0xffff) as f32;
+        let s = 1.0 / (255.0 * 256.0);
+        let sb = 0.01 / 256.0;
+        (
+            [ch(lo, 0) * s, ch(hi, 0) * s, ch(lo, 1) * s, ch(hi, 1) * s],
+            [(ch(lo, 2) - 128.0 * 256.0) * sb, (ch(hi, 2) - 128.0 * 256.0) * sb],
+        )
+    }
+}
