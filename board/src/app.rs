@@ -121,6 +121,10 @@ pub fn run(
                     };
                     match r {
                         Ok(Next::Frame) => {
+                            counters.captured.fetch_add(1, Relaxed);
+                            if counters.state() != SourceState::Streaming {
+                                counters.set_state(SourceState::Streaming);
+                            }
                             frame_w.publish();
                         }
                         Ok(Next::Idle) => {}

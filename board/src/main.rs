@@ -159,6 +159,10 @@ enum CtlAction {
     List,
     /// Set controls: `NAME=VALUE` (or `NAME` alone for a button).
     Set {
+        /// Keep the device open this many ms after setting (a driver may act on the last
+        /// close: vivid brings a disconnected device back only then).
+        #[arg(long, default_value_t = 0)]
+        hold_ms: u64,
         /// Assignments, applied in order.
         assignments: Vec<String>,
     },
@@ -412,7 +416,12 @@ fn run_ctl(args: &CtlArgs) -> ExitCode {
                 ExitCode::from(1)
             }
         },
-        CtlAction::Set { assignments } => {
+        CtlAction::Set {
+            hold_ms,
+            assignments,
+        } => {
+            // Held open for the whole command, so that `--hold-ms` delays the last close.
+            let hold = std::fs::File::open(&args.device).ok();
             for a in assignments {
                 let res = ctl::parse_assignment(a)
                     .and_then(|(n, v)| ctl::set(&args.device, n, v).map(|c| (c, v)));
@@ -424,6 +433,10 @@ fn run_ctl(args: &CtlArgs) -> ExitCode {
                     }
                 }
             }
+            if *hold_ms > 0 {
+                std::thread::sleep(Duration::from_millis(*hold_ms));
+            }
+            drop(hold);
             ExitCode::SUCCESS
         }
     }

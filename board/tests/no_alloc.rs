@@ -1,0 +1,134 @@
+//! The board's steady state allocates nothing: a counting global allocator watches every
+//! thread (capture, inference, display and sinks, telemetry) over 1000 drawn frames.
+
+use dsn_board::app::{run, RunOptions};
+use dsn_board::capture::pattern::PatternSource;
+use dsn_board::display::Canvas;
+use dsn_board::frame::PixelFormat;
+use dsn_board::processor::Passthrough;
+use dsn_board::sinks::fbdev::{blit, FbLayout};
+use dsn_board::sinks::y4m::Y4mSink;
+use dsn_board::sinks::{Sink, SinkError};
+use dsn_board::stats::Counters;
+use dsn_board::telemetry::Telemetry;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering::SeqCst};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+struct Counting;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+// SAFETY: forwards every call unchanged to the system allocator; the counter is an atomic.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, SeqCst);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, SeqCst);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, SeqCst);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// A framebuffer in memory, written the way the fbdev sink writes the real one.
+struct MemoryFb {
+    layout: FbLayout,
+    mem: Vec<u8>,
+    writes: Arc<AtomicU64>,
+}
+
+impl Sink for MemoryFb {
+    fn name(&self) -> &'static str {
+        "memory-fb"
+    }
+    fn write(&mut self, canvas: &Canvas, _index: u64) -> Result<(), SinkError> {
+        blit(canvas, &self.layout, &mut self.mem);
+        self.writes.fetch_add(1, SeqCst);
+        Ok(())
+    }
+}
+
+#[test]
+fn steady_state_allocates_nothing_over_1000_frames() {
+    // The counter sees allocations at all.
+    let before = ALLOCATIONS.load(SeqCst);
+    let v = std::hint::black_box(vec![1u8; 16]);
+    assert!(ALLOCATIONS.load(SeqCst) > before);
+    drop(v);
+
+    const WARMUP: u64 = 100;
+    const MEASURED: u64 = 1000;
+    let marks = Arc::new(Mutex::new((0u64, 0u64)));
+    let probe_marks = marks.clone();
+    let probe = Box::new(move |shown: u64| {
+        if shown == WARMUP || shown == WARMUP + MEASURED {
+            let now = ALLOCATIONS.load(SeqCst);
+            // Locking a std Mutex does not allocate.
+            let mut m = probe_marks.lock().unwrap();
+            if shown == WARMUP {
+                m.0 = now;
+            } else {
+                m.1 = now;
+            }
+        }
+    });
+
+    let (w, h) = (320, 240);
+    let layout = FbLayout::xrgb8888(w, h);
+    let writes = Arc::new(AtomicU64::new(0));
+    let fb = MemoryFb {
+        layout,
+        mem: vec![0; layout.span()],
+        writes: writes.clone(),
+    };
+    let y4m = Y4mSink::create(std::path::Path::new("/dev/null"), w, h, 30).unwrap();
+    let sinks: Vec<Box<dyn Sink>> = vec![Box::new(fb), Box::new(y4m)];
+    // Skipped sequence numbers exercise the drop accounting; stats every frame exercise the
+    // telemetry serializer.
+    let source = PatternSource::new(PixelFormat::Yuyv, 160, 120, None, 0.0).with_drops(7);
+    let telemetry = Telemetry::new(Box::new(std::io::sink()), false);
+    let counters = Arc::new(Counters::default());
+    let opts = RunOptions {
+        mode: "pattern",
+        max_frames: Some(WARMUP + MEASURED),
+        stats_every: Duration::from_millis(1),
+        display: (w, h),
+        probe: Some(probe),
+        ..RunOptions::default()
+    };
+    let summary = run(
+        Box::new(source),
+        Box::new(Passthrough::new(160, 120)),
+        sinks,
+        telemetry,
+        counters,
+        opts,
+    );
+    assert_eq!(summary.reason, "frame_limit");
+    assert_eq!(summary.displayed, WARMUP + MEASURED);
+    assert!(summary.captured >= WARMUP + MEASURED);
+    assert_eq!(writes.load(SeqCst), WARMUP + MEASURED);
+    let (a, b) = *marks.lock().unwrap();
+    assert!(a > 0, "the warm-up mark was taken");
+    assert_eq!(
+        b - a,
+        0,
+        "allocations during {MEASURED} steady-state frames"
+    );
+}
