@@ -48,12 +48,17 @@ fn bench(name: &str, cfg: SimConfig, frames: usize) {
 }
 
 fn main() {
+    // DSN_SIM_BENCH_FRAMES overrides the frame count (for profiling runs).
+    let frames = std::env::var("DSN_SIM_BENCH_FRAMES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200);
     let size = Size::new(192, 256);
-    bench("rigid, smooth", SimConfig::new(1, size), 200);
+    bench("rigid, smooth", SimConfig::new(1, size), frames);
     let mut d = SimConfig::new(2, size);
     d.deforming = true;
-    bench("deforming, smooth", d, 200);
+    bench("deforming, smooth", d, frames);
     let mut r = SimConfig::new(3, size);
     r.motion = Motion::Random;
-    bench("rigid, random motion", r, 200);
+    bench("rigid, random motion", r, frames);
 }

@@ -7,7 +7,7 @@ use crate::path::PathGen;
 use crate::pose::Pose;
 use crate::rng::Rng;
 use crate::texture::{Texture, DS_TEX, TW};
-use crate::tube::{Deform, Tube, PERIOD_MM};
+use crate::tube::{floor_i32, Deform, Tube, WallBatch, BATCH, PERIOD_MM};
 use core::f32::consts::PI;
 
 /// Segments around each mesh ring.
@@ -19,7 +19,7 @@ const LUT_N: usize = 4096;
 /// Largest linear radiance the tone table covers.
 const LUT_MAX: f32 = 4.0;
 /// Light power: a wall facing the tip 15 mm away gets linear irradiance about 0.45 at exposure 1.
-const LIGHT: f32 = 220.0;
+const LIGHT: f32 = 320.0;
 
 /// What [`Simulator::render_next`] says about the frame it rendered.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -39,6 +39,110 @@ struct CamVert {
     x: f32,
     y: f32,
     z: f32,
+}
+
+/// Per-batch working arrays of [`Simulator::shade`].
+struct ShadeBatch {
+    rx: [f32; BATCH],
+    ry: [f32; BATCH],
+    rinv: [f32; BATCH],
+    gain: [f32; BATCH],
+    iz: [f32; BATCH],
+    z0: [f32; BATCH],
+    z1: [f32; BATCH],
+    dwx: [f32; BATCH],
+    dwy: [f32; BATCH],
+    dwz: [f32; BATCH],
+    px: [f32; BATCH],
+    py: [f32; BATCH],
+    pz: [f32; BATCH],
+    valid: [bool; BATCH],
+    tx: [f32; BATCH],
+    ty: [f32; BATCH],
+    nx: [f32; BATCH],
+    ny: [f32; BATCH],
+    nz: [f32; BATCH],
+    irr: [f32; BATCH],
+    alb: [[f32; BATCH]; 4],
+    bump: [[f32; BATCH]; 2],
+    lin: [[f32; BATCH]; 3],
+}
+
+impl ShadeBatch {
+    fn new() -> Box<ShadeBatch> {
+        let z = [0f32; BATCH];
+        Box::new(ShadeBatch {
+            rx: z,
+            ry: z,
+            rinv: z,
+            gain: z,
+            // 1 keeps stale lanes finite.
+            iz: [1.0; BATCH],
+            z0: z,
+            z1: z,
+            dwx: z,
+            dwy: z,
+            dwz: z,
+            px: z,
+            py: z,
+            pz: z,
+            valid: [false; BATCH],
+            tx: z,
+            ty: z,
+            nx: z,
+            ny: z,
+            nz: z,
+            irr: z,
+            alb: [z; 4],
+            bump: [z; 2],
+            lin: [z; 3],
+        })
+    }
+}
+
+/// Stream label of the sensor noise ("nois").
+const NOISE_STREAM: u64 = 0x6e6f_6973_0000_0000;
+
+/// Tone mapping and sensor noise of one pixel.
+struct ToneMap<'a> {
+    lut: &'a [f32],
+    sigma: &'a [f32],
+    noisy: bool,
+    scale: f32,
+}
+
+impl<'a> ToneMap<'a> {
+    fn new(lut: &'a [f32], sigma: &'a [f32], noisy: bool) -> Self {
+        ToneMap {
+            lut,
+            sigma,
+            noisy,
+            scale: (LUT_N - 1) as f32 / LUT_MAX.sqrt(),
+        }
+    }
+
+    /// Standard-normal noise for one pixel's three channels (drawn only when noise is on).
+    #[inline(always)]
+    fn noise(&self, rng: &mut Rng) -> [f32; 3] {
+        if self.noisy {
+            rng.gauss3()
+        } else {
+            [0.0; 3]
+        }
+    }
+
+    /// Linear radiance to 8-bit RGB with signal-dependent noise `g` (standard normal).
+    #[inline(always)]
+    fn apply(&self, lin: [f32; 3], g: [f32; 3]) -> [u8; 3] {
+        let mut out = [0u8; 3];
+        for c in 0..3 {
+            let idx = ((lin[c].max(0.0).sqrt() * self.scale) as usize).min(LUT_N - 1);
+            let v = self.lut[idx];
+            let s = self.sigma[(v as usize).min(255)];
+            out[c] = (v + s * g[c] + 0.5).clamp(0.0, 255.0) as u8;
+        }
+        out
+    }
 }
 
 /// The camera of one rendered instant, in the tube's local frame.
@@ -69,9 +173,16 @@ pub struct Simulator {
     path: PathGen,
     next: u64,
     prev_pose: Option<Pose>,
-    /// Per pixel: ray x, ray y (camera frame, z = 1), 1 / ray length, light gain (0 outside the
-    /// FOV).
-    rays: Vec<[f32; 4]>,
+    /// Per pixel: ray x (camera frame, z = 1).
+    ray_x: Vec<f32>,
+    /// Per pixel: ray y (camera frame, z = 1).
+    ray_y: Vec<f32>,
+    /// Per pixel: 1 / ray length.
+    ray_inv: Vec<f32>,
+    /// Per pixel: light gain (spot, vignetting, soft edge; 0 outside the field of view).
+    ray_gain: Vec<f32>,
+    wall: Box<WallBatch>,
+    batch: Box<ShadeBatch>,
     /// Per row: first and last column inside the round field of view (empty when first > last).
     spans: Vec<(i32, i32)>,
     first_row: i32,
@@ -81,34 +192,29 @@ pub struct Simulator {
     depth_tmp: Vec<f32>,
     ring_trig: Vec<[f32; 6]>,
     verts: Vec<CamVert>,
+    sverts: Vec<ScreenVert>,
+    outcode: Vec<u8>,
     lut: Vec<f32>,
     sigma: Vec<f32>,
 }
 
-/// Fast atan2 in radians, `[-pi, pi]`, max error about 1e-5 rad; plain arithmetic only.
-#[inline]
+/// Fast atan2 in radians, `[-pi, pi]`, max error about 1e-5 rad; plain arithmetic only and no
+/// branches, so that it vectorises. `atan2(0, 0)` is 0.
+#[inline(always)]
 pub(crate) fn atan2_approx(y: f32, x: f32) -> f32 {
     let ax = x.abs();
     let ay = y.abs();
-    let mx = ax.max(ay);
-    if mx == 0.0 {
-        return 0.0;
-    }
+    let mx = ax.max(ay).max(1e-30);
     let a = ax.min(ay) / mx;
     let s = a * a;
     // Minimax polynomial for atan on [0, 1].
-    let mut r = ((((-0.004_054_058 * s + 0.021_856_20) * s - 0.055_909_887) * s + 0.096_420_05)
-        * s
+    let p = ((((-0.004_054_058 * s + 0.021_856_20) * s - 0.055_909_887) * s + 0.096_420_05) * s
         - 0.139_289_82)
         * s
         + 0.199_668_53;
-    r = ((r * s - 0.333_329_5) * s) * a + a;
-    if ay > ax {
-        r = 0.5 * PI - r;
-    }
-    if x < 0.0 {
-        r = PI - r;
-    }
+    let r = ((p * s - 0.333_329_5) * s) * a + a;
+    let r = if ay > ax { 0.5 * PI - r } else { r };
+    let r = if x < 0.0 { PI - r } else { r };
     if y < 0.0 {
         -r
     } else {
@@ -139,7 +245,10 @@ impl Simulator {
             0.5 * (cfg.size.width as f64 - 1.0),
             0.5 * (cfg.size.height as f64 - 1.0),
         );
-        let mut rays = vec![[0f32; 4]; h * w];
+        let mut ray_x = vec![0f32; h * w];
+        let mut ray_y = vec![0f32; h * w];
+        let mut ray_inv = vec![0f32; h * w];
+        let mut ray_gain = vec![0f32; h * w];
         let mut spans = vec![(0i32, -1i32); h];
         let (mut first_row, mut last_row) = (h as i32, -1i32);
         for v in 0..h {
@@ -164,7 +273,10 @@ impl Simulator {
                 } else {
                     0.0
                 };
-                rays[v * w + u] = [x as f32, y as f32, inv_dn as f32, gain as f32];
+                ray_x[v * w + u] = x as f32;
+                ray_y[v * w + u] = y as f32;
+                ray_inv[v * w + u] = inv_dn as f32;
+                ray_gain[v * w + u] = gain as f32;
                 if inside {
                     let sp = &mut spans[v];
                     if sp.0 > sp.1 {
@@ -207,7 +319,12 @@ impl Simulator {
             tube,
             next: 0,
             prev_pose: None,
-            rays,
+            ray_x,
+            ray_y,
+            ray_inv,
+            ray_gain,
+            wall: WallBatch::new(),
+            batch: ShadeBatch::new(),
             spans,
             first_row,
             last_row,
@@ -216,6 +333,8 @@ impl Simulator {
             depth_tmp: vec![0.0; h * w],
             ring_trig,
             verts: Vec::new(),
+            sverts: Vec::new(),
+            outcode: Vec::new(),
             lut,
             sigma,
             cfg,
@@ -249,13 +368,13 @@ impl Simulator {
         let t = i as f64 / self.cfg.fps;
         let (pose, jumped) = self.path.pose(i, &self.tube);
         let samples = self.cfg.motion_blur.max(1);
-        self.accum.fill(0.0);
         let blur_from = match self.prev_pose {
             Some(p) if samples > 1 && !jumped => Some(p),
             _ => None,
         };
         match blur_from {
             Some(prev) => {
+                self.accum.fill(0.0);
                 // Exposure over the last half frame interval; the last sample is the frame's own
                 // pose, whose depth is returned.
                 let wgt = 1.0 / samples as f32;
@@ -265,12 +384,12 @@ impl Simulator {
                     let p = prev.lerp(&pose, a);
                     let ts = t - (1.0 - a) * dt;
                     let last = k + 1 == samples;
-                    self.render_view_linear(&p, ts, wgt, last);
+                    self.render_view_linear(&p, ts, wgt, last, None);
                 }
+                self.finish(i, rgb, depth_mm);
             }
-            None => self.render_view_linear(&pose, t, 1.0, true),
+            None => self.render_view_linear(&pose, t, 1.0, true, Some((rgb, depth_mm, i))),
         }
-        self.finish(i, rgb, depth_mm);
         self.prev_pose = Some(pose);
         self.next += 1;
         Ok(FrameInfo {
@@ -296,9 +415,7 @@ impl Simulator {
         if !(t_s.is_finite() && pose.t.iter().all(|v| v.is_finite()) && pose.q.iter().all(|v| v.is_finite())) {
             return Err(SimError::InvalidConfig("pose and time must be finite".into()));
         }
-        self.accum.fill(0.0);
-        self.render_view_linear(pose, t_s, 1.0, true);
-        self.finish(noise_index, rgb, depth_mm);
+        self.render_view_linear(pose, t_s, 1.0, true, Some((rgb, depth_mm, noise_index)));
         Ok(())
     }
 
@@ -321,33 +438,36 @@ impl Simulator {
         Ok(())
     }
 
-    /// Tone-maps the accumulated radiance, adds sensor noise and writes the caller buffers.
+    /// Tone-maps the accumulated radiance, adds sensor noise and writes the caller buffers (used
+    /// with motion blur, where several views are accumulated first).
     fn finish(&mut self, index: u64, rgb: &mut [u8], depth_mm: &mut [f32]) {
-        let mut rng = Rng::new(self.cfg.seed, 0x6e6f_6973_0000_0000 ^ index); // "nois"
-        let noisy = self.cfg.noise > 0.0;
-        let scale = (LUT_N - 1) as f32 / LUT_MAX.sqrt();
-        for (p, ray) in self.rays.iter().enumerate() {
-            let out = &mut rgb[3 * p..3 * p + 3];
-            if ray[3] <= 0.0 {
-                out.fill(0);
-                depth_mm[p] = 0.0;
-                continue;
-            }
-            depth_mm[p] = self.depth_tmp[p];
-            let g = if noisy { rng.gauss3() } else { [0.0; 3] };
-            for c in 0..3 {
-                let lin = self.accum[3 * p + c].max(0.0);
-                let idx = ((lin.sqrt() * scale) as usize).min(LUT_N - 1);
-                let v = self.lut[idx];
-                let s = self.sigma[(v as usize).min(255)];
-                out[c] = (v + s * g[c] + 0.5).clamp(0.0, 255.0) as u8;
+        let mut rng = Rng::new(self.cfg.seed, NOISE_STREAM ^ index);
+        self.clear_outside(rgb, depth_mm);
+        let tone = ToneMap::new(&self.lut, &self.sigma, self.cfg.noise > 0.0);
+        let w = self.cfg.size.width as usize;
+        for row in self.first_row.max(0)..=self.last_row {
+            let (lo, hi) = self.spans[row as usize];
+            for colm in lo..=hi {
+                let p = row as usize * w + colm as usize;
+                depth_mm[p] = self.depth_tmp[p];
+                let a = &self.accum[3 * p..3 * p + 3];
+                let g = tone.noise(&mut rng);
+                rgb[3 * p..3 * p + 3].copy_from_slice(&tone.apply([a[0], a[1], a[2]], g));
             }
         }
     }
 
-    /// Renders linear radiance from `pose` at time `t_s`, adding `weight` times it into `accum`;
-    /// writes `depth_tmp` when `keep_depth`.
-    fn render_view_linear(&mut self, pose: &Pose, t_s: f64, weight: f32, keep_depth: bool) {
+    /// Renders the view from `pose` at time `t_s`: into the caller buffers `out` when given,
+    /// otherwise adding `weight` times the linear radiance into `accum` (and the depth into
+    /// `depth_tmp` when `keep_depth`).
+    fn render_view_linear(
+        &mut self,
+        pose: &Pose,
+        t_s: f64,
+        weight: f32,
+        keep_depth: bool,
+        out: Option<(&mut [u8], &mut [f32], u64)>,
+    ) {
         let cfg = self.cfg;
         let def: Deform = self.tube.deform_at(t_s, cfg.deform_amplitude, cfg.seed);
         // Work in the tube's local frame: shift z by whole periods so that f32 keeps precision.
@@ -365,7 +485,7 @@ impl Simulator {
         };
         let nr = self.build_mesh(&view);
         self.rasterise_mesh(nr);
-        self.shade(&view, weight, keep_depth);
+        self.shade(&view, weight, keep_depth, out);
     }
 
     /// Builds the mesh rings (camera-frame vertices in `verts`) over the stretch of lumen the
@@ -422,13 +542,55 @@ impl Simulator {
             y: fy * p.y / p.z + cy,
             iz: 1.0 / p.z,
         };
+        // Project every vertex once, with an out-code: 1 behind the near plane, 2/4/8/16 beyond
+        // the left/right/top/bottom edge of the picture.
+        let (wmax, hmax) = (self.cfg.size.width as f32, self.cfg.size.height as f32);
+        self.sverts.clear();
+        self.outcode.clear();
+        for v in &self.verts {
+            if v.z >= NEAR_MM {
+                let sv = proj(*v);
+                let mut oc = 0u8;
+                if sv.x < -1.0 {
+                    oc |= 2;
+                }
+                if sv.x > wmax {
+                    oc |= 4;
+                }
+                if sv.y < -1.0 {
+                    oc |= 8;
+                }
+                if sv.y > hmax {
+                    oc |= 16;
+                }
+                self.sverts.push(sv);
+                self.outcode.push(oc);
+            } else {
+                self.sverts.push(ScreenVert::default());
+                self.outcode.push(1);
+            }
+        }
         for r in 0..nr.saturating_sub(1) {
             for j in 0..NSEG {
                 let j1 = (j + 1) % NSEG;
-                let a = self.verts[r * NSEG + j];
-                let b = self.verts[r * NSEG + j1];
-                let c = self.verts[(r + 1) * NSEG + j1];
-                let d = self.verts[(r + 1) * NSEG + j];
+                let ia = r * NSEG + j;
+                let ib = r * NSEG + j1;
+                let ic = (r + 1) * NSEG + j1;
+                let id = (r + 1) * NSEG + j;
+                let oc = [self.outcode[ia], self.outcode[ib], self.outcode[ic], self.outcode[id]];
+                if oc[0] & oc[1] & oc[2] & oc[3] != 0 {
+                    continue;
+                }
+                if (oc[0] | oc[1] | oc[2] | oc[3]) & 1 == 0 {
+                    let (a, b, c, d) = (self.sverts[ia], self.sverts[ib], self.sverts[ic], self.sverts[id]);
+                    self.raster(a, b, c);
+                    self.raster(a, c, d);
+                    continue;
+                }
+                let a = self.verts[ia];
+                let b = self.verts[ib];
+                let c = self.verts[ic];
+                let d = self.verts[id];
                 for tri in [[a, b, c], [a, c, d]] {
                     let near = tri.iter().filter(|v| v.z >= NEAR_MM).count();
                     if near == 3 {
@@ -465,9 +627,20 @@ impl Simulator {
         }
     }
 
-    /// Refines every covered pixel's depth with a Newton step on the exact wall and shades it.
+    /// Refines every covered pixel's depth with a Newton step on the exact wall and shades it,
+    /// in batches of up to [`BATCH`] pixels of a row (structure-of-arrays, so that the arithmetic
+    /// vectorises; the results do not depend on the batching). With `out` (the caller's RGB and
+    /// depth buffers and the frame index for the noise) the pixels are tone-mapped and written
+    /// there directly; without it, `weight` times the linear radiance is added into `accum` and,
+    /// when `keep_depth`, the depth goes to `depth_tmp`.
     #[inline(never)]
-    fn shade(&mut self, view: &View, weight: f32, keep_depth: bool) {
+    fn shade(
+        &mut self,
+        view: &View,
+        weight: f32,
+        keep_depth: bool,
+        mut out: Option<(&mut [u8], &mut [f32], u64)>,
+    ) {
         let cfg = self.cfg;
         let View { cam, ex, ey, ez, def } = *view;
         let max_depth = cfg.max_depth_mm as f32;
@@ -476,83 +649,156 @@ impl Simulator {
         let tex_x = TW as f32 / (2.0 * PI);
         let tex_y = 1.0 / DS_TEX;
         let light = LIGHT * cfg.exposure as f32;
+        let mut rng = Rng::new(cfg.seed, NOISE_STREAM ^ out.as_ref().map_or(0, |o| o.2));
+        if let Some((rgb, depth, _)) = out.as_mut() {
+            self.clear_outside(rgb, depth);
+        }
+        let tone = ToneMap::new(&self.lut, &self.sigma, cfg.noise > 0.0);
+        let wb = &mut *self.wall;
+        let sb = &mut *self.batch;
+        let tube = &self.tube;
+        let tex = &self.tex;
         for row in self.first_row.max(0)..=self.last_row {
             let (lo, hi) = self.spans[row as usize];
-            for colm in lo..=hi {
-                let p = row as usize * w + colm as usize;
-                let ray = self.rays[p];
-                let iz = self.inv_z[p];
-                if iz <= iz_far {
-                    if keep_depth {
-                        self.depth_tmp[p] = 0.0;
-                    }
-                    continue;
+            let mut start = lo;
+            while start <= hi {
+                let n = ((hi - start + 1) as usize).min(BATCH);
+                let p0 = row as usize * w + start as usize;
+                start += n as i32;
+                // A. Inputs and the mesh's first guess of the hit point.
+                sb.rx[..n].copy_from_slice(&self.ray_x[p0..p0 + n]);
+                sb.ry[..n].copy_from_slice(&self.ray_y[p0..p0 + n]);
+                sb.rinv[..n].copy_from_slice(&self.ray_inv[p0..p0 + n]);
+                sb.gain[..n].copy_from_slice(&self.ray_gain[p0..p0 + n]);
+                sb.iz[..n].copy_from_slice(&self.inv_z[p0..p0 + n]);
+                for k in 0..BATCH {
+                    let iz = sb.iz[k];
+                    let z0 = 1.0 / iz;
+                    let (rx, ry) = (sb.rx[k], sb.ry[k]);
+                    let dwx = rx * ex[0] + ry * ey[0] + ez[0];
+                    let dwy = rx * ex[1] + ry * ey[1] + ez[1];
+                    let dwz = rx * ex[2] + ry * ey[2] + ez[2];
+                    sb.z0[k] = z0;
+                    sb.dwx[k] = dwx;
+                    sb.dwy[k] = dwy;
+                    sb.dwz[k] = dwz;
+                    sb.px[k] = cam[0] + z0 * dwx;
+                    sb.py[k] = cam[1] + z0 * dwy;
+                    sb.pz[k] = cam[2] + z0 * dwz;
                 }
-                let z0 = 1.0 / iz;
-                let dw = [
-                    ray[0] * ex[0] + ray[1] * ey[0] + ez[0],
-                    ray[0] * ex[1] + ray[1] * ey[1] + ez[1],
-                    ray[0] * ex[2] + ray[1] * ey[2] + ez[2],
-                ];
-                let p0 = [cam[0] + z0 * dw[0], cam[1] + z0 * dw[1], cam[2] + z0 * dw[2]];
-                let e = self.tube.eval(p0, &def);
-                let slope = e.grad[0] * dw[0] + e.grad[1] * dw[1] + e.grad[2] * dw[2];
-                let mut dz = 0.0;
-                if slope > 1e-3 {
-                    let step = -e.f / slope;
-                    if step.abs() <= 0.05 * z0 + 0.2 {
-                        dz = step;
-                    }
+                // B. The exact wall at the guess.
+                tube.eval_batch(n, &sb.px, &sb.py, &sb.pz, &def, wb);
+                // C. One Newton step along the ray, texture coordinates, geometric normal.
+                for k in 0..BATCH {
+                    let (dwx, dwy, dwz) = (sb.dwx[k], sb.dwy[k], sb.dwz[k]);
+                    let z0 = sb.z0[k];
+                    let slope = wb.gx[k] * dwx + wb.gy[k] * dwy + wb.gz[k] * dwz;
+                    let step = -wb.f[k] / slope;
+                    let dz = if slope > 1e-3 && step.abs() <= 0.05 * z0 + 0.2 {
+                        step
+                    } else {
+                        0.0
+                    };
+                    let z1 = z0 + dz;
+                    let valid = sb.iz[k] > iz_far && z1 < max_depth;
+                    sb.valid[k] = valid;
+                    sb.z1[k] = if valid { z1 } else { 0.0 };
+                    let iz1 = if dz == 0.0 { sb.iz[k] } else { 1.0 / z1 };
+                    let u1 = wb.u[k] + dz * dwx;
+                    let v1 = wb.v[k] + dz * dwy;
+                    let arc = wb.arc[k] + dz * dwz;
+                    sb.tx[k] = atan2_approx(v1, u1) * tex_x;
+                    sb.ty[k] = arc * tex_y;
+                    let inv_gl = 1.0
+                        / (wb.gx[k] * wb.gx[k] + wb.gy[k] * wb.gy[k] + wb.gz[k] * wb.gz[k])
+                            .sqrt()
+                            .max(1e-6);
+                    sb.nx[k] = -wb.gx[k] * inv_gl;
+                    sb.ny[k] = -wb.gy[k] * inv_gl;
+                    sb.nz[k] = -wb.gz[k] * inv_gl;
+                    let rinv = sb.rinv[k];
+                    sb.irr[k] = light * sb.gain[k] * rinv * rinv * iz1 * iz1;
                 }
-                let z1 = z0 + dz;
-                if z1 >= max_depth {
-                    if keep_depth {
-                        self.depth_tmp[p] = 0.0;
-                    }
-                    continue;
+                // D. Texture lookups.
+                for k in 0..n {
+                    let (alb, bump) = tex.sample(sb.tx[k], sb.ty[k]);
+                    sb.alb[0][k] = alb[0];
+                    sb.alb[1][k] = alb[1];
+                    sb.alb[2][k] = alb[2];
+                    sb.alb[3][k] = alb[3];
+                    sb.bump[0][k] = bump[0];
+                    sb.bump[1][k] = bump[1];
                 }
-                if keep_depth {
-                    self.depth_tmp[p] = z1;
-                }
-                let iz1 = if dz == 0.0 { iz } else { 1.0 / z1 };
-                // Surface point, texture coordinates, normal (inwards) with the mucosa's bumps.
-                let u1 = e.u + dz * dw[0];
-                let v1 = e.v + dz * dw[1];
-                let arc = e.arc + dz * dw[2] * e.arc_s;
-                let th = atan2_approx(v1, u1);
-                let (alb, bump) = self.tex.sample(th * tex_x, arc * tex_y);
-                let inv_gl = 1.0
-                    / (e.grad[0] * e.grad[0] + e.grad[1] * e.grad[1] + e.grad[2] * e.grad[2])
-                        .sqrt()
-                        .max(1e-6);
-                let inv_rr = 1.0 / (u1 * u1 + v1 * v1).sqrt().max(1e-6);
-                let (tc, ts) = (-v1 * inv_rr, u1 * inv_rr);
+                // E. Lighting: a point light at the tip, so the light direction is the reversed
+                // view ray (rinv = 1 / |ray|). Tangent around the lumen is (-sin, cos, 0), along it
+                // (0, 0, 1).
                 let kb = 0.6;
-                let n = [
-                    -e.grad[0] * inv_gl + kb * bump[0] * tc,
-                    -e.grad[1] * inv_gl + kb * bump[0] * ts,
-                    -e.grad[2] * inv_gl + kb * bump[1],
-                ];
-                let nn = n[0] * n[0] + n[1] * n[1] + n[2] * n[2];
-                // The light sits at the tip: the light direction is the reversed view ray
-                // (ray[2] holds 1 / |ray|).
-                let ndl0 = -(n[0] * dw[0] + n[1] * dw[1] + n[2] * dw[2]) * ray[2];
-                let ndl = if ndl0 > 0.0 { ndl0 / nn.sqrt().max(1e-6) } else { 0.0 };
-                let irr = light * ray[3] * ray[2] * ray[2] * iz1 * iz1;
-                // Mucosa is translucent: wrap the diffuse term a little.
-                let diff = irr * (0.85 * ndl + 0.15);
-                let n2 = ndl * ndl;
-                let n4 = n2 * n2;
-                let n8 = n4 * n4;
-                let n16 = n8 * n8;
-                let n32 = n16 * n16;
-                let n64 = n32 * n32;
-                let spec = irr * alb[3] * (1.6 * n64 + 0.08 * n8);
-                let out = &mut self.accum[3 * p..3 * p + 3];
-                out[0] += weight * (alb[0] * diff + spec);
-                out[1] += weight * (alb[1] * diff + 0.96 * spec);
-                out[2] += weight * (alb[2] * diff + 0.93 * spec);
+                for k in 0..BATCH {
+                    let b0 = kb * sb.bump[0][k];
+                    let nx = sb.nx[k] - b0 * wb.sin[k];
+                    let ny = sb.ny[k] + b0 * wb.cos[k];
+                    let nz = sb.nz[k] + kb * sb.bump[1][k];
+                    let inv_nl = 1.0 / (nx * nx + ny * ny + nz * nz).sqrt().max(1e-6);
+                    let ndl = (-(nx * sb.dwx[k] + ny * sb.dwy[k] + nz * sb.dwz[k])
+                        * (sb.rinv[k] * inv_nl))
+                        .clamp(0.0, 1.0);
+                    let irr = sb.irr[k];
+                    // Mucosa is translucent: wrap the diffuse term a little.
+                    let diff = irr * (0.85 * ndl + 0.15);
+                    let n2 = ndl * ndl;
+                    let n4 = n2 * n2;
+                    let n8 = n4 * n4;
+                    let n16 = n8 * n8;
+                    let n32 = n16 * n16;
+                    let n64 = n32 * n32;
+                    let spec = irr * sb.alb[3][k] * (1.6 * n64 + 0.08 * n8);
+                    let valid = sb.valid[k];
+                    sb.lin[0][k] = if valid { sb.alb[0][k] * diff + spec } else { 0.0 };
+                    sb.lin[1][k] = if valid { sb.alb[1][k] * diff + 0.96 * spec } else { 0.0 };
+                    sb.lin[2][k] = if valid { sb.alb[2][k] * diff + 0.93 * spec } else { 0.0 };
+                }
+                // F. Output.
+                match out.as_mut() {
+                    Some((rgb, depth, _)) => {
+                        depth[p0..p0 + n].copy_from_slice(&sb.z1[..n]);
+                        for k in 0..n {
+                            let g = tone.noise(&mut rng);
+                            let lin = [sb.lin[0][k], sb.lin[1][k], sb.lin[2][k]];
+                            let q = 3 * (p0 + k);
+                            rgb[q..q + 3].copy_from_slice(&tone.apply(lin, g));
+                        }
+                    }
+                    None => {
+                        if keep_depth {
+                            self.depth_tmp[p0..p0 + n].copy_from_slice(&sb.z1[..n]);
+                        }
+                        for k in 0..n {
+                            let q = 3 * (p0 + k);
+                            let acc = &mut self.accum[q..q + 3];
+                            acc[0] += weight * sb.lin[0][k];
+                            acc[1] += weight * sb.lin[1][k];
+                            acc[2] += weight * sb.lin[2][k];
+                        }
+                    }
+                }
             }
+        }
+    }
+
+    /// Zeroes the pixels outside the round field of view.
+    fn clear_outside(&self, rgb: &mut [u8], depth: &mut [f32]) {
+        let w = self.cfg.size.width as usize;
+        for (row, &(lo, hi)) in self.spans.iter().enumerate() {
+            let (a, b) = if lo > hi {
+                (w, w)
+            } else {
+                (lo as usize, hi as usize + 1)
+            };
+            let base = row * w;
+            depth[base..base + a].fill(0.0);
+            depth[base + b..base + w].fill(0.0);
+            rgb[3 * base..3 * (base + a)].fill(0);
+            rgb[3 * (base + b)..3 * (base + w)].fill(0);
         }
     }
 
@@ -564,13 +810,17 @@ impl Simulator {
         if !(area > 0.0) {
             return;
         }
-        let ymin = a.y.min(b.y).min(c.y).ceil().max(self.first_row as f32);
-        let ymax = a.y.max(b.y).max(c.y).floor().min(self.last_row as f32);
+        // Bounding box in whole pixels, clamped to the field of view (also keeps the integer
+        // conversions in range).
+        let lim = |v: f32, lo: f32, hi: f32| v.max(lo).min(hi);
+        let ymin = -floor_i32(-lim(a.y.min(b.y).min(c.y), -2.0, 1e5)) as f32;
+        let ymin = ymin.max(self.first_row as f32);
+        let ymax = (floor_i32(lim(a.y.max(b.y).max(c.y), -2.0, 1e5)) as f32).min(self.last_row as f32);
         if ymin > ymax {
             return;
         }
-        let xmin = a.x.min(b.x).min(c.x).ceil().max(0.0);
-        let xmax = a.x.max(b.x).max(c.x).floor();
+        let xmin = (-floor_i32(-lim(a.x.min(b.x).min(c.x), -2.0, 1e5)) as f32).max(0.0);
+        let xmax = floor_i32(lim(a.x.max(b.x).max(c.x), -2.0, 1e5)) as f32;
         let inv_area = 1.0 / area;
         let eps = -1e-5 * area;
         let w = self.cfg.size.width as usize;

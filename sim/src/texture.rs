@@ -79,7 +79,7 @@ impl Texture {
         let nw = Noise { seed: rng.next_u64(), gx: 64, gy: 128 };
         // Base hue of this patient's mucosa.
         let hue = rng.range(-1.0, 1.0) as f32;
-        let base = [0.80 + 0.06 * hue, 0.17 - 0.03 * hue, 0.13 - 0.02 * hue];
+        let base = [0.82 + 0.06 * hue, 0.15 - 0.03 * hue, 0.11 - 0.02 * hue];
 
         let mut albedo = vec![[0f32; 3]; TW * TH];
         let mut height = vec![0f32; TW * TH];
@@ -109,7 +109,7 @@ impl Texture {
                 x: rng.range(0.0, TW as f64) as f32,
                 y: rng.range(0.0, TH as f64) as f32,
                 heading: rng.range(0.0, core::f64::consts::TAU) as f32,
-                width: rng.range(1.6, 3.6) as f32,
+                width: rng.range(2.0, 4.5) as f32,
                 depth: rng.range(0.0, 1.0) as f32,
                 steps: 250 + rng.below(350) as u32,
             });
@@ -142,7 +142,7 @@ impl Texture {
             }
         }
         // Capillary meshwork: many short thin segments.
-        for _ in 0..900 {
+        for _ in 0..500 {
             let mut x = rng.range(0.0, TW as f64) as f32;
             let mut y = rng.range(0.0, TH as f64) as f32;
             let mut h = rng.range(0.0, core::f64::consts::TAU) as f32;
@@ -193,9 +193,9 @@ impl Texture {
         let y1 = (y + r).ceil() as i64;
         // Colour of the vessel: superficial red-purple, deep bluish and faint.
         let col = [
-            0.30 - 0.10 * depth,
-            0.025 + 0.03 * depth,
-            0.045 + 0.08 * depth,
+            0.36 - 0.12 * depth,
+            0.02 + 0.02 * depth,
+            0.03 + 0.07 * depth,
         ];
         let opacity = 0.9 - 0.5 * depth;
         for yy in y0..=y1 {

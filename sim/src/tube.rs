@@ -25,6 +25,8 @@ pub const DS: f64 = 0.25;
 const N: usize = (PERIOD_MM / DS) as usize;
 const MASK: i32 = N as i32 - 1;
 const NF: usize = 13;
+/// Fields padded to a multiple of four lanes.
+const NP: usize = 16;
 
 // Field indices.
 const FX: usize = 0;
@@ -58,6 +60,7 @@ pub(crate) struct Deform {
 
 /// The result of evaluating the wall function at a point.
 #[derive(Clone, Copy, Debug)]
+#[cfg_attr(not(test), allow(dead_code))]
 pub(crate) struct WallEval {
     /// Signed radial distance to the wall, `r - R`, mm (negative inside the lumen).
     pub f: f32,
@@ -67,6 +70,10 @@ pub(crate) struct WallEval {
     pub u: f32,
     /// Offset of the point from the centreline in y, mm.
     pub v: f32,
+    /// Cosine of the point's angle around the centreline.
+    pub cos: f32,
+    /// Sine of the point's angle around the centreline.
+    pub sin: f32,
     /// Texture coordinate along the wall at the point's `s`, mm.
     pub arc: f32,
     /// Its derivative with respect to `s`.
@@ -75,8 +82,9 @@ pub(crate) struct WallEval {
 
 /// A tube generated from a seed and the tube settings.
 pub(crate) struct Tube {
-    /// `N` samples of `NF` fields.
-    fields: Vec<[f32; NF]>,
+    /// Per segment `i` (between samples `i + 0.5` and `i + 1.5`), the quadratic B-spline of every
+    /// field as polynomial coefficients `k0 + k1 t + k2 t^2`, padded to `NP` lanes.
+    seg: Vec<[[f32; NP]; 3]>,
     /// Mean slope of the texture's axial coordinate against `s`.
     arc_slope: f32,
     /// Largest fraction by which deformation can shrink the radius.
@@ -244,7 +252,7 @@ impl Tube {
             f[FL] = (arc[i] * k - alpha * i as f64 * DS) as f32;
         }
         Tube {
-            fields,
+            seg: Self::segments(&fields),
             arc_slope: alpha as f32,
             deform_max: if cfg.deforming {
                 cfg.deform_amplitude
@@ -262,12 +270,30 @@ impl Tube {
         let mut f = [0f32; NF];
         f[FR0] = radius_mm;
         Tube {
-            fields: vec![f; N],
+            seg: Self::segments(&vec![f; N]),
             arc_slope: 1.0,
             deform_max: 0.0,
             deforming: false,
             constriction_period: PERIOD_MM,
         }
+    }
+
+    /// Polynomial coefficients of the uniform quadratic B-spline through the samples.
+    fn segments(fields: &[[f32; NF]]) -> Vec<[[f32; NP]; 3]> {
+        (0..N)
+            .map(|i| {
+                let a = &fields[i];
+                let b = &fields[(i + 1) % N];
+                let c = &fields[(i + 2) % N];
+                let mut k = [[0f32; NP]; 3];
+                for f in 0..NF {
+                    k[0][f] = 0.5 * (a[f] + b[f]);
+                    k[1][f] = b[f] - a[f];
+                    k[2][f] = 0.5 * a[f] - b[f] + 0.5 * c[f];
+                }
+                k
+            })
+            .collect()
     }
 
     /// Deformation scalars at time `t_s` seconds for a deforming tube with amplitude `amp`.
@@ -311,51 +337,36 @@ impl Tube {
         self.constriction_period
     }
 
-    #[inline]
-    fn locate(s: f32) -> (usize, usize, usize, f32) {
+    #[inline(always)]
+    fn locate(s: f32) -> (usize, f32) {
         let x = s * (1.0 / DS as f32) - 0.5;
         let i = floor_i32(x);
-        let t = x - i as f32;
-        (
-            (i & MASK) as usize,
-            ((i + 1) & MASK) as usize,
-            ((i + 2) & MASK) as usize,
-            t,
-        )
+        ((i & MASK) as usize, x - i as f32)
     }
 
     /// Blended fields at `s` (mm) and their derivatives with respect to `s` (per mm).
-    #[inline]
-    fn blend(&self, s: f32) -> ([f32; NF], [f32; NF]) {
-        let (i0, i1, i2, t) = Self::locate(s);
-        let w0 = 0.5 * (1.0 - t) * (1.0 - t);
-        let w2 = 0.5 * t * t;
-        let w1 = 1.0 - w0 - w2;
+    #[inline(always)]
+    fn blend(&self, s: f32) -> ([f32; NP], [f32; NP]) {
+        let (i, t) = Self::locate(s);
+        let k = &self.seg[i];
         let inv = 1.0 / DS as f32;
-        let d0 = (t - 1.0) * inv;
-        let d1 = (1.0 - 2.0 * t) * inv;
-        let d2 = t * inv;
-        let (a, b, c) = (&self.fields[i0], &self.fields[i1], &self.fields[i2]);
-        let mut v = [0f32; NF];
-        let mut d = [0f32; NF];
-        for k in 0..NF {
-            v[k] = w0 * a[k] + w1 * b[k] + w2 * c[k];
-            d[k] = d0 * a[k] + d1 * b[k] + d2 * c[k];
+        let mut v = [0f32; NP];
+        let mut d = [0f32; NP];
+        for f in 0..NP {
+            v[f] = k[0][f] + t * (k[1][f] + t * k[2][f]);
+            d[f] = (k[1][f] + 2.0 * t * k[2][f]) * inv;
         }
         (v, d)
     }
 
     /// Blended fields at `s` (mm), values only.
-    #[inline]
-    fn blend_values(&self, s: f32) -> [f32; NF] {
-        let (i0, i1, i2, t) = Self::locate(s);
-        let w0 = 0.5 * (1.0 - t) * (1.0 - t);
-        let w2 = 0.5 * t * t;
-        let w1 = 1.0 - w0 - w2;
-        let (a, b, c) = (&self.fields[i0], &self.fields[i1], &self.fields[i2]);
-        let mut v = [0f32; NF];
-        for k in 0..NF {
-            v[k] = w0 * a[k] + w1 * b[k] + w2 * c[k];
+    #[inline(always)]
+    fn blend_values(&self, s: f32) -> [f32; NP] {
+        let (i, t) = Self::locate(s);
+        let k = &self.seg[i];
+        let mut v = [0f32; NP];
+        for f in 0..NP {
+            v[f] = k[0][f] + t * (k[1][f] + t * k[2][f]);
         }
         v
     }
@@ -390,7 +401,7 @@ impl Tube {
     /// Radius of the wall at `s` (mm) in the direction `(c1, s1) = (cos theta, sin theta)`, and the
     /// centreline `(X, Y)` there: one mesh vertex.
     #[inline]
-    pub fn ring_point(v: &[f32; NF], trig: &[f32; 6], def: &Deform) -> f32 {
+    pub fn ring_point(v: &[f32; NP], trig: &[f32; 6], def: &Deform) -> f32 {
         let [c1, s1, c2, s2, c3, s3] = *trig;
         let h = 1.0
             + v[FA1] * c1
@@ -406,13 +417,14 @@ impl Tube {
 
     /// Fields at the ring `s` (mm) for [`Tube::ring_point`], with the centreline at `[FX]`, `[FY]`.
     #[inline]
-    pub fn ring(&self, s: f32) -> ([f32; NF], f32, f32) {
+    pub fn ring(&self, s: f32) -> ([f32; NP], f32, f32) {
         let v = self.blend_values(s);
         (v, v[FX], v[FY])
     }
 
     /// Evaluates the wall function `r - R` and its gradient at the point `p` (mm, tube frame with
     /// `p[2]` the local axial coordinate).
+    #[cfg_attr(not(test), allow(dead_code))]
     #[inline(always)]
     pub fn eval(&self, p: [f32; 3], def: &Deform) -> WallEval {
         let (v, d) = self.blend(p[2]);
@@ -466,8 +478,137 @@ impl Tube {
             grad,
             u,
             v: w,
+            cos: c1,
+            sin: s1,
             arc: self.arc_slope * p[2] + v[FL],
             arc_s: self.arc_slope + d[FL],
+        }
+    }
+}
+
+/// Pixels evaluated together by [`Tube::eval_batch`] (structure-of-arrays, so that the arithmetic
+/// vectorises).
+pub(crate) const BATCH: usize = 64;
+
+/// [`WallEval`] for a batch of points, one array per quantity.
+pub(crate) struct WallBatch {
+    /// `r - R`, mm.
+    pub f: [f32; BATCH],
+    /// Gradient of `f`, x component.
+    pub gx: [f32; BATCH],
+    /// Gradient of `f`, y component.
+    pub gy: [f32; BATCH],
+    /// Gradient of `f`, z component.
+    pub gz: [f32; BATCH],
+    /// Offset from the centreline in x, mm.
+    pub u: [f32; BATCH],
+    /// Offset from the centreline in y, mm.
+    pub v: [f32; BATCH],
+    /// Cosine of the angle around the centreline.
+    pub cos: [f32; BATCH],
+    /// Sine of the angle around the centreline.
+    pub sin: [f32; BATCH],
+    /// Texture coordinate along the wall, mm.
+    pub arc: [f32; BATCH],
+    fv: [[f32; BATCH]; NP],
+    fd: [[f32; BATCH]; NP],
+}
+
+impl WallBatch {
+    pub fn new() -> Box<WallBatch> {
+        Box::new(WallBatch {
+            f: [0.0; BATCH],
+            gx: [0.0; BATCH],
+            gy: [0.0; BATCH],
+            gz: [0.0; BATCH],
+            u: [0.0; BATCH],
+            v: [0.0; BATCH],
+            cos: [0.0; BATCH],
+            sin: [0.0; BATCH],
+            arc: [0.0; BATCH],
+            fv: [[0.0; BATCH]; NP],
+            fd: [[0.0; BATCH]; NP],
+        })
+    }
+}
+
+impl Tube {
+    /// Evaluates the wall function at the first `n` points `(px, py, pz)` into `out`: the same
+    /// arithmetic as [`Tube::eval`], in the same order, so the results are bit-identical.
+    #[inline(never)]
+    pub fn eval_batch(
+        &self,
+        n: usize,
+        px: &[f32; BATCH],
+        py: &[f32; BATCH],
+        pz: &[f32; BATCH],
+        def: &Deform,
+        out: &mut WallBatch,
+    ) {
+        let n = n.min(BATCH);
+        // Gather the fields (scalar), transposing to one array per field.
+        for k in 0..n {
+            let (v, d) = self.blend(pz[k]);
+            for f in 0..NP {
+                out.fv[f][k] = v[f];
+                out.fd[f][k] = d[f];
+            }
+        }
+        let fv = &out.fv;
+        let fd = &out.fd;
+        let def = *def;
+        let arc_slope = self.arc_slope;
+        for k in 0..BATCH {
+            let u = px[k] - fv[FX][k];
+            let w = py[k] - fv[FY][k];
+            let r = (u * u + w * w).sqrt().max(1e-6);
+            let inv_r = 1.0 / r;
+            let c1 = u * inv_r;
+            let s1 = w * inv_r;
+            let c2 = c1 * c1 - s1 * s1;
+            let s2 = 2.0 * c1 * s1;
+            let c3 = c1 * c2 - s1 * s2;
+            let s3 = s1 * c2 + c1 * s2;
+            let h = 1.0
+                + fv[FA1][k] * c1
+                + fv[FB1][k] * s1
+                + fv[FA2][k] * c2
+                + fv[FB2][k] * s2
+                + fv[FA3][k] * c3
+                + fv[FB3][k] * s3;
+            let h_th = -fv[FA1][k] * s1 + fv[FB1][k] * c1 - 2.0 * fv[FA2][k] * s2
+                + 2.0 * fv[FB2][k] * c2
+                - 3.0 * fv[FA3][k] * s3
+                + 3.0 * fv[FB3][k] * c3;
+            let h_s = fd[FA1][k] * c1
+                + fd[FB1][k] * s1
+                + fd[FA2][k] * c2
+                + fd[FB2][k] * s2
+                + fd[FA3][k] * c3
+                + fd[FB3][k] * s3;
+            let dd = 1.0 + def.g0 + fv[FPS][k] * def.g1 + fv[FPC][k] * def.g2;
+            let dd_s = fd[FPS][k] * def.g1 + fd[FPC][k] * def.g2;
+            let kq = def.q0 + def.q1 * c2;
+            let cc = 1.0 - fv[FCO][k] * kq;
+            let cc_th = 2.0 * fv[FCO][k] * def.q1 * s2;
+            let cc_s = -fd[FCO][k] * kq;
+            let r0 = fv[FR0][k];
+            let hdc = h * dd * cc;
+            let big_r = r0 * hdc;
+            let r_th = r0 * dd * (h_th * cc + h * cc_th);
+            let r_s = fd[FR0][k] * hdc + r0 * (h_s * dd * cc + h * dd_s * cc + h * dd * cc_s);
+            let xs = fd[FX][k];
+            let ys = fd[FY][k];
+            let a = r_th * inv_r;
+            out.gx[k] = c1 + a * s1;
+            out.gy[k] = s1 - a * c1;
+            out.gz[k] = -(c1 * xs + s1 * ys) - r_s - a * (s1 * xs - c1 * ys);
+            out.f[k] = r - big_r;
+            out.u[k] = u;
+            out.v[k] = w;
+            out.cos[k] = c1;
+            out.sin[k] = s1;
+            out.arc[k] = arc_slope * pz[k] + fv[FL][k];
         }
     }
 }
@@ -506,6 +647,31 @@ mod tests {
                     e.grad[k]
                 );
             }
+        }
+    }
+
+    #[test]
+    fn batch_matches_scalar_bit_for_bit() {
+        let mut cfg = SimConfig::new(5, Size::new(64, 64));
+        cfg.deforming = true;
+        let tube = Tube::new(&cfg);
+        let def = tube.deform_at(1.3, 0.1, 5);
+        let mut rng = Rng::new(4, 4);
+        let mut out = WallBatch::new();
+        let (mut px, mut py, mut pz) = ([0f32; BATCH], [0f32; BATCH], [0f32; BATCH]);
+        for k in 0..BATCH {
+            pz[k] = rng.range(-50.0, 2100.0) as f32;
+            px[k] = rng.sym(30.0) as f32;
+            py[k] = rng.sym(30.0) as f32;
+        }
+        tube.eval_batch(BATCH, &px, &py, &pz, &def, &mut out);
+        for k in 0..BATCH {
+            let e = tube.eval([px[k], py[k], pz[k]], &def);
+            assert_eq!(e.f.to_bits(), out.f[k].to_bits());
+            assert_eq!(e.grad[0].to_bits(), out.gx[k].to_bits());
+            assert_eq!(e.grad[1].to_bits(), out.gy[k].to_bits());
+            assert_eq!(e.grad[2].to_bits(), out.gz[k].to_bits());
+            assert_eq!(e.arc.to_bits(), out.arc[k].to_bits());
         }
     }
 
