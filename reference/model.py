@@ -41,8 +41,10 @@ DISP_B = 0.005
 POSE_SCALE = [0.01, 0.01, 0.01, 1.0, 1.0, 1.0]
 #: Input size (rows, columns) of every preset.
 INPUT_SIZE = (192, 256)
-#: Pinhole intrinsics of the training camera at INPUT_SIZE, pixels: fx, fy, cx, cy.
-INTRINSICS = (128.0, 128.0, 128.0, 96.0)
+#: Pinhole intrinsics of the training camera at INPUT_SIZE, pixels: fx, fy, cx, cy, OpenCV convention
+#: (pixel centres at integer coordinates, so the centre of a 256 x 192 image is (127.5, 95.5)).
+#: fx = 128 gives a 90 degree horizontal field of view.
+INTRINSICS = (128.0, 128.0, 127.5, 95.5)
 
 
 def conv(cin: int, cout: int, k: int, stride: int) -> nn.Conv2d:

@@ -125,16 +125,18 @@ impl Header {
     }
 }
 
-/// The camera the model was trained with: pinhole intrinsics at the model's input size, pixels.
+/// The camera the model was trained with: pinhole intrinsics at the model's input size, pixels, in the
+/// OpenCV convention (pixel centres at integer coordinates: a centred principal point of a 256-wide
+/// input is 127.5).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Intrinsics {
     /// Focal length along x, pixels.
     pub fx: f32,
     /// Focal length along y, pixels.
     pub fy: f32,
-    /// Principal point x (column), pixels from the left edge of the first pixel.
+    /// Principal point x (column), pixels, 0 at the centre of the first column.
     pub cx: f32,
-    /// Principal point y (row), pixels.
+    /// Principal point y (row), pixels, 0 at the centre of the first row.
     pub cy: f32,
 }
 
@@ -399,7 +401,8 @@ impl<'a> Model<'a> {
         let taps = w.elements().unwrap_or(0) as u64; // K*K*Cin*Cout
         let px = |t: u16| self.tensor(t as usize).map(|d| d.dims[0] as u64 * d.dims[1] as u64).unwrap_or(0);
         match l.op {
-            Op::Conv | Op::DisparityHead | Op::PoseHead => taps * px(l.outputs[0]),
+            Op::Conv | Op::DisparityHead => taps * px(l.outputs[0]),
+            Op::PoseHead => taps * px(l.inputs[0]),
             Op::ConvLstm => taps * px(l.inputs[1]),
             Op::ConvTranspose => taps * px(l.inputs[0]),
             Op::Concat | Op::Activation => 0,

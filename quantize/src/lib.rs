@@ -1,1 +1,54 @@
-//! dsn-quantize
+//! dsn-quantize: turns a one-time-step DenseSLAMNet ONNX model into a dsn blob (format v1), and
+//! describes blobs. The library is what the `dsn-quantize` CLI and the test suites call.
+//!
+//! Pipeline: [`onnx_import::import`] (ONNX through tract-onnx to the [`ir::Graph`]) ->
+//! [`plan::plan`] (arena offsets) -> [`write::write_f32`] (bytes, verified by parsing them back).
+
+pub mod inspect;
+pub mod ir;
+pub mod onnx_import;
+pub mod plan;
+pub mod write;
+
+use std::path::Path;
+
+pub use write::AlignedBlob;
+
+/// Output precision of a conversion.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TargetPrecision {
+    /// The f32 reference: weights and activations in f32.
+    F32,
+    /// int8 (the numeric contract's int8 rules); needs calibration data.
+    Int8,
+    /// f16 storage with f32 accumulation.
+    F16,
+}
+
+/// Converts an ONNX file to blob bytes of `precision`. `intrinsics` overrides the model's
+/// `dsn.intrinsics` metadata (fx, fy, cx, cy in pixels at the input size).
+pub fn convert(onnx: &Path, precision: TargetPrecision, intrinsics: Option<[f32; 4]>) -> anyhow::Result<Vec<u8>> {
+    let graph = onnx_import::import(onnx, intrinsics)?;
+    match precision {
+        TargetPrecision::F32 => {
+            let plan = plan::plan(&graph);
+            Ok(write::write_f32(&graph, &plan)?)
+        }
+        TargetPrecision::Int8 | TargetPrecision::F16 => {
+            anyhow::bail!("precision {precision:?} is not implemented in this build; use --precision f32")
+        }
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder, so a failure leaves no
+/// partial file behind.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    let result = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}

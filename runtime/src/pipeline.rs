@@ -98,16 +98,15 @@ impl Config {
 
 /// The model's training intrinsics in the OpenCV convention used throughout this crate.
 ///
-/// The blob states its principal point from the left/top edge of the first pixel (a centred
-/// principal point of a 256-wide input is 128.0); this returns it from the first pixel's centre
-/// (127.5). Focal lengths are unchanged.
+/// The blob states them in the same convention (pixel centres at integer coordinates, so a centred
+/// principal point of a 256-wide input is 127.5), so they are passed through unchanged.
 pub fn model_intrinsics(meta: &Meta) -> Intrinsics {
     let k = meta.intrinsics;
     Intrinsics {
         fx: k.fx,
         fy: k.fy,
-        cx: k.cx - 0.5,
-        cy: k.cy - 0.5,
+        cx: k.cx,
+        cy: k.cy,
     }
 }
 

@@ -1,1 +1,100 @@
-//! Shared helpers for the cross-crate suites in `tests/tests/`.
+//! Shared helpers for the cross-crate suites in `tests/tests/`: paths to the committed models, a
+//! seeded generator, layout conversions between ONNX's NCHW and the core's `[H, W, C]`, and the error
+//! measures the suites assert on.
+
+use std::path::PathBuf;
+
+/// `tests/data/` of this repository.
+pub fn data_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data")
+}
+
+/// Path of a committed ONNX model, e.g. `onnx("tiny")`.
+pub fn onnx(preset: &str) -> PathBuf {
+    data_dir().join(format!("{preset}.onnx"))
+}
+
+/// A small seeded generator (xorshift64*), so the suites need no extra dependency and never change
+/// their inputs between runs or machines.
+pub struct Rng(u64);
+
+impl Rng {
+    /// A generator from a seed.
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// A uniform value in [0, 1).
+    pub fn unit(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+    }
+    /// A uniform byte.
+    pub fn byte(&mut self) -> u8 {
+        (self.next_u64() >> 56) as u8
+    }
+}
+
+/// `[C, H, W]` (NCHW with N = 1) to `[H, W, C]`.
+pub fn chw_to_hwc(x: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
+    let mut out = vec![0f32; x.len()];
+    for ch in 0..c {
+        for p in 0..h * w {
+            out[p * c + ch] = x[ch * h * w + p];
+        }
+    }
+    out
+}
+
+/// `[H, W, C]` to `[C, H, W]`.
+pub fn hwc_to_chw(x: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
+    let mut out = vec![0f32; x.len()];
+    for ch in 0..c {
+        for p in 0..h * w {
+            out[ch * h * w + p] = x[p * c + ch];
+        }
+    }
+    out
+}
+
+/// Normwise relative error: `max_i |got_i - want_i| / max_i |want_i|` (the L-infinity norm of the
+/// difference over that of the reference). `f32::INFINITY` when lengths differ or a value is not
+/// finite; 0 when both are all zeros.
+pub fn rel_err(got: &[f32], want: &[f32]) -> f32 {
+    if got.len() != want.len() || got.iter().chain(want).any(|v| !v.is_finite()) {
+        return f32::INFINITY;
+    }
+    let diff = got.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+    let norm = want.iter().map(|v| v.abs()).fold(0f32, f32::max);
+    if norm == 0.0 {
+        if diff == 0.0 {
+            0.0
+        } else {
+            f32::INFINITY
+        }
+    } else {
+        diff / norm
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_round_trip_and_error_measure() {
+        let x: Vec<f32> = (0..24).map(|v| v as f32).collect();
+        let hwc = chw_to_hwc(&x, 2, 3, 4);
+        assert_eq!(hwc[1], 12.0); // pixel 0, channel 1
+        assert_eq!(hwc_to_chw(&hwc, 2, 3, 4), x);
+        assert_eq!(rel_err(&[1.0, 2.0], &[1.0, 2.0]), 0.0);
+        assert!((rel_err(&[1.0, 2.1], &[1.0, 2.0]) - 0.05).abs() < 1e-6);
+        assert_eq!(rel_err(&[1.0], &[1.0, 2.0]), f32::INFINITY);
+        assert_eq!(rel_err(&[f32::NAN], &[1.0]), f32::INFINITY);
+    }
+}
