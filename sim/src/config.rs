@@ -268,13 +268,15 @@ impl SimConfig {
         c.speed_mm_s = 25.0 + 40.0 * u(6);
         c.noise = 1.0 + 3.0 * u(7);
         let v = mix64(h ^ 0x6d6f);
-        c.deforming = (v & 0xff) % 3 == 0;
+        let third = (v & 0xff) % 3;
+        c.deforming = third < 1;
         c.motion = match (v >> 8) % 8 {
             0 | 1 => Motion::Jumps,
             2 => Motion::Random,
             _ => Motion::Smooth,
         };
-        c.motion_blur = if (v >> 16) % 6 == 0 { 3 } else { 0 };
+        let sixth = (v >> 16) % 6;
+        c.motion_blur = if sixth < 1 { 3 } else { 0 };
         c
     }
 
@@ -387,8 +389,9 @@ impl SimConfig {
         };
         let num = |k: &str| -> Result<f64, SimError> {
             let v = get(k)?;
-            v.parse::<f64>()
-                .map_err(|_| SimError::InvalidConfig(format!("settings: `{k}` = `{v}` is not a number")))
+            v.parse::<f64>().map_err(|_| {
+                SimError::InvalidConfig(format!("settings: `{k}` = `{v}` is not a number"))
+            })
         };
         let int = |k: &str| -> Result<u64, SimError> {
             let v = get(k)?;
@@ -472,7 +475,9 @@ mod tests {
 
     #[test]
     fn preset_gives_variety() {
-        let cs: Vec<SimConfig> = (0..48).map(|s| SimConfig::preset(s, Size::new(64, 64))).collect();
+        let cs: Vec<SimConfig> = (0..48)
+            .map(|s| SimConfig::preset(s, Size::new(64, 64)))
+            .collect();
         assert!(cs.iter().any(|c| c.deforming));
         assert!(cs.iter().any(|c| !c.deforming));
         assert!(cs.iter().any(|c| c.motion == Motion::Jumps));

@@ -24,9 +24,11 @@ impl ContactSheet {
 fn turbo(t: f32) -> [u8; 3] {
     let t = t.clamp(0.0, 1.0);
     let r = 0.135_721_4
-        + t * (4.615_392_6 + t * (-42.660_323 + t * (132.131_08 + t * (-152.942_39 + t * 59.286_38))));
+        + t * (4.615_392_6
+            + t * (-42.660_323 + t * (132.131_08 + t * (-152.942_39 + t * 59.286_38))));
     let g = 0.091_402_61
-        + t * (2.194_188_4 + t * (4.842_966_6 + t * (-14.185_033 + t * (4.277_298_5 + t * 2.829_566))));
+        + t * (2.194_188_4
+            + t * (4.842_966_6 + t * (-14.185_033 + t * (4.277_298_5 + t * 2.829_566))));
     let b = 0.106_673_3
         + t * (12.641_946 + t * (-60.582_05 + t * (110.362_77 + t * (-89.903_11 + t * 27.348_25))));
     let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
@@ -80,15 +82,19 @@ pub fn default_contact_configs(size: Size) -> Vec<SimConfig> {
 /// Renders each of `configs` up to the largest of `frames` and lays out, one row per sequence,
 /// the listed frames each followed by its colour-mapped depth, with 2-pixel gaps.
 pub fn contact_sheet(configs: &[SimConfig], frames: &[u64]) -> Result<ContactSheet, SimError> {
-    let first = configs
-        .first()
-        .ok_or_else(|| SimError::InvalidConfig("contact sheet needs at least one sequence".into()))?;
+    let first = configs.first().ok_or_else(|| {
+        SimError::InvalidConfig("contact sheet needs at least one sequence".into())
+    })?;
     if frames.is_empty() {
-        return Err(SimError::InvalidConfig("contact sheet needs at least one frame index".into()));
+        return Err(SimError::InvalidConfig(
+            "contact sheet needs at least one frame index".into(),
+        ));
     }
     let tile = first.size;
     if configs.iter().any(|c| c.size != tile) {
-        return Err(SimError::InvalidConfig("contact sheet sequences must share one size".into()));
+        return Err(SimError::InvalidConfig(
+            "contact sheet sequences must share one size".into(),
+        ));
     }
     let gap = 2usize;
     let (th, tw) = (tile.height as usize, tile.width as usize);

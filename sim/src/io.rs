@@ -152,7 +152,10 @@ pub fn encode_depth_png(depth_mm: &[f32], size: Size) -> Result<Vec<u8>, SimErro
     )
 }
 
-fn decode_png(path: &Path, bytes: &[u8]) -> Result<(Size, png::ColorType, png::BitDepth, Vec<u8>), SimError> {
+fn decode_png(
+    path: &Path,
+    bytes: &[u8],
+) -> Result<(Size, png::ColorType, png::BitDepth, Vec<u8>), SimError> {
     let mut dec = png::Decoder::new(bytes);
     dec.set_transformations(png::Transformations::IDENTITY);
     let mut reader = dec.read_info().map_err(|e| png_err(path, e))?;
@@ -173,10 +176,17 @@ pub fn decode_depth_png(bytes: &[u8]) -> Result<(Size, Vec<f32>), SimError> {
     decode_depth_at(Path::new("<memory>"), bytes, DEPTH_UNITS_PER_MM)
 }
 
-fn decode_depth_at(path: &Path, bytes: &[u8], units_per_mm: f64) -> Result<(Size, Vec<f32>), SimError> {
+fn decode_depth_at(
+    path: &Path,
+    bytes: &[u8],
+    units_per_mm: f64,
+) -> Result<(Size, Vec<f32>), SimError> {
     let (size, ct, bd, buf) = decode_png(path, bytes)?;
     if ct != png::ColorType::Grayscale || bd != png::BitDepth::Sixteen {
-        return Err(png_err(path, format!("expected 16-bit grey, got {ct:?} {bd:?}")));
+        return Err(png_err(
+            path,
+            format!("expected 16-bit grey, got {ct:?} {bd:?}"),
+        ));
     }
     let d = buf
         .chunks_exact(2)
@@ -188,20 +198,28 @@ fn decode_depth_at(path: &Path, bytes: &[u8], units_per_mm: f64) -> Result<(Size
 fn decode_rgb_at(path: &Path, bytes: &[u8]) -> Result<(Size, Vec<u8>), SimError> {
     let (size, ct, bd, buf) = decode_png(path, bytes)?;
     if ct != png::ColorType::Rgb || bd != png::BitDepth::Eight {
-        return Err(png_err(path, format!("expected 8-bit RGB, got {ct:?} {bd:?}")));
+        return Err(png_err(
+            path,
+            format!("expected 8-bit RGB, got {ct:?} {bd:?}"),
+        ));
     }
     Ok((size, buf))
 }
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<(), SimError> {
     let mut f = fs::File::create(path).map_err(|e| SimError::io("create", path, e))?;
-    f.write_all(bytes).map_err(|e| SimError::io("write", path, e))?;
+    f.write_all(bytes)
+        .map_err(|e| SimError::io("write", path, e))?;
     Ok(())
 }
 
 /// Renders `frames` frames of `cfg` and writes them to `out_dir` in the TUM RGB-D layout (see the
 /// module docs). Fails if `out_dir` exists and is not empty. Returns the frames' infos.
-pub fn write_sequence(cfg: &SimConfig, frames: u64, out_dir: &Path) -> Result<Vec<FrameInfo>, SimError> {
+pub fn write_sequence(
+    cfg: &SimConfig,
+    frames: u64,
+    out_dir: &Path,
+) -> Result<Vec<FrameInfo>, SimError> {
     write_sequence_with(cfg, frames, out_dir, &WriteOptions::default())
 }
 
@@ -224,7 +242,9 @@ pub fn write_sequence_with(
     }
     let name = out_dir
         .file_name()
-        .ok_or_else(|| SimError::InvalidConfig(format!("output folder {} has no name", out_dir.display())))?
+        .ok_or_else(|| {
+            SimError::InvalidConfig(format!("output folder {} has no name", out_dir.display()))
+        })?
         .to_string_lossy()
         .into_owned();
     let mut existing = false;
@@ -233,7 +253,10 @@ pub fn write_sequence_with(
             return Err(SimError::io(
                 "use as output folder",
                 out_dir,
-                std::io::Error::new(std::io::ErrorKind::AlreadyExists, "exists and is not a folder"),
+                std::io::Error::new(
+                    std::io::ErrorKind::AlreadyExists,
+                    "exists and is not a folder",
+                ),
             ))
         }
         Ok(_) => {
@@ -369,7 +392,10 @@ fn read_list(dir: &Path, file: &str) -> Result<Vec<(f64, String)>, SimError> {
     for (n, l) in data_lines(&text) {
         let mut it = l.split_whitespace();
         let (Some(t), Some(f), None) = (it.next(), it.next(), it.next()) else {
-            return Err(fmt_err(&path, format!("line {n}: expected `timestamp filename`")));
+            return Err(fmt_err(
+                &path,
+                format!("line {n}: expected `timestamp filename`"),
+            ));
         };
         out.push((parse_f64(&path, n, t)?, f.to_string()));
     }
@@ -381,7 +407,8 @@ fn read_list(dir: &Path, file: &str) -> Result<Vec<(f64, String)>, SimError> {
 pub fn read_sequence(dir: &Path) -> Result<Sequence, SimError> {
     let settings_path = dir.join("settings.txt");
     let settings = read_text(&settings_path)?;
-    let config = SimConfig::from_settings_text(&settings).map_err(|e| fmt_err(&settings_path, e.to_string()))?;
+    let config = SimConfig::from_settings_text(&settings)
+        .map_err(|e| fmt_err(&settings_path, e.to_string()))?;
     let frames_declared = data_lines(&settings)
         .find_map(|(_, l)| {
             let (k, v) = l.split_once('=')?;
@@ -396,7 +423,10 @@ pub fn read_sequence(dir: &Path) -> Result<Sequence, SimError> {
         .ok_or_else(|| fmt_err(&kpath, "no data line"))?;
     let kv: Vec<&str> = kline.split_whitespace().collect();
     if kv.len() != 6 {
-        return Err(fmt_err(&kpath, format!("line {kn}: expected `width height fx fy cx cy`")));
+        return Err(fmt_err(
+            &kpath,
+            format!("line {kn}: expected `width height fx fy cx cy`"),
+        ));
     }
     let width = kv[0]
         .parse::<u32>()
@@ -422,7 +452,10 @@ pub fn read_sequence(dir: &Path) -> Result<Sequence, SimError> {
         .ok_or_else(|| fmt_err(&spath, "no data line"))?;
     let depth_units_per_mm = parse_f64(&spath, sn, sline)?;
     if !(depth_units_per_mm.is_finite() && depth_units_per_mm > 0.0) {
-        return Err(fmt_err(&spath, format!("line {sn}: scale must be positive")));
+        return Err(fmt_err(
+            &spath,
+            format!("line {sn}: scale must be positive"),
+        ));
     }
 
     let rgb_list = read_list(dir, "rgb.txt")?;
@@ -433,18 +466,27 @@ pub fn read_sequence(dir: &Path) -> Result<Sequence, SimError> {
     for (n, l) in data_lines(&gtext) {
         let v: Vec<&str> = l.split_whitespace().collect();
         if v.len() != 8 {
-            return Err(fmt_err(&gpath, format!("line {n}: expected `t tx ty tz qx qy qz qw`")));
+            return Err(fmt_err(
+                &gpath,
+                format!("line {n}: expected `t tx ty tz qx qy qz qw`"),
+            ));
         }
         let mut x = [0f64; 8];
         for (k, s) in v.iter().enumerate() {
             x[k] = parse_f64(&gpath, n, s)?;
         }
-        poses.push((x[0], Pose {
-            q: [x[4], x[5], x[6], x[7]],
-            t: [x[1], x[2], x[3]],
-        }));
+        poses.push((
+            x[0],
+            Pose {
+                q: [x[4], x[5], x[6], x[7]],
+                t: [x[1], x[2], x[3]],
+            },
+        ));
     }
-    if rgb_list.len() != frames_declared || depth_list.len() != frames_declared || poses.len() != frames_declared {
+    if rgb_list.len() != frames_declared
+        || depth_list.len() != frames_declared
+        || poses.len() != frames_declared
+    {
         return Err(fmt_err(
             dir,
             format!(
@@ -467,7 +509,10 @@ pub fn read_sequence(dir: &Path) -> Result<Sequence, SimError> {
         let (rs, rgb) = decode_rgb_at(&rp, &rb)?;
         let (ds, depth_mm) = decode_depth_at(&dp, &db, depth_units_per_mm)?;
         if rs != size || ds != size {
-            return Err(fmt_err(&rp, format!("image size {rs} / {ds}, expected {size}")));
+            return Err(fmt_err(
+                &rp,
+                format!("image size {rs} / {ds}, expected {size}"),
+            ));
         }
         frames.push(SequenceFrame {
             timestamp_s: *t,

@@ -34,8 +34,8 @@ pub use contact::{contact_sheet, default_contact_configs, depth_colormap, Contac
 pub use error::SimError;
 pub use io::{
     decode_depth_png, encode_depth_png, encode_rgb_png, quantised_depth_mm, read_sequence,
-    write_sequence, write_sequence_with, Sequence, SequenceFrame, WriteOptions,
-    DEPTH_UNITS_PER_MM, MAX_FRAMES,
+    write_sequence, write_sequence_with, Sequence, SequenceFrame, WriteOptions, DEPTH_UNITS_PER_MM,
+    MAX_FRAMES,
 };
 pub use pose::Pose;
 pub use render::{FrameInfo, Simulator};

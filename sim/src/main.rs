@@ -9,7 +9,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "dsn-sim", version, about = "Synthetic endoscope video with true depth and camera pose")]
+#[command(
+    name = "dsn-sim",
+    version,
+    about = "Synthetic endoscope video with true depth and camera pose"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -75,7 +79,7 @@ enum Cmd {
         #[arg(long, default_value = "docs/sim-contact-sheet.png")]
         out: PathBuf,
         /// Tile size as HxW.
-        #[arg(long, default_value = "144x192")]
+        #[arg(long, default_value = "192x256")]
         size: String,
     },
 }

@@ -218,10 +218,8 @@ mod tests {
 
     #[test]
     fn matrix_round_trip() {
-        let p = Pose::from_axis_angle([0.3, -1.0, 2.0], 2.9).compose(&Pose::new(
-            [0.0, 0.0, 0.0, 1.0],
-            [1.0, 2.0, 3.0],
-        ));
+        let p = Pose::from_axis_angle([0.3, -1.0, 2.0], 2.9)
+            .compose(&Pose::new([0.0, 0.0, 0.0, 1.0], [1.0, 2.0, 3.0]));
         let back = Pose::from_matrix(p.matrix(), p.t);
         for k in 0..4 {
             assert!((back.q[k] - p.q[k]).abs() < 1e-12);

@@ -193,6 +193,9 @@ pub struct Simulator {
     ring_trig: Vec<[f32; 6]>,
     verts: Vec<CamVert>,
     sverts: Vec<ScreenVert>,
+    ring_s: Vec<f32>,
+    /// Farthest axial distance from the camera at which the wall can be visible, mm.
+    reach: f32,
     outcode: Vec<u8>,
     lut: Vec<f32>,
     sigma: Vec<f32>,
@@ -208,7 +211,7 @@ pub(crate) fn atan2_approx(y: f32, x: f32) -> f32 {
     let a = ax.min(ay) / mx;
     let s = a * a;
     // Minimax polynomial for atan on [0, 1].
-    let p = ((((-0.004_054_058 * s + 0.021_856_20) * s - 0.055_909_887) * s + 0.096_420_05) * s
+    let p = ((((-0.004_054_058 * s + 0.021_856_2) * s - 0.055_909_887) * s + 0.096_420_05) * s
         - 0.139_289_82)
         * s
         + 0.199_668_53;
@@ -251,6 +254,7 @@ impl Simulator {
         let mut ray_gain = vec![0f32; h * w];
         let mut spans = vec![(0i32, -1i32); h];
         let (mut first_row, mut last_row) = (h as i32, -1i32);
+        let mut max_len = 1.0f64;
         for v in 0..h {
             for u in 0..w {
                 let x = (u as f64 - k.cx) / k.fx;
@@ -278,6 +282,7 @@ impl Simulator {
                 ray_inv[v * w + u] = inv_dn as f32;
                 ray_gain[v * w + u] = gain as f32;
                 if inside {
+                    max_len = max_len.max(dn);
                     let sp = &mut spans[v];
                     if sp.0 > sp.1 {
                         *sp = (u as i32, u as i32);
@@ -334,18 +339,13 @@ impl Simulator {
             ring_trig,
             verts: Vec::new(),
             sverts: Vec::new(),
+            ring_s: Vec::new(),
+            reach: (cfg.max_depth_mm * max_len + 5.0) as f32,
             outcode: Vec::new(),
             lut,
             sigma,
             cfg,
         }
-    }
-
-    /// A simulator whose lumen is a straight tube of constant radius `radius_mm` around the z
-    /// axis, for analytic checks; `cfg.tube` is ignored.
-    #[cfg(test)]
-    pub(crate) fn straight(cfg: SimConfig, radius_mm: f32) -> Simulator {
-        Self::with_tube(cfg, Tube::straight(radius_mm))
     }
 
     /// The settings this simulator was made with.
@@ -362,7 +362,11 @@ impl Simulator {
     /// row-major (`3 * H * W` bytes) and `depth_mm` is `[H, W]` depth (z in the camera frame) in
     /// millimetres, 0 where invalid (outside the round field of view, or lumen farther than
     /// `max_depth_mm`). No allocation, no disk access.
-    pub fn render_next(&mut self, rgb: &mut [u8], depth_mm: &mut [f32]) -> Result<FrameInfo, SimError> {
+    pub fn render_next(
+        &mut self,
+        rgb: &mut [u8],
+        depth_mm: &mut [f32],
+    ) -> Result<FrameInfo, SimError> {
         self.check_buffers(rgb, depth_mm)?;
         let i = self.next;
         let t = i as f64 / self.cfg.fps;
@@ -412,8 +416,13 @@ impl Simulator {
         depth_mm: &mut [f32],
     ) -> Result<(), SimError> {
         self.check_buffers(rgb, depth_mm)?;
-        if !(t_s.is_finite() && pose.t.iter().all(|v| v.is_finite()) && pose.q.iter().all(|v| v.is_finite())) {
-            return Err(SimError::InvalidConfig("pose and time must be finite".into()));
+        if !(t_s.is_finite()
+            && pose.t.iter().all(|v| v.is_finite())
+            && pose.q.iter().all(|v| v.is_finite()))
+        {
+            return Err(SimError::InvalidConfig(
+                "pose and time must be finite".into(),
+            ));
         }
         self.render_view_linear(pose, t_s, 1.0, true, Some((rgb, depth_mm, noise_index)));
         Ok(())
@@ -473,7 +482,11 @@ impl Simulator {
         // Work in the tube's local frame: shift z by whole periods so that f32 keeps precision.
         let shift = PERIOD_MM * (pose.t[2] / PERIOD_MM).floor();
         let m = pose.matrix();
-        let cam = [pose.t[0] as f32, pose.t[1] as f32, (pose.t[2] - shift) as f32];
+        let cam = [
+            pose.t[0] as f32,
+            pose.t[1] as f32,
+            (pose.t[2] - shift) as f32,
+        ];
         // Columns of the camera-to-world rotation: camera x, y, z axes in the world.
         let col = |j: usize| [m[0][j] as f32, m[1][j] as f32, m[2][j] as f32];
         let view = View {
@@ -492,16 +505,21 @@ impl Simulator {
     /// camera can see, finer near the camera. Returns the number of rings.
     #[inline(never)]
     fn build_mesh(&mut self, view: &View) -> usize {
-        let cfg = self.cfg;
-        let View { cam, ex, ey, ez, def } = *view;
-        let reach = (cfg.max_depth_mm * 1.1 + 10.0) as f32;
+        let View {
+            cam,
+            ex,
+            ey,
+            ez,
+            def,
+        } = *view;
+        // A visible point is at most max_depth * |ray| from the camera.
+        let reach = self.reach;
         let s_cam = cam[2];
-        let mut ring_s: [f32; 512] = [0.0; 512];
-        let mut nr = 0usize;
-        let mut s = ((s_cam - reach) / 4.0).floor() * 4.0;
-        while s <= s_cam + reach && nr < ring_s.len() {
-            ring_s[nr] = s;
-            nr += 1;
+        let mut ring_s = std::mem::take(&mut self.ring_s);
+        ring_s.clear();
+        let mut s = ((s_cam - reach) / 8.0).floor() * 8.0;
+        while s <= s_cam + reach {
+            ring_s.push(s);
             let d = (s - s_cam).abs();
             let step = if d < 12.0 {
                 0.5
@@ -509,17 +527,24 @@ impl Simulator {
                 1.0
             } else if d < 70.0 {
                 2.0
-            } else {
+            } else if d < 140.0 {
                 4.0
+            } else {
+                8.0
             };
             s = ((s / step).floor() + 1.0) * step;
         }
+        let nr = ring_s.len();
         self.verts.clear();
-        for &s in &ring_s[..nr] {
+        for &s in &ring_s {
             let (v, x0, y0) = self.tube.ring(s);
             for trig in &self.ring_trig {
                 let r = Tube::ring_point(&v, trig, &def);
-                let d = [x0 + r * trig[0] - cam[0], y0 + r * trig[1] - cam[1], s - cam[2]];
+                let d = [
+                    x0 + r * trig[0] - cam[0],
+                    y0 + r * trig[1] - cam[1],
+                    s - cam[2],
+                ];
                 self.verts.push(CamVert {
                     x: d[0] * ex[0] + d[1] * ex[1] + d[2] * ex[2],
                     y: d[0] * ey[0] + d[1] * ey[1] + d[2] * ey[2],
@@ -527,6 +552,7 @@ impl Simulator {
                 });
             }
         }
+        self.ring_s = ring_s;
         nr
     }
 
@@ -577,12 +603,22 @@ impl Simulator {
                 let ib = r * NSEG + j1;
                 let ic = (r + 1) * NSEG + j1;
                 let id = (r + 1) * NSEG + j;
-                let oc = [self.outcode[ia], self.outcode[ib], self.outcode[ic], self.outcode[id]];
+                let oc = [
+                    self.outcode[ia],
+                    self.outcode[ib],
+                    self.outcode[ic],
+                    self.outcode[id],
+                ];
                 if oc[0] & oc[1] & oc[2] & oc[3] != 0 {
                     continue;
                 }
                 if (oc[0] | oc[1] | oc[2] | oc[3]) & 1 == 0 {
-                    let (a, b, c, d) = (self.sverts[ia], self.sverts[ib], self.sverts[ic], self.sverts[id]);
+                    let (a, b, c, d) = (
+                        self.sverts[ia],
+                        self.sverts[ib],
+                        self.sverts[ic],
+                        self.sverts[id],
+                    );
                     self.raster(a, b, c);
                     self.raster(a, c, d);
                     continue;
@@ -634,6 +670,7 @@ impl Simulator {
     /// there directly; without it, `weight` times the linear radiance is added into `accum` and,
     /// when `keep_depth`, the depth goes to `depth_tmp`.
     #[inline(never)]
+    #[allow(clippy::needless_range_loop)]
     fn shade(
         &mut self,
         view: &View,
@@ -642,7 +679,13 @@ impl Simulator {
         mut out: Option<(&mut [u8], &mut [f32], u64)>,
     ) {
         let cfg = self.cfg;
-        let View { cam, ex, ey, ez, def } = *view;
+        let View {
+            cam,
+            ex,
+            ey,
+            ez,
+            def,
+        } = *view;
         let max_depth = cfg.max_depth_mm as f32;
         let iz_far = 1.0 / max_depth;
         let w = cfg.size.width as usize;
@@ -753,9 +796,21 @@ impl Simulator {
                     let n64 = n32 * n32;
                     let spec = irr * sb.alb[3][k] * (1.6 * n64 + 0.08 * n8);
                     let valid = sb.valid[k];
-                    sb.lin[0][k] = if valid { sb.alb[0][k] * diff + spec } else { 0.0 };
-                    sb.lin[1][k] = if valid { sb.alb[1][k] * diff + 0.96 * spec } else { 0.0 };
-                    sb.lin[2][k] = if valid { sb.alb[2][k] * diff + 0.93 * spec } else { 0.0 };
+                    sb.lin[0][k] = if valid {
+                        sb.alb[0][k] * diff + spec
+                    } else {
+                        0.0
+                    };
+                    sb.lin[1][k] = if valid {
+                        sb.alb[1][k] * diff + 0.96 * spec
+                    } else {
+                        0.0
+                    };
+                    sb.lin[2][k] = if valid {
+                        sb.alb[2][k] * diff + 0.93 * spec
+                    } else {
+                        0.0
+                    };
                 }
                 // F. Output.
                 match out.as_mut() {
@@ -807,7 +862,7 @@ impl Simulator {
     #[inline]
     fn raster(&mut self, a: ScreenVert, b: ScreenVert, c: ScreenVert) {
         let area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
-        if !(area > 0.0) {
+        if area.is_nan() || area <= 0.0 {
             return;
         }
         // Bounding box in whole pixels, clamped to the field of view (also keeps the integer
@@ -815,7 +870,8 @@ impl Simulator {
         let lim = |v: f32, lo: f32, hi: f32| v.max(lo).min(hi);
         let ymin = -floor_i32(-lim(a.y.min(b.y).min(c.y), -2.0, 1e5)) as f32;
         let ymin = ymin.max(self.first_row as f32);
-        let ymax = (floor_i32(lim(a.y.max(b.y).max(c.y), -2.0, 1e5)) as f32).min(self.last_row as f32);
+        let ymax =
+            (floor_i32(lim(a.y.max(b.y).max(c.y), -2.0, 1e5)) as f32).min(self.last_row as f32);
         if ymin > ymax {
             return;
         }

@@ -111,10 +111,7 @@ mod tests {
     fn gauss_has_unit_variance() {
         let mut r = Rng::new(1, 0);
         let n = 20_000;
-        let xs: Vec<f64> = (0..n)
-            .flat_map(|_| r.gauss3())
-            .map(|v| v as f64)
-            .collect();
+        let xs: Vec<f64> = (0..n).flat_map(|_| r.gauss3()).map(|v| v as f64).collect();
         let n = xs.len();
         let mean = xs.iter().sum::<f64>() / n as f64;
         let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n as f64;

@@ -71,12 +71,32 @@ struct Vessel {
 impl Texture {
     /// Builds the tile for `seed`.
     pub fn new(seed: u64) -> Texture {
-        let mut rng = Rng::new(seed, 0x7465_78); // "tex"
-        let n1 = Noise { seed: rng.next_u64(), gx: 8, gy: 16 };
-        let n2 = Noise { seed: rng.next_u64(), gx: 32, gy: 64 };
-        let n3 = Noise { seed: rng.next_u64(), gx: 128, gy: 256 };
-        let n4 = Noise { seed: rng.next_u64(), gx: 256, gy: 512 };
-        let nw = Noise { seed: rng.next_u64(), gx: 64, gy: 128 };
+        let mut rng = Rng::new(seed, 0x0074_6578); // "tex"
+        let n1 = Noise {
+            seed: rng.next_u64(),
+            gx: 8,
+            gy: 16,
+        };
+        let n2 = Noise {
+            seed: rng.next_u64(),
+            gx: 32,
+            gy: 64,
+        };
+        let n3 = Noise {
+            seed: rng.next_u64(),
+            gx: 128,
+            gy: 256,
+        };
+        let n4 = Noise {
+            seed: rng.next_u64(),
+            gx: 256,
+            gy: 512,
+        };
+        let nw = Noise {
+            seed: rng.next_u64(),
+            gx: 64,
+            gy: 128,
+        };
         // Base hue of this patient's mucosa.
         let hue = rng.range(-1.0, 1.0) as f32;
         let base = [0.82 + 0.06 * hue, 0.15 - 0.03 * hue, 0.11 - 0.02 * hue];
@@ -254,13 +274,17 @@ impl Texture {
         // Four 16-bit lanes per word: each lane sums to at most 255 * 256, so lanes never carry.
         const M: u64 = 0x00ff_00ff_00ff_00ff;
         let lo = wa * (a & M) + wb * (b & M) + wc * (c & M) + wd * (d & M);
-        let hi = wa * ((a >> 8) & M) + wb * ((b >> 8) & M) + wc * ((c >> 8) & M) + wd * ((d >> 8) & M);
+        let hi =
+            wa * ((a >> 8) & M) + wb * ((b >> 8) & M) + wc * ((c >> 8) & M) + wd * ((d >> 8) & M);
         let ch = |w: u64, k: u32| ((w >> (16 * k)) & 0xffff) as f32;
         let s = 1.0 / (255.0 * 256.0);
         let sb = 0.01 / 256.0;
         (
             [ch(lo, 0) * s, ch(hi, 0) * s, ch(lo, 1) * s, ch(hi, 1) * s],
-            [(ch(lo, 2) - 128.0 * 256.0) * sb, (ch(hi, 2) - 128.0 * 256.0) * sb],
+            [
+                (ch(lo, 2) - 128.0 * 256.0) * sb,
+                (ch(hi, 2) - 128.0 * 256.0) * sb,
+            ],
         )
     }
 }

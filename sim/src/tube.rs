@@ -6,9 +6,9 @@
 //!
 //! `R(s, theta, t) = R0(s) * H(s, theta) * D(s, t) * C(s, theta, t)`
 //!
-//! where `R0` carries the slow radius variation and the ring folds, `H = 1 + sum_k a_k cos(k theta)
-//! + b_k sin(k theta)` (k = 1..3) the elliptic, triangular and one-sided (semilunar fold) shape of
-//! the cross section, `D` the deformation (breathing and a peristaltic wave) and `C` the slit-shaped
+//! where `R0` carries the slow radius variation and the ring folds,
+//! `H = 1 + sum_k (a_k cos(k theta) + b_k sin(k theta))` (k = 1..3) the elliptic, triangular and
+//! one-sided (semilunar fold) shape of the cross section, `D` the deformation (breathing and a peristaltic wave) and `C` the slit-shaped
 //! constriction. All fields of `s` are sampled every [`DS`] mm over one period of [`PERIOD_MM`] and
 //! blended with a uniform quadratic B-spline, so the surface and its normal are smooth.
 //! Everything is evaluated with IEEE arithmetic and the `libm` crate only, so it is the same on
@@ -60,24 +60,14 @@ pub(crate) struct Deform {
 
 /// The result of evaluating the wall function at a point.
 #[derive(Clone, Copy, Debug)]
-#[cfg_attr(not(test), allow(dead_code))]
+#[cfg(test)]
 pub(crate) struct WallEval {
     /// Signed radial distance to the wall, `r - R`, mm (negative inside the lumen).
     pub f: f32,
     /// Gradient of `f` with respect to the point (dimensionless; points outwards).
     pub grad: [f32; 3],
-    /// Offset of the point from the centreline in x, mm.
-    pub u: f32,
-    /// Offset of the point from the centreline in y, mm.
-    pub v: f32,
-    /// Cosine of the point's angle around the centreline.
-    pub cos: f32,
-    /// Sine of the point's angle around the centreline.
-    pub sin: f32,
     /// Texture coordinate along the wall at the point's `s`, mm.
     pub arc: f32,
-    /// Its derivative with respect to `s`.
-    pub arc_s: f32,
 }
 
 /// A tube generated from a seed and the tube settings.
@@ -90,7 +80,6 @@ pub(crate) struct Tube {
     /// Largest fraction by which deformation can shrink the radius.
     deform_max: f64,
     deforming: bool,
-    constriction_period: f64,
 }
 
 /// `floor` for values well inside the i32 range, without a library call.
@@ -130,7 +119,11 @@ impl Wave {
             let n = nmin + rng.below(nmax - nmin + 1);
             let amp = rng.range(0.5, 1.0);
             total += amp;
-            terms.push((2.0 * PI * n as f64 / PERIOD_MM, amp, rng.range(0.0, 2.0 * PI)));
+            terms.push((
+                2.0 * PI * n as f64 / PERIOD_MM,
+                amp,
+                rng.range(0.0, 2.0 * PI),
+            ));
         }
         for t in &mut terms {
             t.1 /= total.max(1e-9);
@@ -260,21 +253,6 @@ impl Tube {
                 0.0
             },
             deforming: cfg.deforming,
-            constriction_period: cons_period,
-        }
-    }
-
-    /// A tube with constant radius `radius_mm` around the straight z axis (for analytic tests).
-    #[cfg(test)]
-    pub fn straight(radius_mm: f32) -> Tube {
-        let mut f = [0f32; NF];
-        f[FR0] = radius_mm;
-        Tube {
-            seg: Self::segments(&vec![f; N]),
-            arc_slope: 1.0,
-            deform_max: 0.0,
-            deforming: false,
-            constriction_period: PERIOD_MM,
         }
     }
 
@@ -298,7 +276,7 @@ impl Tube {
 
     /// Deformation scalars at time `t_s` seconds for a deforming tube with amplitude `amp`.
     pub fn deform_at(&self, t_s: f64, amp: f64, seed: u64) -> Deform {
-        let mut rng = Rng::new(seed, 0x6465_66); // "def"
+        let mut rng = Rng::new(seed, 0x0064_6566); // "def"
         let tb = rng.range(3.0, 5.0); // breathing period, s
         let tp = rng.range(2.0, 4.0); // peristalsis period, s
         let tc = rng.range(1.2, 2.5); // constriction open/close period, s
@@ -329,12 +307,6 @@ impl Tube {
             q0: (0.7 * close) as f32,
             q1: (0.3 * close) as f32,
         }
-    }
-
-    /// Spacing of constrictions along the axis, mm.
-    #[allow(dead_code)]
-    pub fn constriction_period(&self) -> f64 {
-        self.constriction_period
     }
 
     #[inline(always)]
@@ -375,10 +347,7 @@ impl Tube {
     pub fn centreline(&self, s: f64) -> ([f64; 2], [f64; 2]) {
         let sl = s.rem_euclid(PERIOD_MM) as f32;
         let (v, d) = self.blend(sl);
-        (
-            [v[FX] as f64, v[FY] as f64],
-            [d[FX] as f64, d[FY] as f64],
-        )
+        ([v[FX] as f64, v[FY] as f64], [d[FX] as f64, d[FY] as f64])
     }
 
     /// A lower bound of the wall's distance from the centreline at `s` (mm), over all angles and
@@ -403,13 +372,8 @@ impl Tube {
     #[inline]
     pub fn ring_point(v: &[f32; NP], trig: &[f32; 6], def: &Deform) -> f32 {
         let [c1, s1, c2, s2, c3, s3] = *trig;
-        let h = 1.0
-            + v[FA1] * c1
-            + v[FB1] * s1
-            + v[FA2] * c2
-            + v[FB2] * s2
-            + v[FA3] * c3
-            + v[FB3] * s3;
+        let h =
+            1.0 + v[FA1] * c1 + v[FB1] * s1 + v[FA2] * c2 + v[FB2] * s2 + v[FA3] * c3 + v[FB3] * s3;
         let d = 1.0 + def.g0 + v[FPS] * def.g1 + v[FPC] * def.g2;
         let c = 1.0 - v[FCO] * (def.q0 + def.q1 * c2);
         v[FR0] * h * d * c
@@ -424,8 +388,7 @@ impl Tube {
 
     /// Evaluates the wall function `r - R` and its gradient at the point `p` (mm, tube frame with
     /// `p[2]` the local axial coordinate).
-    #[cfg_attr(not(test), allow(dead_code))]
-    #[inline(always)]
+    #[cfg(test)]
     pub fn eval(&self, p: [f32; 3], def: &Deform) -> WallEval {
         let (v, d) = self.blend(p[2]);
         let u = p[0] - v[FX];
@@ -438,22 +401,12 @@ impl Tube {
         let s2 = 2.0 * c1 * s1;
         let c3 = c1 * c2 - s1 * s2;
         let s3 = s1 * c2 + c1 * s2;
-        let h = 1.0
-            + v[FA1] * c1
-            + v[FB1] * s1
-            + v[FA2] * c2
-            + v[FB2] * s2
-            + v[FA3] * c3
-            + v[FB3] * s3;
+        let h =
+            1.0 + v[FA1] * c1 + v[FB1] * s1 + v[FA2] * c2 + v[FB2] * s2 + v[FA3] * c3 + v[FB3] * s3;
         let h_th = -v[FA1] * s1 + v[FB1] * c1 - 2.0 * v[FA2] * s2 + 2.0 * v[FB2] * c2
             - 3.0 * v[FA3] * s3
             + 3.0 * v[FB3] * c3;
-        let h_s = d[FA1] * c1
-            + d[FB1] * s1
-            + d[FA2] * c2
-            + d[FB2] * s2
-            + d[FA3] * c3
-            + d[FB3] * s3;
+        let h_s = d[FA1] * c1 + d[FB1] * s1 + d[FA2] * c2 + d[FB2] * s2 + d[FA3] * c3 + d[FB3] * s3;
         let dd = 1.0 + def.g0 + v[FPS] * def.g1 + v[FPC] * def.g2;
         let dd_s = d[FPS] * def.g1 + d[FPC] * def.g2;
         let k = def.q0 + def.q1 * c2;
@@ -476,12 +429,7 @@ impl Tube {
         WallEval {
             f: r - big_r,
             grad,
-            u,
-            v: w,
-            cos: c1,
-            sin: s1,
             arc: self.arc_slope * p[2] + v[FL],
-            arc_s: self.arc_slope + d[FL],
         }
     }
 }
@@ -536,6 +484,7 @@ impl Tube {
     /// Evaluates the wall function at the first `n` points `(px, py, pz)` into `out`: the same
     /// arithmetic as [`Tube::eval`], in the same order, so the results are bit-identical.
     #[inline(never)]
+    #[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
     pub fn eval_batch(
         &self,
         n: usize,
@@ -696,7 +645,11 @@ mod tests {
                 libm::sin(3.0 * th) as f32,
             ];
             let r = Tube::ring_point(&v, &trig, &def) as f64;
-            assert!(r + 1e-3 >= tube.min_radius(s), "s {s}: {r} < {}", tube.min_radius(s));
+            assert!(
+                r + 1e-3 >= tube.min_radius(s),
+                "s {s}: {r} < {}",
+                tube.min_radius(s)
+            );
             assert!(r > 2.0, "wall too close to the axis: {r} mm at s {s}");
         }
     }
