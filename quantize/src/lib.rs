@@ -6,6 +6,7 @@
 
 pub mod inspect;
 pub mod ir;
+pub mod micro;
 pub mod onnx_import;
 pub mod plan;
 pub mod write;

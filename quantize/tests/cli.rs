@@ -1,0 +1,65 @@
+//! The `dsn-quantize` CLI end to end: convert, inspect, and failures that leave nothing behind.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn exe() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dsn-quantize"))
+}
+
+fn data(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data").join(name)
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dsn-quantize-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn convert_then_inspect_tiny() {
+    let out = tmp("tiny.dsn");
+    let st = exe().args(["convert", data("tiny.onnx").to_str().unwrap(), "-o", out.to_str().unwrap(), "--precision", "f32"]).output().unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let committed = std::fs::read(data("tiny.dsn")).unwrap();
+    assert_eq!(std::fs::read(&out).unwrap(), committed, "tests/data/tiny.dsn is stale: regenerate it from tiny.onnx");
+    let st = exe().args(["inspect", out.to_str().unwrap()]).output().unwrap();
+    assert!(st.status.success());
+    let text = String::from_utf8(st.stdout).unwrap();
+    // Parameter count from the PyTorch reference (reference/model.py count()).
+    for needle in ["layers      37", "parameters  1267559", "MACs/frame  311625216", "conv_lstm", "disparity_head", "pose_head", "arena       persistent 319488 bytes"] {
+        assert!(text.contains(needle), "inspect output lacks '{needle}':\n{text}");
+    }
+    assert_eq!(text.matches("conv_lstm").count(), 3);
+}
+
+#[test]
+fn edge_blob_is_current() {
+    let out = tmp("edge.dsn");
+    let st = exe().args(["convert", data("edge.onnx").to_str().unwrap(), "-o", out.to_str().unwrap()]).output().unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(data("edge.dsn")).unwrap(), "tests/data/edge.dsn is stale");
+    let text = String::from_utf8(exe().args(["inspect", out.to_str().unwrap()]).output().unwrap().stdout).unwrap();
+    assert!(text.contains("parameters  5063591"), "{text}");
+    assert!(text.contains("MACs/frame  1203440640"), "{text}");
+}
+
+#[test]
+fn failures_write_nothing() {
+    let out = tmp("never.dsn");
+    let st = exe().args(["convert", "/nonexistent.onnx", "-o", out.to_str().unwrap()]).output().unwrap();
+    assert!(!st.status.success());
+    assert!(String::from_utf8_lossy(&st.stderr).contains("/nonexistent.onnx"));
+    let garbage = tmp("garbage.onnx");
+    std::fs::write(&garbage, b"\x08\x01\x12\x04junk").unwrap();
+    let st = exe().args(["convert", garbage.to_str().unwrap(), "-o", out.to_str().unwrap()]).output().unwrap();
+    assert!(!st.status.success());
+    assert!(!out.exists());
+    let st = exe().args(["convert", data("tiny.onnx").to_str().unwrap(), "-o", out.to_str().unwrap(), "--precision", "int8"]).output().unwrap();
+    assert!(!st.status.success(), "int8 is not implemented yet and must say so");
+    assert!(!out.exists());
+    let st = exe().args(["inspect", garbage.to_str().unwrap()]).output().unwrap();
+    assert!(!st.status.success());
+    assert!(String::from_utf8_lossy(&st.stderr).contains("truncated") || String::from_utf8_lossy(&st.stderr).contains("magic"));
+}

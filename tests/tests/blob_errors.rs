@@ -1,0 +1,278 @@
+//! Malformed blobs: every way of damaging a valid blob gives its typed error and never a panic.
+//! Offsets used here are those of docs/blob-format.md.
+
+use dsn_core::{BlobError, Executor, Model};
+use dsn_quantize::{convert, AlignedBlob, TargetPrecision};
+use dsn_tests::{onnx, Rng};
+
+fn tiny() -> Vec<u8> {
+    convert(&onnx("tiny"), TargetPrecision::F32, None).expect("convert tiny")
+}
+
+fn parse(bytes: &[u8]) -> Result<(), BlobError> {
+    let b = AlignedBlob::from_bytes(bytes);
+    Model::parse(b.bytes()).map(|_| ())
+}
+
+fn u32_at(b: &[u8], o: usize) -> u32 {
+    u32::from_le_bytes(b[o..o + 4].try_into().unwrap())
+}
+
+fn put_u32(b: &mut [u8], o: usize, v: u32) {
+    b[o..o + 4].copy_from_slice(&v.to_le_bytes());
+}
+
+fn put_u16(b: &mut [u8], o: usize, v: u16) {
+    b[o..o + 2].copy_from_slice(&v.to_le_bytes());
+}
+
+/// Recomputes the header CRC so that the damage is seen by the structural checks.
+fn fix_crc(b: &mut [u8]) {
+    let crc = dsn_core::crc32::crc32(&b[128..]);
+    put_u32(b, 20, crc);
+}
+
+// Header field offsets.
+const TOTAL_LEN: usize = 16;
+const TENSORS_OFFSET: usize = 32;
+const TENSOR_COUNT: usize = 36;
+const LAYERS_OFFSET: usize = 40;
+const WEIGHTS_OFFSET: usize = 56;
+const PERSISTENT_LEN: usize = 64;
+const SCRATCH_LEN: usize = 68;
+const META: usize = 128;
+
+fn tensor_rec(b: &[u8], i: usize) -> usize {
+    u32_at(b, TENSORS_OFFSET) as usize + 40 * i
+}
+
+fn layer_rec(b: &[u8], i: usize) -> usize {
+    u32_at(b, LAYERS_OFFSET) as usize + 40 * i
+}
+
+#[test]
+fn valid_blob_parses() {
+    parse(&tiny()).unwrap();
+}
+
+#[test]
+fn truncated_at_many_offsets() {
+    let b = tiny();
+    let mut offsets: Vec<usize> = vec![0, 1, 7, 8, 12, 64, 127, 128, 129, 255, 256, b.len() - 1];
+    offsets.extend((0..b.len()).step_by(b.len() / 211));
+    for off in offsets {
+        let e = parse(&b[..off]).unwrap_err();
+        let expected = if off < 128 {
+            matches!(e, BlobError::Truncated { .. } | BlobError::BadMagic)
+        } else {
+            matches!(e, BlobError::LengthMismatch { .. })
+        };
+        assert!(expected, "truncated at {off}: {e:?}");
+    }
+    // A truncated blob whose header was edited to match its new length fails on structure instead.
+    for off in [256, 1024, 4096, b.len() / 2, b.len() - 64] {
+        let mut t = b[..off].to_vec();
+        put_u32(&mut t, TOTAL_LEN, off as u32);
+        fix_crc(&mut t);
+        let e = parse(&t).unwrap_err();
+        assert!(matches!(e, BlobError::BadSection { .. }), "consistent truncation at {off}: {e:?}");
+    }
+}
+
+#[test]
+fn checksum_magic_version_alignment() {
+    let b = tiny();
+    let mut t = b.clone();
+    t[20] ^= 1;
+    assert!(matches!(parse(&t), Err(BlobError::BadChecksum { .. })));
+    let mut t = b.clone();
+    let last = t.len() - 100;
+    t[last] ^= 0x40;
+    assert!(matches!(parse(&t), Err(BlobError::BadChecksum { .. })));
+    let mut t = b.clone();
+    t[0] = b'X';
+    assert_eq!(parse(&t), Err(BlobError::BadMagic));
+    let mut t = b.clone();
+    put_u32(&mut t, 8, 2);
+    assert_eq!(parse(&t), Err(BlobError::UnsupportedVersion(2)));
+    // The same valid bytes one byte past an aligned address.
+    let mut buf = vec![dsn_core::Block64::default(); dsn_core::blocks_for(b.len() + 1)];
+    let bytes = dsn_core::as_bytes_mut(&mut buf);
+    bytes[1..=b.len()].copy_from_slice(&b);
+    assert_eq!(Model::parse(&bytes[1..=b.len()]).map(|_| ()), Err(BlobError::Misaligned));
+}
+
+#[test]
+fn sections_out_of_range() {
+    let b = tiny();
+    for (field, value) in [(WEIGHTS_OFFSET, u32::MAX - 10), (WEIGHTS_OFFSET, 100), (TENSORS_OFFSET, 64), (TENSOR_COUNT, 1 << 30), (LAYERS_OFFSET, u32::MAX)] {
+        let mut t = b.clone();
+        put_u32(&mut t, field, value);
+        fix_crc(&mut t);
+        let e = parse(&t).unwrap_err();
+        assert!(matches!(e, BlobError::BadSection { .. }), "field {field} = {value}: {e:?}");
+    }
+    let mut t = b.clone();
+    t[100] = 1; // reserved header byte
+    fix_crc(&mut t);
+    assert!(matches!(parse(&t), Err(BlobError::BadSection { .. })));
+}
+
+#[test]
+fn tensors_out_of_range() {
+    let b = tiny();
+    let bad_tensor = |edit: &dyn Fn(&mut Vec<u8>)| {
+        let mut t = b.clone();
+        edit(&mut t);
+        fix_crc(&mut t);
+        parse(&t).unwrap_err()
+    };
+    // Offset past the region.
+    let e = bad_tensor(&|t| {
+        let r = tensor_rec(t, 3);
+        put_u32(t, r + 12, 0x7FFF_FFC0)
+    });
+    assert!(matches!(e, BlobError::BadTensor { index: 3, .. }), "{e:?}");
+    // Unaligned offset.
+    let e = bad_tensor(&|t| {
+        let r = tensor_rec(t, 3);
+        put_u32(t, r + 12, 4)
+    });
+    assert!(matches!(e, BlobError::BadTensor { index: 3, .. }), "{e:?}");
+    // A dimension changed without its length.
+    let e = bad_tensor(&|t| {
+        let r = tensor_rec(t, 7);
+        put_u16(t, r + 4, 999)
+    });
+    assert!(matches!(e, BlobError::BadTensor { index: 7, .. }), "{e:?}");
+    // A zero dimension; an unknown dtype; an unknown region.
+    for (at, v) in [(4usize, 0u8), (1, 9), (0, 7)] {
+        let e = bad_tensor(&|t| {
+            let r = tensor_rec(t, 5);
+            t[r + at] = v;
+            if at == 4 {
+                t[r + 5] = 0;
+            }
+        });
+        assert!(matches!(e, BlobError::BadTensor { index: 5, .. }), "byte {at} = {v}: {e:?}");
+    }
+    // Persistent region shrunk below its tensors; scratch region shrunk.
+    for field in [PERSISTENT_LEN, SCRATCH_LEN] {
+        let e = bad_tensor(&|t| put_u32(t, field, 64));
+        assert!(matches!(e, BlobError::BadTensor { .. }), "field {field}: {e:?}");
+    }
+    // Shape changed consistently (dims and length), so the layer using it disagrees.
+    let e = bad_tensor(&|t| {
+        let aligned = AlignedBlob::from_bytes(&b);
+        let m = Model::parse(aligned.bytes()).unwrap();
+        // The output of the first conv: [96, 128, 8] -> [96, 64, 16] keeps the byte length.
+        let l = m.layer(0).unwrap();
+        let r = tensor_rec(t, l.outputs[0] as usize);
+        put_u16(t, r + 6, 64);
+        put_u16(t, r + 8, 16);
+    });
+    assert!(matches!(e, BlobError::BadLayer { .. }), "{e:?}");
+    // Two scratch tensors alive together moved onto the same bytes.
+    let e = bad_tensor(&|t| {
+        let aligned = AlignedBlob::from_bytes(&b);
+        let m = Model::parse(aligned.bytes()).unwrap();
+        let l = m.layer(1).unwrap();
+        let (x, y) = (l.inputs[0] as usize, l.outputs[0] as usize);
+        let off = u32_at(t, tensor_rec(t, x) + 12);
+        let r = tensor_rec(t, y);
+        put_u32(t, r + 12, off);
+    });
+    assert!(matches!(e, BlobError::Aliasing { .. }), "{e:?}");
+}
+
+#[test]
+fn layers_and_meta_out_of_range() {
+    let b = tiny();
+    let edited = |edit: &dyn Fn(&mut Vec<u8>)| {
+        let mut t = b.clone();
+        edit(&mut t);
+        fix_crc(&mut t);
+        parse(&t).unwrap_err()
+    };
+    let cases: Vec<(&str, Box<dyn Fn(&mut Vec<u8>)>)> = vec![
+        ("unknown op", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            t[r] = 99
+        })),
+        ("unknown precision", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            t[r + 1] = 9
+        })),
+        ("int8 layer in an f32 build", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            t[r + 1] = 1
+        })),
+        ("input index out of range", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            put_u16(t, r + 8, 60000)
+        })),
+        ("kernel 4", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            t[r + 3] = 4
+        })),
+        ("stride 3", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            t[r + 4] = 3
+        })),
+        ("weight slot emptied", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            put_u16(t, r + 20, 0xFFFF)
+        })),
+        ("reads its own output", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            let out = u16::from_le_bytes([t[r + 16], t[r + 17]]);
+            put_u16(t, r + 8, out)
+        })),
+    ];
+    for (what, edit) in cases {
+        let e = edited(&*edit);
+        assert!(matches!(e, BlobError::BadLayer { index: 2, .. }), "{what}: {e:?}");
+    }
+    let e = edited(&|t| put_u16(t, META + 56, 60000)); // input tensor index
+    assert!(matches!(e, BlobError::BadMeta { .. }), "{e:?}");
+    let e = edited(&|t| put_u16(t, META, 100)); // input height
+    assert!(matches!(e, BlobError::BadMeta { .. }), "{e:?}");
+    let e = edited(&|t| t[META + 24..META + 28].copy_from_slice(&f32::NAN.to_le_bytes())); // disp a
+    assert!(matches!(e, BlobError::BadMeta { .. }), "{e:?}");
+    let e = edited(&|t| put_u16(t, META + 62, 5)); // state count
+    assert!(matches!(e, BlobError::BadMeta { .. }), "{e:?}");
+}
+
+/// Random damage to the tables (with the CRC fixed up so the structural checks see it): parsing
+/// never panics, and whatever still parses also runs a step without panicking.
+#[test]
+fn random_table_damage_never_panics() {
+    let b = tiny();
+    let tables_end = u32_at(&b, WEIGHTS_OFFSET) as usize;
+    let mut rng = Rng::new(42);
+    let mut parsed = 0;
+    let mut ran = 0;
+    for _ in 0..500 {
+        let mut t = b.clone();
+        for _ in 0..1 + rng.next_u64() % 4 {
+            let at = (rng.next_u64() as usize) % tables_end;
+            t[at] = rng.byte();
+        }
+        fix_crc(&mut t);
+        let blob = AlignedBlob::from_bytes(&t);
+        if let Ok(m) = Model::parse(blob.bytes()) {
+            parsed += 1;
+            if ran < 10 && m.arena_len() < (64 << 20) {
+                ran += 1;
+                let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(m.arena_len())];
+                let mut exec = Executor::new(&m, dsn_core::as_bytes_mut(&mut arena)).unwrap();
+                let _ = exec.run();
+                let _ = exec.disparity();
+            }
+        }
+    }
+    // Most single-byte edits hit names, reserved bytes or values the validator cannot tell from
+    // real ones (weights' scale fields, LeakyReLU slopes); some must still parse.
+    assert!(parsed > 0, "no damaged blob parsed at all; the damage is not random enough");
+    println!("{parsed} of 500 damaged blobs still parsed; {ran} were run");
+}
