@@ -16,7 +16,7 @@ use crate::capture::{FrameSource, Next};
 use crate::display::{Display, HudInfo};
 use crate::frame::{FrameBuf, FrameMeta, PixelFormat};
 use crate::mailbox::{mailbox, Take};
-use crate::processor::{FrameProcessor, ProcessedView};
+use crate::processor::{DepthMap, FrameProcessor, ProcessedView};
 use crate::signals;
 use crate::sinks::Sink;
 use crate::stats::{Counters, DepthAccuracy, LatencyHistogram, SourceState, Summary};
@@ -160,6 +160,7 @@ pub fn run(
                     process_us_sum: 0,
                 };
                 let mut last_epoch: Option<u32> = None;
+                let mut truth = DepthMap::default();
                 let mut reason: heapless::String<96> = heapless::String::new();
                 while !stopping(&stop) {
                     let frame = match frame_r.take(Duration::from_millis(100)) {
@@ -206,15 +207,25 @@ pub fn run(
                     view.process_us = us;
                     view.abs_rel = None;
                     if res.is_ok() && view.has_depth && frame.truth.present {
-                        let t = &frame.truth;
-                        if t.width == view.depth.width && t.height == view.depth.height {
-                            let n = t.width as usize * t.height as usize;
+                        let (dw, dh) = (view.depth.width, view.depth.height);
+                        if processor.resample_truth(&frame.truth, &mut truth)
+                            && (truth.width, truth.height) == (dw, dh)
+                        {
                             if let Some(r) =
-                                report.accuracy.add(view.depth.values(), &t.depth_mm[..n])
+                                report.accuracy.add(view.depth.values(), truth.values())
                             {
                                 view.abs_rel = Some(r as f32);
                             }
                         }
+                    }
+                    if let (Ok(()), Some(why)) = (&res, view.reset) {
+                        counters.state_resets.fetch_add(1, Relaxed);
+                        telemetry.emit(&Event::StateReset {
+                            reason: why,
+                            epoch: meta.epoch,
+                            sequence: meta.sequence,
+                            gap: meta.dropped_before,
+                        });
                     }
                     drop(view);
                     drop(frame);

@@ -11,9 +11,11 @@
 //! formats = ["YUYV", "UYVY", "NV12", "RGB3", "BGR3", "GREY"]   # preference order
 //! retry_ms = 500         # delay between attempts to open a missing camera
 //! poll_timeout_ms = 200  # longest wait for one frame before checking for a stop
+//! intrinsics = [500.0, 500.0, 319.5, 239.5]  # fx, fy, cx, cy at width x height (pixels);
+//!                        # absent = assume the model's field of view, centred
 //!
 //! [model]
-//! path = "model.dsn"     # blob; absent = the bundled model
+//! path = "model.dsn"     # blob; absent = the bundled model (tests/data/edge.dsn or tiny.dsn)
 //! processor = "model"    # or "passthrough": camera image only, no depth
 //!
 //! [display]
@@ -34,6 +36,7 @@
 //!
 //! [run]
 //! frames = 0             # stop after N drawn frames (0 = no limit)
+//! max_gap = 3            # largest sequence step that keeps the recurrent state (1 = any drop resets)
 //! ```
 
 use crate::frame::PixelFormat;
@@ -60,6 +63,9 @@ pub struct CameraSection {
     pub retry_ms: Option<u64>,
     /// Longest wait for a frame per call, in ms.
     pub poll_timeout_ms: Option<u64>,
+    /// The camera's calibration at `width` x `height`: `[fx, fy, cx, cy]` in pixels (OpenCV
+    /// convention). Without it, the model's field of view is assumed, centred.
+    pub intrinsics: Option<[f32; 4]>,
 }
 
 /// `[model]`.
@@ -114,6 +120,8 @@ pub struct TelemetrySection {
 pub struct RunSection {
     /// Stop after this many drawn frames (0 = no limit).
     pub frames: Option<u64>,
+    /// Largest step between sequence numbers that keeps the recurrent state.
+    pub max_gap: Option<u32>,
 }
 
 /// The whole file.

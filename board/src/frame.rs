@@ -576,7 +576,7 @@ mod tests {
                     }
                 }
             }
-            let mut rgb = vec![0u8; 2 * 1 * 3];
+            let mut rgb = vec![0u8; 2 * 3];
             fr.to_rgb_scaled(&mut rgb, 2, 1);
             assert_eq!(&rgb[..3], &fr.rgb_at(0, 0));
             assert_eq!(&rgb[3..], &fr.rgb_at(2, 0));

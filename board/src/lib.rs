@@ -14,6 +14,7 @@ pub mod display;
 pub mod frame;
 pub mod mailbox;
 pub mod processor;
+pub mod runtime_processor;
 pub mod seq;
 pub mod signals;
 pub mod sinks;

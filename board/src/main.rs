@@ -5,12 +5,16 @@
 use clap::{Args, Parser, Subcommand};
 use dsn_board::app::{self, RunOptions};
 use dsn_board::capture::pattern::PatternSource;
+use dsn_board::capture::sim::SimSource;
 use dsn_board::capture::v4l2::{CameraConfig, V4l2Source};
 use dsn_board::capture::y4m::Y4mSource;
 use dsn_board::capture::FrameSource;
 use dsn_board::config::{self, ConfigError, ConfigFile, SinkKind};
-use dsn_board::frame::{PixelFormat, PREFERRED_FORMATS};
+use dsn_board::frame::PREFERRED_FORMATS;
 use dsn_board::processor::{FrameProcessor, Passthrough};
+use dsn_board::runtime_processor::{
+    bundled_model_paths, load_model, Calibration, RuntimeProcessor,
+};
 use dsn_board::sinks::fbdev::FbDevSink;
 use dsn_board::sinks::png::PngSink;
 use dsn_board::sinks::y4m::Y4mSink;
@@ -18,6 +22,7 @@ use dsn_board::sinks::Sink;
 use dsn_board::stats::Counters;
 use dsn_board::telemetry::Telemetry;
 use dsn_board::{ctl, signals};
+use dsn_runtime::PolicyConfig;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -114,9 +119,15 @@ struct SimArgs {
     /// Frames per second to render at (0 = as fast as possible).
     #[arg(long, default_value_t = 30.0)]
     fps: f64,
-    /// Seed of the simulated scene.
+    /// Seed of the simulated scene (dsn-sim's presets vary with it).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Frame size WIDTHxHEIGHT.
+    #[arg(long, default_value = "320x240")]
+    size: String,
+    /// Frames to simulate (the run then ends); 0 = endless.
+    #[arg(long, default_value_t = 300)]
+    length: u64,
 }
 
 #[derive(Args, Debug)]
@@ -288,21 +299,43 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
     }
 
     // Source.
+    let mut calibration: Option<Calibration> = None;
     let source: Box<dyn FrameSource> = match &cli.command {
         Some(Command::Run(a)) => {
             let cam = &file.camera;
-            let formats = match a.formats.as_ref().map(|s| vec![s.clone()]).or(cam.formats.clone()) {
+            let formats = match a
+                .formats
+                .as_ref()
+                .map(|s| vec![s.clone()])
+                .or(cam.formats.clone())
+            {
                 Some(f) => config::parse_formats(&split_list(&f))?,
                 None => PREFERRED_FORMATS.to_vec(),
             };
+            if let Some(k) = cam.intrinsics {
+                let size = (
+                    a.width.or(cam.width).unwrap_or(640),
+                    a.height.or(cam.height).unwrap_or(480),
+                );
+                calibration = Some(Calibration {
+                    intrinsics: k,
+                    size,
+                });
+            }
             let cfg = CameraConfig {
-                device: a.device.clone().or(cam.device.clone()).unwrap_or_else(|| PathBuf::from("/dev/video0")),
+                device: a
+                    .device
+                    .clone()
+                    .or(cam.device.clone())
+                    .unwrap_or_else(|| PathBuf::from("/dev/video0")),
                 width: a.width.or(cam.width).unwrap_or(640),
                 height: a.height.or(cam.height).unwrap_or(480),
                 fps: a.fps.or(cam.fps).unwrap_or(30),
                 buffers: a.buffers.or(cam.buffers).unwrap_or(4),
                 formats,
-                poll_timeout: Duration::from_millis(cam.poll_timeout_ms.unwrap_or(200).clamp(10, 1000)),
+                poll_timeout: Duration::from_millis(
+                    cam.poll_timeout_ms.unwrap_or(200).clamp(10, 1000),
+                ),
                 retry: Duration::from_millis(a.retry_ms.or(cam.retry_ms).unwrap_or(500)),
                 stall_after: Duration::from_secs(2),
             };
@@ -316,15 +349,29 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
                 .map_err(|e| BoardError::Setup(format!("{}: {e}", a.path.display())))?,
         ),
         Some(Command::Pattern(a)) => {
-            let f = config::parse_formats(&[a.format.clone()])?;
+            let f = config::parse_formats(std::slice::from_ref(&a.format))?;
             let (w, h) = config::parse_size(&a.size)?;
             Box::new(PatternSource::new(f[0], w, h, None, a.fps))
         }
         Some(Command::Sim(_)) | None => {
-            return Err(BoardError::Setup(
-                "the simulated endoscope (dsn-sim) is not part of this build yet; use `pattern`, `replay` or `run`"
-                    .into(),
-            ))
+            let default_args = SimArgs {
+                fps: 30.0,
+                seed: 1,
+                size: "320x240".into(),
+                length: 300,
+            };
+            let a = match &cli.command {
+                Some(Command::Sim(a)) => a,
+                _ => &default_args,
+            };
+            let (w, h) = config::parse_size(&a.size)?;
+            let src = SimSource::new(a.seed, w, h, a.fps, (a.length > 0).then_some(a.length))
+                .map_err(|e| BoardError::Setup(e.to_string()))?;
+            calibration = Some(Calibration {
+                intrinsics: src.intrinsics(),
+                size: (w, h),
+            });
+            Box::new(src)
         }
         Some(Command::Ctl(_)) => unreachable!("handled above"),
     };
@@ -338,11 +385,24 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
     let processor: Box<dyn FrameProcessor> = match choice.as_str() {
         "passthrough" => Box::new(Passthrough::new(640, 480)),
         "model" => {
-            let _ = cli.model.clone().or(file.model.path.clone());
-            return Err(BoardError::Setup(
-                "the depth runtime is not part of this build yet; use --processor passthrough"
-                    .into(),
-            ));
+            let path = match cli.model.clone().or(file.model.path.clone()) {
+                Some(p) => p,
+                None => bundled_model_paths().into_iter().find(|p| p.is_file()).ok_or_else(|| {
+                    let looked: Vec<String> =
+                        bundled_model_paths().iter().map(|p| p.display().to_string()).collect();
+                    BoardError::Setup(format!(
+                        "no model: pass --model FILE.dsn (no bundled blob found at {}), or --processor passthrough to show the camera without depth",
+                        looked.join(" or ")
+                    ))
+                })?,
+            };
+            let model = load_model(&path)
+                .map_err(|e| BoardError::Setup(format!("{}: {e}", path.display())))?;
+            let mut policy = PolicyConfig::default();
+            if let Some(g) = file.run.max_gap {
+                policy.max_sequence_gap = g.max(1);
+            }
+            Box::new(RuntimeProcessor::new(model, calibration, policy))
         }
         other => {
             return Err(BoardError::Setup(format!(
@@ -368,7 +428,6 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         print_summary: true,
         ..RunOptions::default()
     };
-    let _ = PixelFormat::Yuyv;
     let summary = app::run(source, processor, sinks, telemetry, counters, opts);
     Ok(if summary.reason == "error" {
         ExitCode::from(1)

@@ -5,9 +5,10 @@
 //! - [`Passthrough`]: shows the camera image and **no depth**. It runs no network; it exists to
 //!   test capture, display and fault handling on a real V4L2 driver, and is always labelled
 //!   `passthrough` in the HUD and telemetry.
-//! - the depth network through `dsn_runtime` (see [`crate::runtime_processor`]).
+//! - [`crate::runtime_processor::RuntimeProcessor`]: the depth network through
+//!   `dsn_runtime::Pipeline`.
 
-use crate::frame::{FrameError, FrameMeta, FrameRef, RgbImage};
+use crate::frame::{FrameError, FrameMeta, FrameRef, RgbImage, TruthDepth};
 
 /// Why a frame could not be processed (the board skips it and counts it).
 #[derive(Debug)]
@@ -18,6 +19,8 @@ pub enum ProcessError {
     Unsupported(&'static str),
     /// The processor failed; the text says where.
     Failed(&'static str),
+    /// The processor failed with a message from below (no allocation: a fixed-size string).
+    Detail(heapless::String<96>),
 }
 
 impl core::fmt::Display for ProcessError {
@@ -26,6 +29,7 @@ impl core::fmt::Display for ProcessError {
             ProcessError::Frame(e) => write!(f, "bad frame: {e}"),
             ProcessError::Unsupported(s) => write!(f, "unsupported frame: {s}"),
             ProcessError::Failed(s) => write!(f, "processing failed: {s}"),
+            ProcessError::Detail(s) => write!(f, "processing failed: {s}"),
         }
     }
 }
@@ -101,6 +105,9 @@ pub struct ProcessedView {
     pub process_us: u32,
     /// abs-rel of this frame's depth against the simulator's truth, when known.
     pub abs_rel: Option<f32>,
+    /// Why the processor reset its recurrent state on this frame by its own policy (a sequence
+    /// gap, a restarted sequence, a scene cut), if it did.
+    pub reset: Option<&'static str>,
 }
 
 impl ProcessedView {
@@ -114,6 +121,7 @@ impl ProcessedView {
             position_mm: None,
             process_us: 0,
             abs_rel: None,
+            reset: None,
         }
     }
 }
@@ -138,9 +146,23 @@ pub trait FrameProcessor: Send {
     /// sequence numbers larger than the processor can bridge.
     fn reset(&mut self);
 
-    /// The largest number of lost frames after which the recurrent state is still kept.
+    /// The largest number of lost frames after which the recurrent state is still kept
+    /// (`u32::MAX`: the processor decides itself and reports it in [`ProcessedView::reset`]).
     fn max_gap(&self) -> u32 {
         u32::MAX
+    }
+
+    /// Resamples the true depth of a frame onto the grid of the depth this processor writes
+    /// (for accuracy figures). Returns false when it cannot. The default accepts truth of the
+    /// same size as the last depth map only.
+    fn resample_truth(&self, truth: &TruthDepth, out: &mut DepthMap) -> bool {
+        if !truth.present || truth.width == 0 || truth.height == 0 {
+            return false;
+        }
+        let n = truth.width as usize * truth.height as usize;
+        out.set_size(truth.width, truth.height);
+        out.values_mut().copy_from_slice(&truth.depth_mm[..n]);
+        true
     }
 }
 
@@ -209,6 +231,7 @@ impl FrameProcessor for Passthrough {
         out.depth.set_size(0, 0);
         out.position_mm = None;
         out.abs_rel = None;
+        out.reset = None;
         Ok(())
     }
 

@@ -1,16 +1,23 @@
 //! The board's steady state allocates nothing: a counting global allocator watches every
-//! thread (capture, inference, display and sinks, telemetry) over 1000 drawn frames.
+//! thread (capture, inference, display and sinks, telemetry) over 1000 drawn frames, with the
+//! passthrough processor and with the depth network (the runtime's generated test model).
+
+#[path = "../../runtime/tests/common/mod.rs"]
+mod tinynet;
 
 use dsn_board::app::{run, RunOptions};
 use dsn_board::capture::pattern::PatternSource;
+use dsn_board::capture::FrameSource;
 use dsn_board::display::Canvas;
 use dsn_board::frame::PixelFormat;
-use dsn_board::processor::Passthrough;
+use dsn_board::processor::{FrameProcessor, Passthrough};
+use dsn_board::runtime_processor::{load_model_bytes, RuntimeProcessor};
 use dsn_board::sinks::fbdev::{blit, FbLayout};
 use dsn_board::sinks::y4m::Y4mSink;
 use dsn_board::sinks::{Sink, SinkError};
 use dsn_board::stats::Counters;
 use dsn_board::telemetry::Telemetry;
+use dsn_runtime::PolicyConfig;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering::SeqCst};
 use std::sync::{Arc, Mutex};
@@ -64,14 +71,12 @@ impl Sink for MemoryFb {
     }
 }
 
-#[test]
-fn steady_state_allocates_nothing_over_1000_frames() {
-    // The counter sees allocations at all.
-    let before = ALLOCATIONS.load(SeqCst);
-    let v = std::hint::black_box(vec![1u8; 16]);
-    assert!(ALLOCATIONS.load(SeqCst) > before);
-    drop(v);
-
+/// Runs the board over `WARMUP + MEASURED` drawn frames and returns the allocations counted
+/// between the two marks.
+fn allocations_in_steady_state(
+    processor: Box<dyn FrameProcessor>,
+    source: Box<dyn FrameSource>,
+) -> u64 {
     const WARMUP: u64 = 100;
     const MEASURED: u64 = 1000;
     let marks = Arc::new(Mutex::new((0u64, 0u64)));
@@ -88,7 +93,6 @@ fn steady_state_allocates_nothing_over_1000_frames() {
             }
         }
     });
-
     let (w, h) = (320, 240);
     let layout = FbLayout::xrgb8888(w, h);
     let writes = Arc::new(AtomicU64::new(0));
@@ -99,9 +103,7 @@ fn steady_state_allocates_nothing_over_1000_frames() {
     };
     let y4m = Y4mSink::create(std::path::Path::new("/dev/null"), w, h, 30).unwrap();
     let sinks: Vec<Box<dyn Sink>> = vec![Box::new(fb), Box::new(y4m)];
-    // Skipped sequence numbers exercise the drop accounting; stats every frame exercise the
-    // telemetry serializer.
-    let source = PatternSource::new(PixelFormat::Yuyv, 160, 120, None, 0.0).with_drops(7);
+    // Stats every frame exercise the telemetry serializer.
     let telemetry = Telemetry::new(Box::new(std::io::sink()), false);
     let counters = Arc::new(Counters::default());
     let opts = RunOptions {
@@ -112,23 +114,42 @@ fn steady_state_allocates_nothing_over_1000_frames() {
         probe: Some(probe),
         ..RunOptions::default()
     };
-    let summary = run(
-        Box::new(source),
-        Box::new(Passthrough::new(160, 120)),
-        sinks,
-        telemetry,
-        counters,
-        opts,
-    );
+    let summary = run(source, processor, sinks, telemetry, counters, opts);
     assert_eq!(summary.reason, "frame_limit");
     assert_eq!(summary.displayed, WARMUP + MEASURED);
     assert!(summary.captured >= WARMUP + MEASURED);
+    assert_eq!(summary.process_errors, 0);
     assert_eq!(writes.load(SeqCst), WARMUP + MEASURED);
     let (a, b) = *marks.lock().unwrap();
     assert!(a > 0, "the warm-up mark was taken");
+    b - a
+}
+
+#[test]
+fn steady_state_allocates_nothing_over_1000_frames() {
+    // The counter sees allocations at all.
+    let before = ALLOCATIONS.load(SeqCst);
+    let v = std::hint::black_box(vec![1u8; 16]);
+    assert!(ALLOCATIONS.load(SeqCst) > before);
+    drop(v);
+
+    // Passthrough; skipped sequence numbers exercise the drop accounting.
+    let source = PatternSource::new(PixelFormat::Yuyv, 160, 120, None, 0.0).with_drops(7);
+    let n = allocations_in_steady_state(Box::new(Passthrough::new(160, 120)), Box::new(source));
     assert_eq!(
-        b - a,
-        0,
-        "allocations during {MEASURED} steady-state frames"
+        n, 0,
+        "allocations in 1000 steady-state frames with the passthrough"
+    );
+
+    // The depth network (a small generated model at the reference input size, 256x192).
+    let net = tinynet::TinyNet::new(192, 256, 2);
+    let blob = net.blob();
+    let model = load_model_bytes(tinynet::blob_bytes(&blob)).unwrap();
+    let source = PatternSource::new(PixelFormat::Yuyv, 320, 240, None, 0.0).with_drops(50);
+    let p = RuntimeProcessor::new(model, None, PolicyConfig::default());
+    let n = allocations_in_steady_state(Box::new(p), Box::new(source));
+    assert_eq!(
+        n, 0,
+        "allocations in 1000 steady-state frames with the depth network"
     );
 }

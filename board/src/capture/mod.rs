@@ -4,6 +4,7 @@
 //! bounded time per call, so the capture thread can notice a stop request between calls.
 
 pub mod pattern;
+pub mod sim;
 pub mod v4l2;
 pub mod y4m;
 

@@ -62,7 +62,7 @@ impl ColorMap {
     /// value `<= 0` or not finite.
     #[inline]
     pub fn depth(&self, mm: f32, near_mm: f32, far_mm: f32, invalid: u32) -> u32 {
-        if !(mm > 0.0) || !mm.is_finite() {
+        if mm.is_nan() || mm <= 0.0 || !mm.is_finite() {
             return invalid;
         }
         let t = ((mm - near_mm) / (far_mm - near_mm).max(1e-6)).clamp(0.0, 1.0);

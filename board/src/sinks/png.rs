@@ -65,7 +65,7 @@ impl Sink for PngSink {
     }
 
     fn write(&mut self, canvas: &Canvas, index: u64) -> Result<(), SinkError> {
-        if self.every > 0 && index % self.every == 0 {
+        if self.every > 0 && index.is_multiple_of(self.every) {
             let name = format!("frame-{index:06}.png");
             self.snap(canvas, &name)?;
         }
@@ -103,7 +103,7 @@ mod tests {
         let mut buf = vec![0; r.output_buffer_size()];
         let info = r.next_frame(&mut buf).unwrap();
         assert_eq!((info.width, info.height), (5, 3));
-        let i = (1 * 5 + 2) * 3;
+        let i = (5 + 2) * 3; // row 1, column 2 of a 5-wide image
         assert_eq!(&buf[i..i + 3], &[1, 2, 3]);
     }
 }

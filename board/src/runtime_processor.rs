@@ -1,0 +1,264 @@
+//! The depth network: [`dsn_runtime::Pipeline`] behind the board's [`FrameProcessor`] seam.
+//!
+//! The model blob is loaded once into 64-byte aligned memory that lives for the rest of the
+//! process (a blob is read in place, like one in flash). The pipeline is built on the first
+//! frame, when the camera's frame size is known; its arena (ConvLSTM state, scratch, depth,
+//! model-input image) is allocated then and reused for every frame. If a reopened camera comes
+//! back with another frame size, a new pipeline with a new arena is built (the old arena is not
+//! reclaimed: the pipeline borrows it for the life of the process).
+
+use crate::frame::{FrameRef, PixelFormat, TruthDepth};
+use crate::processor::{fit_size, DepthMap, FrameProcessor, ProcessError, ProcessedView};
+use core::fmt::Write as _;
+use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, Model};
+use dsn_runtime::{Config, Frame, Intrinsics, Pipeline, PolicyConfig, ResetReason, StdClock};
+use std::path::Path;
+
+/// Why a model could not be loaded.
+#[derive(Debug)]
+pub enum ModelError {
+    /// The file could not be read.
+    Read(std::io::Error),
+    /// The blob is not one the core can run (the core's reason).
+    Blob(String),
+}
+
+impl core::fmt::Display for ModelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ModelError::Read(e) => write!(f, "cannot read the model: {e}"),
+            ModelError::Blob(s) => write!(f, "cannot load the model: {s}"),
+        }
+    }
+}
+
+impl std::error::Error for ModelError {}
+
+/// Copies `bytes` into aligned memory kept for the rest of the process and parses it.
+pub fn load_model_bytes(bytes: &[u8]) -> Result<Model<'static>, ModelError> {
+    let mut blocks = vec![Block64([0; 64]); blocks_for(bytes.len())];
+    as_bytes_mut(&mut blocks)[..bytes.len()].copy_from_slice(bytes);
+    let blocks: &'static [Block64] = Box::leak(blocks.into_boxed_slice());
+    let blob = &as_bytes(blocks)[..bytes.len()];
+    Model::parse(blob).map_err(|e| ModelError::Blob(format!("{e:?}")))
+}
+
+/// Reads and loads a model blob file.
+pub fn load_model(path: &Path) -> Result<Model<'static>, ModelError> {
+    let bytes = std::fs::read(path).map_err(ModelError::Read)?;
+    load_model_bytes(&bytes)
+}
+
+/// The model blobs the board looks for when none is named, in order (the quantizer's shipped
+/// blobs in the repository's `tests/data`).
+pub fn bundled_model_paths() -> [std::path::PathBuf; 2] {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data");
+    [data.join("edge.dsn"), data.join("tiny.dsn")]
+}
+
+/// A camera calibration: intrinsics (pixels, OpenCV convention) at a frame size.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Calibration {
+    /// `[fx, fy, cx, cy]` in pixels.
+    pub intrinsics: [f32; 4],
+    /// The frame size they hold for, pixels.
+    pub size: (u32, u32),
+}
+
+/// The intrinsics assumed for an uncalibrated camera: the model's field of view, centred, as
+/// large as fits in the frame (so the model's view is a centred crop of it).
+pub fn assumed_intrinsics(model: &Model<'_>, width: u32, height: u32) -> Intrinsics {
+    let m = model.meta();
+    let k = dsn_runtime::model_intrinsics(m);
+    let (mw, mh) = (m.input_width as f32, m.input_height as f32);
+    let s = (width as f32 / mw).min(height as f32 / mh) * 0.999;
+    // The model's view, scaled by `s`, centred in the frame: model pixel u samples frame
+    // x = ox + u * s with ox = (W - 1) / 2 - (w - 1) / 2 * s, and cx = ox + k.cx * s.
+    let ox = (width as f32 - 1.0) / 2.0 - (mw - 1.0) / 2.0 * s;
+    let oy = (height as f32 - 1.0) / 2.0 - (mh - 1.0) / 2.0 * s;
+    Intrinsics {
+        fx: k.fx * s,
+        fy: k.fy * s,
+        cx: ox + k.cx * s,
+        cy: oy + k.cy * s,
+    }
+}
+
+fn runtime_format(f: PixelFormat) -> dsn_runtime::PixelFormat {
+    match f {
+        PixelFormat::Yuyv => dsn_runtime::PixelFormat::Yuyv,
+        PixelFormat::Uyvy => dsn_runtime::PixelFormat::Uyvy,
+        PixelFormat::Nv12 => dsn_runtime::PixelFormat::Nv12,
+        PixelFormat::Rgb24 => dsn_runtime::PixelFormat::Rgb24,
+        PixelFormat::Bgr24 => dsn_runtime::PixelFormat::Bgr24,
+        PixelFormat::Grey => dsn_runtime::PixelFormat::Grey,
+    }
+}
+
+fn reset_name(r: ResetReason) -> Option<&'static str> {
+    match r {
+        // The board asked for these itself and has already reported them.
+        ResetReason::Start | ResetReason::Requested => None,
+        ResetReason::SequenceGap { .. } => Some("gap"),
+        ResetReason::SequenceRestart => Some("sequence_restart"),
+        ResetReason::SceneCut { .. } => Some("scene_cut"),
+        #[allow(unreachable_patterns)]
+        _ => Some("runtime"),
+    }
+}
+
+/// The depth network as a [`FrameProcessor`].
+pub struct RuntimeProcessor {
+    model: Model<'static>,
+    name: &'static str,
+    calibration: Option<Calibration>,
+    policy: PolicyConfig,
+    pipeline: Option<((u32, u32), Pipeline<'static, 'static>)>,
+    reset_pending: bool,
+    max_image: (u32, u32),
+    clock: StdClock,
+}
+
+impl RuntimeProcessor {
+    /// A processor for `model`. `calibration` is the camera's, if known (otherwise
+    /// [`assumed_intrinsics`]); `policy` says when the runtime resets its state by itself.
+    pub fn new(
+        model: Model<'static>,
+        calibration: Option<Calibration>,
+        policy: PolicyConfig,
+    ) -> Self {
+        RuntimeProcessor {
+            model,
+            name: "dsn",
+            calibration,
+            policy,
+            pipeline: None,
+            reset_pending: false,
+            max_image: (640, 480),
+            clock: StdClock::default(),
+        }
+    }
+
+    /// The model's input size, `(width, height)` in pixels.
+    pub fn input_size(&self) -> (u32, u32) {
+        let m = self.model.meta();
+        (m.input_width as u32, m.input_height as u32)
+    }
+
+    fn build(&mut self, w: u32, h: u32) -> Result<(), ProcessError> {
+        let camera = match self.calibration {
+            Some(c) if c.size == (w, h) => {
+                let [fx, fy, cx, cy] = c.intrinsics;
+                Intrinsics { fx, fy, cx, cy }
+            }
+            _ => assumed_intrinsics(&self.model, w, h),
+        };
+        let mut cfg = Config::new(camera, w, h);
+        cfg.policy = self.policy;
+        let len = Pipeline::arena_len(&self.model, &cfg)
+            .map_err(|_| ProcessError::Unsupported("model or configuration"))?;
+        let blocks = vec![Block64([0; 64]); blocks_for(len)];
+        let arena: &'static mut [Block64] = Box::leak(blocks.into_boxed_slice());
+        let arena = as_bytes_mut(arena);
+        let p = Pipeline::new(&self.model, cfg, arena).map_err(|_| {
+            ProcessError::Unsupported("camera cannot be mapped onto the model's view")
+        })?;
+        self.pipeline = Some(((w, h), p));
+        Ok(())
+    }
+}
+
+impl FrameProcessor for RuntimeProcessor {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+
+    fn is_inference(&self) -> bool {
+        true
+    }
+
+    fn process(
+        &mut self,
+        frame: &FrameRef<'_>,
+        out: &mut ProcessedView,
+    ) -> Result<(), ProcessError> {
+        let (w, h) = (frame.width(), frame.height());
+        if self.pipeline.as_ref().is_none_or(|(k, _)| *k != (w, h)) {
+            self.build(w, h)?;
+        }
+        let clock = &self.clock;
+        let Some((_, p)) = self.pipeline.as_mut() else {
+            return Err(ProcessError::Failed("no pipeline"));
+        };
+        if self.reset_pending {
+            p.request_reset();
+            self.reset_pending = false;
+        }
+        let rf = Frame::new(
+            runtime_format(frame.format()),
+            w,
+            h,
+            frame.stride(),
+            frame.data(),
+        )
+        .map_err(|_| ProcessError::Unsupported("frame refused by the runtime"))?
+        .with_sequence(frame.sequence())
+        .with_timestamp_us(frame.timestamp_us());
+        let o = match p.process_timed(&rf, clock) {
+            Ok(o) => o,
+            Err(e) => {
+                let mut s = heapless::String::new();
+                let _ = write!(s, "runtime: {e}");
+                return Err(ProcessError::Detail(s));
+            }
+        };
+        let (dw, dh) = (o.depth.width(), o.depth.height());
+        out.depth.set_size(dw, dh);
+        for ((d, &v), &m) in out
+            .depth
+            .values_mut()
+            .iter_mut()
+            .zip(o.depth.valid())
+            .zip(o.depth.depth_mm())
+        {
+            *d = if v != 0 { m } else { 0.0 };
+        }
+        out.has_depth = true;
+        out.position_mm = Some(o.world.t);
+        out.reset = o.reset.and_then(reset_name);
+        let (iw, ih) = fit_size(w, h, self.max_image.0, self.max_image.1);
+        out.image.set_size(iw, ih);
+        frame.to_rgb_scaled(out.image.pixels_mut(), iw, ih);
+        Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.reset_pending = true;
+    }
+
+    fn resample_truth(&self, truth: &TruthDepth, out: &mut DepthMap) -> bool {
+        let Some(((fw, fh), p)) = self.pipeline.as_ref() else {
+            return false;
+        };
+        if !truth.present || (truth.width, truth.height) != (*fw, *fh) {
+            return false;
+        }
+        let crop = p.crop();
+        let (iw, ih) = (crop.input_width(), crop.input_height());
+        out.set_size(iw, ih);
+        let vals = out.values_mut();
+        for v in 0..ih {
+            for u in 0..iw {
+                let (x, y) = crop.source_of(u as f64, v as f64);
+                let (x, y) = (x.round(), y.round());
+                vals[(v * iw + u) as usize] =
+                    if x >= 0.0 && y >= 0.0 && (x as u32) < *fw && (y as u32) < *fh {
+                        truth.depth_mm[y as usize * *fw as usize + x as usize]
+                    } else {
+                        0.0
+                    };
+            }
+        }
+        true
+    }
+}
