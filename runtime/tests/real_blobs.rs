@@ -1,6 +1,5 @@
 //! The quantizer's shipped test blobs (`tests/data/tiny.dsn`, `tests/data/edge.dsn` at the
-//! workspace root) on dsn-sim frames. Each blob present is run; a blob that is not there yet, or
-//! whose precision this core build does not run, is reported and passed over.
+//! workspace root) on dsn-sim frames. A missing or unloadable blob fails the test.
 
 mod common;
 
@@ -19,23 +18,14 @@ fn aligned(bytes: &[u8]) -> Vec<Block64> {
 
 fn run_file(name: &str) {
     let path = format!("{DATA}/{name}");
-    let Ok(bytes) = std::fs::read(&path) else {
-        eprintln!("{path} not present; skipped");
-        return;
-    };
+    let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     run_blob(name, &bytes);
 }
 
 fn run_blob(name: &str, bytes: &[u8]) {
     let storage = aligned(bytes);
     let blob = &dsn_core::as_bytes(&storage)[..bytes.len()];
-    let model = match Model::parse(blob) {
-        Ok(m) => m,
-        Err(e) => {
-            eprintln!("{name}: this core build cannot load it ({e}); skipped");
-            return;
-        }
-    };
+    let model = Model::parse(blob).unwrap_or_else(|e| panic!("{name}: {e}"));
     let meta = *model.meta();
     let (fw, fh) = (320usize, 240usize);
     let mut sc = SimConfig::new(11, Size::new(fh as u32, fw as u32));
@@ -104,11 +94,11 @@ fn edge_blob_on_sim_frames() {
 #[test]
 fn reference_sized_model_on_sim_frames() {
     // The same checks, always run: a generated model at the reference's input size (192x256) and
-    // training intrinsics (fx = fy = 128, principal point 128, 96 from the pixel edge).
+    // training intrinsics (fx = fy = 128, principal point at the image centre, 127.5, 95.5).
     let net = common::TinyNet::new(192, 256, 1);
     assert_eq!(
         (net.intrinsics.fx, net.intrinsics.cx, net.intrinsics.cy),
-        (128.0, 128.0, 96.0)
+        (128.0, 127.5, 95.5)
     );
     let blob = net.blob();
     run_blob("generated 192x256", common::blob_bytes(&blob));

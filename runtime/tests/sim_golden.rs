@@ -4,9 +4,9 @@
 //!
 //! The golden record (`tests/data/sim_golden.txt`) stamps the sim settings and a hash of the frames
 //! it was made from; the pipeline's per-frame outputs must match it exactly while the frames do.
-//! When the sim's rendering changes (the hash differs), every independent check still runs and
-//! the record comparison is skipped with a note; regenerate it with
-//! `DSN_BLESS=1 cargo test -p dsn-runtime --test sim_golden` and review the diff.
+//! When the sim's rendering changes (the hash differs) the test fails; after checking the sim,
+//! regenerate the record with `DSN_BLESS=1 cargo test -p dsn-runtime --test sim_golden` and review
+//! the diff.
 
 mod common;
 
@@ -113,12 +113,12 @@ fn plain_input(yuyv: &[u8], stride: usize, cam: Intrinsics, model: Intrinsics) -
 fn model_net(cam: Intrinsics) -> TinyNet {
     let mut net = TinyNet::new(MH, MW, 2);
     let s = MW as f32 / FW as f32;
-    // Blob intrinsics are stated from the pixel edge: centre convention + 0.5.
+    // Scaling an image by s maps pixel-centre coordinate x to (x + 0.5) * s - 0.5.
     net.intrinsics = BlobIntrinsics {
         fx: cam.fx * s,
         fy: cam.fy * s,
-        cx: (cam.cx + 0.5) * s,
-        cy: (cam.cy + 0.5) * s,
+        cx: (cam.cx + 0.5) * s - 0.5,
+        cy: (cam.cy + 0.5) * s - 0.5,
     };
     net
 }
@@ -251,16 +251,12 @@ fn golden_end_to_end_on_sim_frames() {
         std::fs::read_to_string(GOLDEN).expect("golden record missing: run with DSN_BLESS=1");
     let stamped = golden.lines().nth(1).unwrap_or_default();
     let now = text.lines().nth(1).unwrap_or_default();
-    if stamped != now {
-        // The sim renders different frames than the record was made from: the checks above
-        // (plain path, float reference, field of view, metrics) still ran; the bit-for-bit
-        // comparison only means something for the same frames.
-        eprintln!(
-            "sim frames changed ({now} vs recorded {stamped}); golden comparison skipped, \
-             re-bless with DSN_BLESS=1 after checking the sim"
-        );
-        return;
-    }
+    // The record is only meaningful for the frames it was made from: a sim change must be looked
+    // at and re-blessed, never passed over.
+    assert_eq!(
+        stamped, now,
+        "sim frames changed since the golden record was made; check the sim, then re-bless with DSN_BLESS=1"
+    );
     assert_eq!(
         golden, text,
         "pipeline output differs from the golden record"

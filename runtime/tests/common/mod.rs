@@ -72,8 +72,9 @@ impl TinyNet {
             intrinsics: Intrinsics {
                 fx: width as f32 / 2.0,
                 fy: width as f32 / 2.0,
-                cx: width as f32 / 2.0,
-                cy: height as f32 / 2.0,
+                // OpenCV convention: the centre of the first pixel is 0.
+                cx: (width as f32 - 1.0) / 2.0,
+                cy: (height as f32 - 1.0) / 2.0,
             },
             disp_a: 0.3,
             disp_bias: 0.005,
