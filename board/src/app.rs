@@ -49,6 +49,10 @@ pub struct RunOptions {
     pub probe: Option<FrameProbe>,
     /// Print a human-readable summary to stdout at the end.
     pub print_summary: bool,
+    /// Lockstep: the capture thread waits until inference took the previous frame, so no frame
+    /// is superseded (for a simulated or recorded source, to measure every frame; a camera
+    /// runs free).
+    pub lockstep: bool,
 }
 
 impl Default for RunOptions {
@@ -63,6 +67,7 @@ impl Default for RunOptions {
             stop: Arc::new(AtomicBool::new(false)),
             probe: None,
             print_summary: false,
+            lockstep: false,
         }
     }
 }
@@ -102,6 +107,7 @@ pub fn run(
     let blank = FrameMeta::new(PixelFormat::Grey, 1, 1);
     let (mut view_w, mut view_r) = mailbox(|| ProcessedView::new(blank));
     let source_failed = Arc::new(AtomicBool::new(false));
+    let lockstep = opts.lockstep;
 
     // Capture.
     let capture = {
@@ -115,6 +121,9 @@ pub fn run(
             .name("capture".into())
             .spawn(move || {
                 while !stopping(&stop) {
+                    if lockstep && !frame_w.wait_done(Duration::from_millis(100)) {
+                        continue;
+                    }
                     let r = {
                         let mut slot = frame_w.slot();
                         source.next_frame(&mut slot)
@@ -189,6 +198,8 @@ pub fn run(
                     let f = match frame.as_frame() {
                         Ok(f) => f,
                         Err(e) => {
+                            drop(frame);
+                            frame_r.mark_done();
                             counters.process_errors.fetch_add(1, Relaxed);
                             reason.clear();
                             let _ = write!(reason, "{e}");
@@ -229,6 +240,7 @@ pub fn run(
                     }
                     drop(view);
                     drop(frame);
+                    frame_r.mark_done();
                     match res {
                         Ok(()) => {
                             report.process_us_sum += us as u64;

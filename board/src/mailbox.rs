@@ -18,12 +18,17 @@ struct State {
     closed: bool,
     published: u64,
     overwritten: u64,
+    /// Items the reader has finished with.
+    done: u64,
+    /// The reader is gone; nobody will mark anything done.
+    reader_gone: bool,
 }
 
 struct Shared<T> {
     slots: [Mutex<T>; 3],
     state: Mutex<State>,
     ready: Condvar,
+    done_cv: Condvar,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -54,8 +59,11 @@ pub fn mailbox<T: Send>(mut make: impl FnMut() -> T) -> (Writer<T>, Reader<T>) {
             closed: false,
             published: 0,
             overwritten: 0,
+            done: 0,
+            reader_gone: false,
         }),
         ready: Condvar::new(),
+        done_cv: Condvar::new(),
     });
     (
         Writer {
@@ -94,6 +102,21 @@ impl<T> Writer<T> {
         (st.published, st.overwritten)
     }
 
+    /// Waits up to `timeout` until the reader has marked every published item done (see
+    /// [`Reader::mark_done`]), for a source that must not run ahead of its consumer. Returns true
+    /// when it has.
+    pub fn wait_done(&self, timeout: Duration) -> bool {
+        let st = lock(&self.shared.state);
+        let (st, _) = self
+            .shared
+            .done_cv
+            .wait_timeout_while(st, timeout, |s| {
+                s.done + s.overwritten < s.published && !s.reader_gone
+            })
+            .unwrap_or_else(|e| e.into_inner());
+        st.done + st.overwritten >= st.published || st.reader_gone
+    }
+
     /// Marks the mailbox closed: the reader drains what is there, then sees
     /// [`Take::Closed`]. Dropping the writer does the same.
     pub fn close(&self) {
@@ -105,6 +128,13 @@ impl<T> Writer<T> {
 impl<T> Drop for Writer<T> {
     fn drop(&mut self) {
         self.close();
+    }
+}
+
+impl<T> Drop for Reader<T> {
+    fn drop(&mut self) {
+        lock(&self.shared.state).reader_gone = true;
+        self.shared.done_cv.notify_all();
     }
 }
 
@@ -137,6 +167,12 @@ impl<T> Reader<T> {
         } else {
             Take::Empty
         }
+    }
+
+    /// Tells a writer waiting in [`Writer::wait_done`] that the item last taken is finished.
+    pub fn mark_done(&self) {
+        lock(&self.shared.state).done += 1;
+        self.shared.done_cv.notify_all();
     }
 
     /// The item last taken (the reader's own slot), to look at it again.
@@ -194,6 +230,30 @@ mod tests {
             _ => panic!("expected an item"),
         };
         assert_eq!(got, 9);
+    }
+
+    #[test]
+    fn writer_can_wait_until_the_reader_is_done() {
+        let (mut w, mut r) = mailbox(|| 0u32);
+        assert!(w.wait_done(Duration::ZERO), "nothing published yet");
+        *w.slot() = 1;
+        w.publish();
+        assert!(!w.wait_done(Duration::from_millis(1)));
+        assert!(matches!(r.take(Duration::ZERO), Take::Item(_)));
+        assert!(!w.wait_done(Duration::from_millis(1)), "taken is not done");
+        let t = std::thread::spawn(move || {
+            r.mark_done();
+            r
+        });
+        assert!(w.wait_done(Duration::from_secs(10)));
+        let r = t.join().unwrap();
+        drop(r);
+        *w.slot() = 2;
+        w.publish();
+        assert!(
+            w.wait_done(Duration::ZERO),
+            "a reader that is gone never blocks the writer"
+        );
     }
 
     #[test]

@@ -126,8 +126,13 @@ struct SimArgs {
     #[arg(long, default_value = "320x240")]
     size: String,
     /// Frames to simulate (the run then ends); 0 = endless.
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, default_value_t = 100)]
     length: u64,
+    /// Run like a live camera at `--fps`: frames the network cannot keep up with are
+    /// superseded. Without it, each frame waits for the network (lockstep), so every frame is
+    /// processed and measured.
+    #[arg(long)]
+    realtime: bool,
 }
 
 #[derive(Args, Debug)]
@@ -300,6 +305,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
 
     // Source.
     let mut calibration: Option<Calibration> = None;
+    let mut lockstep = false;
     let source: Box<dyn FrameSource> = match &cli.command {
         Some(Command::Run(a)) => {
             let cam = &file.camera;
@@ -358,14 +364,17 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
                 fps: 30.0,
                 seed: 1,
                 size: "320x240".into(),
-                length: 300,
+                length: 100,
+                realtime: false,
             };
             let a = match &cli.command {
                 Some(Command::Sim(a)) => a,
                 _ => &default_args,
             };
             let (w, h) = config::parse_size(&a.size)?;
-            let src = SimSource::new(a.seed, w, h, a.fps, (a.length > 0).then_some(a.length))
+            lockstep = !a.realtime;
+            let fps = if a.realtime { a.fps } else { 0.0 };
+            let src = SimSource::new(a.seed, w, h, fps, (a.length > 0).then_some(a.length))
                 .map_err(|e| BoardError::Setup(e.to_string()))?;
             calibration = Some(Calibration {
                 intrinsics: src.intrinsics(),
@@ -426,6 +435,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
             file.display.far_mm.unwrap_or(120.0),
         ),
         print_summary: true,
+        lockstep,
         ..RunOptions::default()
     };
     let summary = app::run(source, processor, sinks, telemetry, counters, opts);
