@@ -56,9 +56,11 @@ struct ShadeBatch {
     px: [f32; BATCH],
     py: [f32; BATCH],
     pz: [f32; BATCH],
-    valid: [bool; BATCH],
+    /// 1 where the pixel has a valid depth, else 0.
+    valid: [f32; BATCH],
     tx: [f32; BATCH],
     ty: [f32; BATCH],
+    arc: [f32; BATCH],
     nx: [f32; BATCH],
     ny: [f32; BATCH],
     nz: [f32; BATCH],
@@ -86,9 +88,10 @@ impl ShadeBatch {
             px: z,
             py: z,
             pz: z,
-            valid: [false; BATCH],
+            valid: z,
             tx: z,
             ty: z,
+            arc: z,
             nx: z,
             ny: z,
             nz: z,
@@ -97,6 +100,73 @@ impl ShadeBatch {
             bump: [z; 2],
             lin: [z; 3],
         })
+    }
+}
+
+/// Stage C of [`Simulator::shade`]: one Newton step along each ray, the texture coordinates' inputs
+/// and the geometric normal. A function of its own so that the batches are known not to alias and
+/// the loop vectorises.
+#[inline(never)]
+fn stage_newton(wb: &WallBatch, sb: &mut ShadeBatch, iz_far: f32, max_depth: f32, light: f32) {
+    for k in 0..BATCH {
+        let (dwx, dwy, dwz) = (sb.dwx[k], sb.dwy[k], sb.dwz[k]);
+        let z0 = sb.z0[k];
+        let slope = wb.gx[k] * dwx + wb.gy[k] * dwy + wb.gz[k] * dwz;
+        let step = -wb.f[k] / slope;
+        let dz = if (slope > 1e-3) & (step.abs() <= 0.05 * z0 + 0.2) {
+            step
+        } else {
+            0.0
+        };
+        let z1 = z0 + dz;
+        let valid = (sb.iz[k] > iz_far) & (z1 < max_depth);
+        sb.valid[k] = if valid { 1.0 } else { 0.0 };
+        sb.z1[k] = if valid { z1 } else { 0.0 };
+        let iz1 = 1.0 / z1;
+        sb.tx[k] = wb.u[k] + dz * dwx;
+        sb.ty[k] = wb.v[k] + dz * dwy;
+        sb.arc[k] = wb.arc[k] + dz * dwz;
+        let inv_gl = 1.0
+            / (wb.gx[k] * wb.gx[k] + wb.gy[k] * wb.gy[k] + wb.gz[k] * wb.gz[k])
+                .sqrt()
+                .max(1e-6);
+        sb.nx[k] = -wb.gx[k] * inv_gl;
+        sb.ny[k] = -wb.gy[k] * inv_gl;
+        sb.nz[k] = -wb.gz[k] * inv_gl;
+        let rinv = sb.rinv[k];
+        sb.irr[k] = light * sb.gain[k] * rinv * rinv * iz1 * iz1;
+    }
+}
+
+/// Stage E of [`Simulator::shade`]: lighting by a point light at the tip, so the light direction is
+/// the reversed view ray (rinv = 1 / |ray|). Tangent around the lumen is (-sin, cos, 0), along it
+/// (0, 0, 1).
+#[inline(never)]
+fn stage_light(wb: &WallBatch, sb: &mut ShadeBatch) {
+    let kb = 0.6;
+    for k in 0..BATCH {
+        let b0 = kb * sb.bump[0][k];
+        let nx = sb.nx[k] - b0 * wb.sin[k];
+        let ny = sb.ny[k] + b0 * wb.cos[k];
+        let nz = sb.nz[k] + kb * sb.bump[1][k];
+        let inv_nl = 1.0 / (nx * nx + ny * ny + nz * nz).sqrt().max(1e-6);
+        let ndl = (-(nx * sb.dwx[k] + ny * sb.dwy[k] + nz * sb.dwz[k]) * (sb.rinv[k] * inv_nl))
+            .max(0.0)
+            .min(1.0);
+        let irr = sb.irr[k];
+        let diff = irr * (0.85 * ndl + 0.15);
+        let n2 = ndl * ndl;
+        let n4 = n2 * n2;
+        let n8 = n4 * n4;
+        let n16 = n8 * n8;
+        let n32 = n16 * n16;
+        let n64 = n32 * n32;
+        let spec = irr * sb.alb[3][k] * (1.6 * n64 + 0.08 * n8);
+        // Pixels without a hit get no light (the mask is 1 or 0; values are finite).
+        let m = sb.valid[k];
+        sb.lin[0][k] = m * (sb.alb[0][k] * diff + spec);
+        sb.lin[1][k] = m * (sb.alb[1][k] * diff + 0.96 * spec);
+        sb.lin[2][k] = m * (sb.alb[2][k] * diff + 0.93 * spec);
     }
 }
 
@@ -731,36 +801,11 @@ impl Simulator {
                 }
                 // B. The exact wall at the guess.
                 tube.eval_batch(n, &sb.px, &sb.py, &sb.pz, &def, wb);
-                // C. One Newton step along the ray, texture coordinates, geometric normal.
+                stage_newton(wb, sb, iz_far, max_depth, light);
                 for k in 0..BATCH {
-                    let (dwx, dwy, dwz) = (sb.dwx[k], sb.dwy[k], sb.dwz[k]);
-                    let z0 = sb.z0[k];
-                    let slope = wb.gx[k] * dwx + wb.gy[k] * dwy + wb.gz[k] * dwz;
-                    let step = -wb.f[k] / slope;
-                    let dz = if slope > 1e-3 && step.abs() <= 0.05 * z0 + 0.2 {
-                        step
-                    } else {
-                        0.0
-                    };
-                    let z1 = z0 + dz;
-                    let valid = sb.iz[k] > iz_far && z1 < max_depth;
-                    sb.valid[k] = valid;
-                    sb.z1[k] = if valid { z1 } else { 0.0 };
-                    let iz1 = if dz == 0.0 { sb.iz[k] } else { 1.0 / z1 };
-                    let u1 = wb.u[k] + dz * dwx;
-                    let v1 = wb.v[k] + dz * dwy;
-                    let arc = wb.arc[k] + dz * dwz;
+                    let (u1, v1) = (sb.tx[k], sb.ty[k]);
                     sb.tx[k] = atan2_approx(v1, u1) * tex_x;
-                    sb.ty[k] = arc * tex_y;
-                    let inv_gl = 1.0
-                        / (wb.gx[k] * wb.gx[k] + wb.gy[k] * wb.gy[k] + wb.gz[k] * wb.gz[k])
-                            .sqrt()
-                            .max(1e-6);
-                    sb.nx[k] = -wb.gx[k] * inv_gl;
-                    sb.ny[k] = -wb.gy[k] * inv_gl;
-                    sb.nz[k] = -wb.gz[k] * inv_gl;
-                    let rinv = sb.rinv[k];
-                    sb.irr[k] = light * sb.gain[k] * rinv * rinv * iz1 * iz1;
+                    sb.ty[k] = sb.arc[k] * tex_y;
                 }
                 // D. Texture lookups.
                 for k in 0..n {
@@ -772,46 +817,7 @@ impl Simulator {
                     sb.bump[0][k] = bump[0];
                     sb.bump[1][k] = bump[1];
                 }
-                // E. Lighting: a point light at the tip, so the light direction is the reversed
-                // view ray (rinv = 1 / |ray|). Tangent around the lumen is (-sin, cos, 0), along it
-                // (0, 0, 1).
-                let kb = 0.6;
-                for k in 0..BATCH {
-                    let b0 = kb * sb.bump[0][k];
-                    let nx = sb.nx[k] - b0 * wb.sin[k];
-                    let ny = sb.ny[k] + b0 * wb.cos[k];
-                    let nz = sb.nz[k] + kb * sb.bump[1][k];
-                    let inv_nl = 1.0 / (nx * nx + ny * ny + nz * nz).sqrt().max(1e-6);
-                    let ndl = (-(nx * sb.dwx[k] + ny * sb.dwy[k] + nz * sb.dwz[k])
-                        * (sb.rinv[k] * inv_nl))
-                        .clamp(0.0, 1.0);
-                    let irr = sb.irr[k];
-                    // Mucosa is translucent: wrap the diffuse term a little.
-                    let diff = irr * (0.85 * ndl + 0.15);
-                    let n2 = ndl * ndl;
-                    let n4 = n2 * n2;
-                    let n8 = n4 * n4;
-                    let n16 = n8 * n8;
-                    let n32 = n16 * n16;
-                    let n64 = n32 * n32;
-                    let spec = irr * sb.alb[3][k] * (1.6 * n64 + 0.08 * n8);
-                    let valid = sb.valid[k];
-                    sb.lin[0][k] = if valid {
-                        sb.alb[0][k] * diff + spec
-                    } else {
-                        0.0
-                    };
-                    sb.lin[1][k] = if valid {
-                        sb.alb[1][k] * diff + 0.96 * spec
-                    } else {
-                        0.0
-                    };
-                    sb.lin[2][k] = if valid {
-                        sb.alb[2][k] * diff + 0.93 * spec
-                    } else {
-                        0.0
-                    };
-                }
+                stage_light(wb, sb);
                 // F. Output.
                 match out.as_mut() {
                     Some((rgb, depth, _)) => {
@@ -828,6 +834,9 @@ impl Simulator {
                             self.depth_tmp[p0..p0 + n].copy_from_slice(&sb.z1[..n]);
                         }
                         for k in 0..n {
+                            if sb.valid[k] < 0.5 {
+                                continue;
+                            }
                             let q = 3 * (p0 + k);
                             let acc = &mut self.accum[q..q + 3];
                             acc[0] += weight * sb.lin[0][k];

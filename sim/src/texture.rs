@@ -18,9 +18,14 @@ pub(crate) const TILE_MM: f64 = TH as f64 * DS_TEX as f64;
 
 /// The mucosa texture tile.
 pub(crate) struct Texture {
-    /// Texels packed little-endian into u64 for the fixed-point bilinear lookup.
-    texels: Vec<u64>,
+    /// Albedo R, G, B (linear, u8) and wetness per texel, little-endian in a u32, in 4x4 blocks.
+    texels: Vec<u32>,
+    /// Bump slopes around and along (`u8 - 128`, scaled by 100) on a `BW` x `BW` tile.
+    bump: Vec<u32>,
 }
+
+/// Side of the bump tile in texels.
+const BW: usize = 256;
 
 fn smooth(t: f32) -> f32 {
     t * t * (3.0 - 2.0 * t)
@@ -31,6 +36,9 @@ struct Noise {
     seed: u64,
     gx: usize,
     gy: usize,
+    /// Tile size in texels.
+    tw: usize,
+    th: usize,
 }
 
 impl Noise {
@@ -41,8 +49,8 @@ impl Noise {
 
     /// Noise at texel `(x, y)` of the tile.
     fn at(&self, x: f32, y: f32) -> f32 {
-        let fx = x * self.gx as f32 / TW as f32;
-        let fy = y * self.gy as f32 / TH as f32;
+        let fx = x * self.gx as f32 / self.tw as f32;
+        let fy = y * self.gy as f32 / self.th as f32;
         let ix = fx.floor();
         let iy = fy.floor();
         let tx = smooth(fx - ix);
@@ -76,33 +84,42 @@ impl Texture {
             seed: rng.next_u64(),
             gx: 8,
             gy: 16,
+            tw: TW,
+            th: TH,
         };
         let n2 = Noise {
             seed: rng.next_u64(),
             gx: 32,
             gy: 64,
+            tw: TW,
+            th: TH,
         };
         let n3 = Noise {
             seed: rng.next_u64(),
             gx: 128,
             gy: 256,
+            tw: TW,
+            th: TH,
         };
         let n4 = Noise {
             seed: rng.next_u64(),
             gx: 256,
             gy: 512,
+            tw: TW,
+            th: TH,
         };
         let nw = Noise {
             seed: rng.next_u64(),
             gx: 64,
             gy: 128,
+            tw: TW,
+            th: TH,
         };
         // Base hue of this patient's mucosa.
         let hue = rng.range(-1.0, 1.0) as f32;
         let base = [0.82 + 0.06 * hue, 0.15 - 0.03 * hue, 0.11 - 0.02 * hue];
 
         let mut albedo = vec![[0f32; 3]; TW * TH];
-        let mut height = vec![0f32; TW * TH];
         for y in 0..TH {
             for x in 0..TW {
                 let (xf, yf) = (x as f32, y as f32);
@@ -116,7 +133,6 @@ impl Texture {
                 a[0] = (base[0] + red) * bright;
                 a[1] = (base[1] - 0.5 * red) * bright * (1.0 + 0.3 * grain);
                 a[2] = base[2] * bright * (1.0 + 0.2 * grain);
-                height[y * TW + x] = 0.9 * fine + 0.15 * grain + 1.2 * mid;
             }
         }
 
@@ -147,7 +163,7 @@ impl Texture {
                 let (sn, cs) = (libm::sinf(v.heading), libm::cosf(v.heading));
                 v.x += 0.8 * cs;
                 v.y += 0.8 * sn;
-                Self::stamp(&mut albedo, &mut height, v.x, v.y, v.width, v.depth);
+                Self::stamp(&mut albedo, v.x, v.y, v.width, v.depth);
                 if v.width > 0.7 && step > 20 && rng.below(70) == 0 {
                     todo.push(Vessel {
                         x: v.x,
@@ -171,41 +187,66 @@ impl Texture {
                 h += rng.sym(0.5) as f32;
                 x += 0.7 * libm::cosf(h);
                 y += 0.7 * libm::sinf(h);
-                Self::stamp(&mut albedo, &mut height, x, y, 0.55, 0.15);
+                Self::stamp(&mut albedo, x, y, 0.55, 0.15);
             }
         }
 
         // Texel bytes: linear albedo R, G, B, wetness, bump slopes around and along (as `u8 - 128`),
         // two spare bytes.
-        let mut texels = vec![[0u8; 8]; TW * TH];
-        for y in 0..TH {
-            for x in 0..TW {
-                let i = y * TW + x;
-                let a = albedo[i];
-                let xr = (x + 1) % TW;
-                let xl = (x + TW - 1) % TW;
-                let yd = (y + 1) % TH;
-                let yu = (y + TH - 1) % TH;
-                let gx = height[y * TW + xr] - height[y * TW + xl];
-                let gy = height[yd * TW + x] - height[yu * TW + x];
-                let wet = 0.45 + 0.55 * nw.at(x as f32, y as f32);
-                let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
-                let sq = |v: f32| ((v * 100.0).clamp(-127.0, 127.0) + 128.0 + 0.5) as u8;
-                texels[i] = [q(a[0]), q(a[1]), q(a[2]), q(wet), sq(gx), sq(gy), 0, 0];
+        // Fine bumps of the wet surface on a small tile of its own (fine noise repeats unseen).
+        let nb1 = Noise {
+            seed: rng.next_u64(),
+            gx: 64,
+            gy: 64,
+            tw: BW,
+            th: BW,
+        };
+        let nb2 = Noise {
+            seed: rng.next_u64(),
+            gx: 128,
+            gy: 128,
+            tw: BW,
+            th: BW,
+        };
+        let nb3 = Noise {
+            seed: rng.next_u64(),
+            gx: 16,
+            gy: 16,
+            tw: BW,
+            th: BW,
+        };
+        let bh: Vec<f32> = (0..BW * BW)
+            .map(|i| {
+                let (x, y) = ((i % BW) as f32, (i / BW) as f32);
+                0.9 * (nb1.at(x, y) - 0.5)
+                    + 0.15 * (nb2.at(x, y) - 0.5)
+                    + 1.2 * (nb3.at(x, y) - 0.5)
+            })
+            .collect();
+        let sq = |v: f32| ((v * 100.0).clamp(-127.0, 127.0) + 128.0 + 0.5) as u8;
+        let mut bump = vec![0u32; BW * BW];
+        for y in 0..BW {
+            for x in 0..BW {
+                let gx = bh[y * BW + (x + 1) % BW] - bh[y * BW + (x + BW - 1) % BW];
+                let gy = bh[((y + 1) % BW) * BW + x] - bh[((y + BW - 1) % BW) * BW + x];
+                bump[y * BW + x] = u32::from_le_bytes([sq(gx), sq(gy), 0, 0]);
             }
         }
+        let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
         // Store in 4x4 blocks so that the four taps of a lookup, and the lookups of neighbouring
         // pixels, share cache lines.
-        let mut blocked = vec![0u64; TW * TH];
+        let mut texels = vec![0u32; TW * TH];
         for y in 0..TH {
             for x in 0..TW {
-                blocked[Self::index(x, y)] = u64::from_le_bytes(texels[y * TW + x]);
+                let a = albedo[y * TW + x];
+                let wet = 0.45 + 0.55 * nw.at(x as f32, y as f32);
+                texels[Self::index(x, y)] = u32::from_le_bytes([q(a[0]), q(a[1]), q(a[2]), q(wet)]);
             }
         }
-        Texture { texels: blocked }
+        Texture { texels, bump }
     }
 
-    fn stamp(albedo: &mut [[f32; 3]], height: &mut [f32], x: f32, y: f32, width: f32, depth: f32) {
+    fn stamp(albedo: &mut [[f32; 3]], x: f32, y: f32, width: f32, depth: f32) {
         let r = 0.5 * width + 1.0;
         let x0 = (x - r).floor() as i64;
         let x1 = (x + r).ceil() as i64;
@@ -237,10 +278,6 @@ impl Texture {
                         a[k] = target;
                     }
                 }
-                let ridge = 0.25 * cover * (1.0 - depth);
-                if height[i] < ridge {
-                    height[i] = ridge;
-                }
             }
         }
     }
@@ -259,31 +296,48 @@ impl Texture {
         let ys = floor_i32(y * 16.0);
         let wx = (xs & 15) as u64;
         let wy = (ys & 15) as u64;
-        let ix = ((xs >> 4) & (TW as i32 - 1)) as usize;
-        let iy = ((ys >> 4) & (TH as i32 - 1)) as usize;
+        let (xi, yi) = (xs >> 4, ys >> 4);
+        let ix = (xi & (TW as i32 - 1)) as usize;
+        let iy = (yi & (TH as i32 - 1)) as usize;
         let ix1 = (ix + 1) & (TW - 1);
         let iy1 = (iy + 1) & (TH - 1);
-        let a = self.texels[Self::index(ix, iy)];
-        let b = self.texels[Self::index(ix1, iy)];
-        let c = self.texels[Self::index(ix, iy1)];
-        let d = self.texels[Self::index(ix1, iy1)];
         let wa = (16 - wx) * (16 - wy);
         let wb = wx * (16 - wy);
         let wc = (16 - wx) * wy;
         let wd = wx * wy;
-        // Four 16-bit lanes per word: each lane sums to at most 255 * 256, so lanes never carry.
-        const M: u64 = 0x00ff_00ff_00ff_00ff;
-        let lo = wa * (a & M) + wb * (b & M) + wc * (c & M) + wd * (d & M);
-        let hi =
-            wa * ((a >> 8) & M) + wb * ((b >> 8) & M) + wc * ((c >> 8) & M) + wd * ((d >> 8) & M);
+        // Bytes spread to 16-bit lanes of a u64: each lane sums to at most 255 * 256, so lanes
+        // never carry into each other.
+        let spread = |t: u32| {
+            let t = t as u64;
+            (t & 0xff) | ((t & 0xff00) << 8) | ((t & 0xff_0000) << 16) | ((t & 0xff00_0000) << 24)
+        };
+        let t = &self.texels;
+        let acc = wa * spread(t[Self::index(ix, iy)])
+            + wb * spread(t[Self::index(ix1, iy)])
+            + wc * spread(t[Self::index(ix, iy1)])
+            + wd * spread(t[Self::index(ix1, iy1)]);
+        let bx = (xi & (BW as i32 - 1)) as usize;
+        let by = (yi & (BW as i32 - 1)) as usize;
+        let bx1 = (bx + 1) & (BW - 1);
+        let by1 = (by + 1) & (BW - 1);
+        let b = &self.bump;
+        let bacc = wa * spread(b[by * BW + bx])
+            + wb * spread(b[by * BW + bx1])
+            + wc * spread(b[by1 * BW + bx])
+            + wd * spread(b[by1 * BW + bx1]);
         let ch = |w: u64, k: u32| ((w >> (16 * k)) & 0xffff) as f32;
         let s = 1.0 / (255.0 * 256.0);
         let sb = 0.01 / 256.0;
         (
-            [ch(lo, 0) * s, ch(hi, 0) * s, ch(lo, 1) * s, ch(hi, 1) * s],
             [
-                (ch(lo, 2) - 128.0 * 256.0) * sb,
-                (ch(hi, 2) - 128.0 * 256.0) * sb,
+                ch(acc, 0) * s,
+                ch(acc, 1) * s,
+                ch(acc, 2) * s,
+                ch(acc, 3) * s,
+            ],
+            [
+                (ch(bacc, 0) - 128.0 * 256.0) * sb,
+                (ch(bacc, 1) - 128.0 * 256.0) * sb,
             ],
         )
     }

@@ -63,7 +63,7 @@ fn golden_hash() -> u64 {
 }
 
 /// Changes whenever the rendered output changes: update it only on purpose, with a note of why.
-const GOLDEN: u64 = 0xe5b0_34cb_df81_5a33;
+const GOLDEN: u64 = 0x4c91_d4a0_109a_c02d;
 
 #[test]
 fn output_matches_the_golden_hash() {
