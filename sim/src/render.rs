@@ -151,8 +151,7 @@ fn stage_light(wb: &WallBatch, sb: &mut ShadeBatch) {
         let nz = sb.nz[k] + kb * sb.bump[1][k];
         let inv_nl = 1.0 / (nx * nx + ny * ny + nz * nz).sqrt().max(1e-6);
         let ndl = (-(nx * sb.dwx[k] + ny * sb.dwy[k] + nz * sb.dwz[k]) * (sb.rinv[k] * inv_nl))
-            .max(0.0)
-            .min(1.0);
+            .clamp(0.0, 1.0);
         let irr = sb.irr[k];
         let diff = irr * (0.85 * ndl + 0.15);
         let n2 = ndl * ndl;
