@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 /// Smallest accepted image side in pixels.
 pub const MIN_SIDE: u32 = 32;
 /// Largest accepted image side in pixels.
-pub const MAX_SIDE: u32 = 4096;
+pub const MAX_SIDE: u32 = 2048;
 /// Default horizontal field of view of the pinhole camera, in degrees.
 pub const DEFAULT_HFOV_DEG: f64 = 100.0;
 /// Version of the settings file format written by [`SimConfig::to_settings_text`].
