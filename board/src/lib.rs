@@ -6,6 +6,8 @@
 //! are started by [`app::run`]. `unsafe` appears only at the V4L2, framebuffer and signal
 //! boundaries.
 
+#![warn(missing_docs)]
+
 pub mod app;
 pub mod capture;
 pub mod config;
