@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Renders the training, validation and test sequences with dsn-sim (TUM RGB-D layout), split by seed:
+#   train  seeds 1..32 (preset variety, 100 frames), 33..34 deforming, 35..36 with jumps
+#   val    seeds 1001..1004 (preset variety, 60 frames)
+#   test   seeds 2001..2008 (preset variety, 60 frames), 2009 deforming, 2010 deforming with jumps
+# Test seeds are never trained on. All at 192x256 with a 90 degree horizontal field of view, which
+# gives fx = fy = 128, cx = 127.5, cy = 95.5: model.INTRINSICS.
+#   reference/make_data.sh [OUT_DIR] [DSN_SIM]   (defaults ../dsn-data and the release dsn-sim)
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+out="${1:-$here/../../dsn-data}"
+sim="${2:-}"
+if [ -z "$sim" ]; then
+  (cd "$here/.." && cargo build --release -q -p dsn-sim)
+  sim="${CARGO_TARGET_DIR:-$here/../target}/release/dsn-sim"
+fi
+r() { "$sim" render --size 192x256 --hfov 90 --preset --force "$@"; }
+for s in $(seq 1 32); do r --seed "$s" --frames 100 --out "$out/train/seq$s"; done
+for s in 33 34; do r --seed "$s" --frames 100 --deforming --out "$out/train/seq$s"; done
+for s in 35 36; do r --seed "$s" --frames 100 --motion jumps --out "$out/train/seq$s"; done
+for s in $(seq 1001 1004); do r --seed "$s" --frames 60 --out "$out/val/seq$s"; done
+for s in $(seq 2001 2008); do r --seed "$s" --frames 60 --out "$out/test/seq$s"; done
+r --seed 2009 --frames 60 --deforming --out "$out/test/seq2009"
+r --seed 2010 --frames 60 --deforming --motion jumps --out "$out/test/seq2010"

@@ -1,0 +1,295 @@
+"""Train DenseSLAMNet (or the ablation's CNN-SINGLE / CNN-STACK) on dsn-sim sequences.
+
+The paper's training (shared DESIGN section 2): windows of ``--window`` (10) frames, the ConvLSTM state
+starting at zero and carried through the window, the loss on every frame:
+
+    loss = 500 * L1(disparity) + 1000 * L_grad(disparity) + 500 * L2(rotation) + 100 * L2(translation)
+
+* L1(disparity): mean over valid pixels of |d - d*|, disparity in 1/mm (d* = 1 / depth, depth 0 = invalid
+  is masked: the round field of view's black corners and lumen beyond the far limit).
+* L_grad: the scale-invariant gradient loss of DeMoN at steps h = 1, 2, 4, 8, 16:
+  g_h(f)(i, j) = ((f(i, j+h) - f(i, j)) / (|f(i, j+h)| + |f(i, j)|), (f(i+h, j) - f(i, j)) / (...)),
+  summed over h of the mean (over pixels whose three taps are valid) of || g_h(d) - g_h(d*) ||_2.
+* L2(rotation): mean over frames of the squared error of rx, ry, rz (rad); L2(translation): the same
+  for tx, ty, tz in cm (mm / 10, so that a typical frame-to-frame step is of order 0.1 and the four
+  terms start at comparable sizes). Targets: the current camera in the previous camera's frame; the
+  first frame of a window (state reset) has the identity. CNN-STACK sees the previous frames in its
+  stack, so its first frame has the true motion (identity only at a sequence's first frame).
+* Adam (0.9, 0.999), lr 2e-4, times 0.9 every 10k steps.
+
+Variants (``--variant``): ``dsn`` DenseSLAMNet; ``single`` CNN-SINGLE (the cells replaced by plain
+convs, one frame in); ``stack`` CNN-STACK (no cells, 30 input channels: the current frame and the
+nine before it). Frames are trained at half resolution by default (``--res half``, 96x128: the net is
+fully convolutional and is exported and evaluated at 192x256).
+
+Runs are resumable: ``--out RUN`` holds ckpt.pt (model, optimiser, step, RNG), weights.pt (the model's
+state_dict, what export.py --checkpoint reads) and log.csv; starting again with the same ``--out``
+continues from the checkpoint.
+
+    python reference/train.py --preset tiny --variant dsn --data ../dsn-data --out runs/tiny-dsn \
+        --steps 300 --batch 2 --threads 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import data as D  # noqa: E402
+import model as M  # noqa: E402
+
+WEIGHTS = {"disp": 500.0, "grad": 1000.0, "rot": 500.0, "trans": 100.0}
+GRAD_STEPS = (1, 2, 4, 8, 16)
+STACK = 10
+TRANS_UNIT_MM = 10.0
+
+
+def make_model(preset: str, variant: str) -> M.DenseSLAMNet:
+    return M.DenseSLAMNet(preset, in_channels=3 * STACK if variant == "stack" else 3, lstm=variant == "dsn")
+
+
+def grad_loss(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Scale-invariant gradient loss, [N, 1, H, W] disparity maps and a bool mask."""
+    total = pred.new_zeros(())
+    for h in GRAD_STEPS:
+        if h >= pred.shape[-1] or h >= pred.shape[-2]:
+            continue
+
+        def g(f):
+            gx = (f[..., :-h, h:] - f[..., :-h, :-h]) / (f[..., :-h, h:].abs() + f[..., :-h, :-h].abs() + 1e-6)
+            gy = (f[..., h:, :-h] - f[..., :-h, :-h]) / (f[..., h:, :-h].abs() + f[..., :-h, :-h].abs() + 1e-6)
+            return gx, gy
+
+        m = valid[..., :-h, :-h] & valid[..., :-h, h:] & valid[..., h:, :-h]
+        px, py = g(pred)
+        tx, ty = g(gt)
+        err = torch.sqrt((px - tx) ** 2 + (py - ty) ** 2 + 1e-12)
+        total = total + (err * m).sum() / m.sum().clamp(min=1)
+    return total
+
+
+def frame_losses(disp, pose, gt_disp, valid, gt_pose):
+    """Per-term losses for a batch of frames (disp [N,1,H,W], pose [N,6])."""
+    disp = disp.float()
+    pose = pose.float()
+    l1 = ((disp - gt_disp).abs() * valid).sum() / valid.sum().clamp(min=1)
+    lg = grad_loss(disp, gt_disp, valid)
+    lr = ((pose[:, :3] - gt_pose[:, :3]) ** 2).sum(dim=1).mean()
+    lt = (((pose[:, 3:] - gt_pose[:, 3:]) / TRANS_UNIT_MM) ** 2).sum(dim=1).mean()
+    return {"disp": l1, "grad": lg, "rot": lr, "trans": lt}
+
+
+class Windows:
+    """Random training windows from a list of sequences (uint8 frames kept in memory)."""
+
+    def __init__(self, seqs: list[D.Sequence], window: int, variant: str, rng: np.random.Generator):
+        self.seqs = [s for s in seqs if len(s.rgb) >= window]
+        self.window = window
+        self.variant = variant
+        self.rng = rng
+        # Relative motions of every frame (identity at a sequence's first frame).
+        self.motions = [np.concatenate([np.zeros((1, 6)), D.window_motions(s.poses, 0, len(s.rgb))[1:]]) for s in self.seqs]
+
+    def sample(self, batch: int):
+        imgs, disps, valids, poses = [], [], [], []
+        for _ in range(batch):
+            k = int(self.rng.integers(len(self.seqs)))
+            s = self.seqs[k]
+            start = int(self.rng.integers(0, len(s.rgb) - self.window + 1))
+            idx = range(start, start + self.window)
+            if self.variant == "stack":
+                imgs.append(np.stack([D.stacked(s.rgb, i, STACK) for i in idx]))
+                mot = self.motions[k][start : start + self.window].copy()
+            else:
+                imgs.append(s.rgb[start : start + self.window])
+                mot = self.motions[k][start : start + self.window].copy()
+                mot[0] = 0.0
+            d = s.depth[start : start + self.window]
+            valid = d > 0
+            disps.append(np.where(valid, 1.0 / np.maximum(d, 1e-6), 0.0))
+            valids.append(valid)
+            poses.append(mot)
+        # [T, B, C, H, W] etc.
+        img = torch.from_numpy(np.stack(imgs, axis=1)).permute(0, 1, 4, 2, 3).float() / 255.0
+        disp = torch.from_numpy(np.stack(disps, axis=1)).float().unsqueeze(2)
+        valid = torch.from_numpy(np.stack(valids, axis=1)).unsqueeze(2)
+        pose = torch.from_numpy(np.stack(poses, axis=1)).float()
+        return img, disp, valid, pose
+
+
+def run_window(net, variant, img, bf16: bool):
+    """Forward a [T, B, C, H, W] window; returns per-frame disparity [T, B, 1, H, W] and pose [T, B, 6]."""
+    t_len, b = img.shape[:2]
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+        if variant == "dsn":
+            state = net.zero_state(b, img.shape[3], img.shape[4])
+            ds, ps = [], []
+            for t in range(t_len):
+                d, p, *state = net(img[t], *state)
+                ds.append(d)
+                ps.append(p)
+            return torch.stack(ds).float(), torch.stack(ps).float()
+        d, p = net(img.flatten(0, 1))
+        return d.float().view(t_len, b, *d.shape[1:]), p.float().view(t_len, b, 6)
+
+
+def total_loss(terms):
+    return sum(WEIGHTS[k] * v for k, v in terms.items())
+
+
+@torch.no_grad()
+def validate(net, variant, seqs, window, bf16):
+    """Mean abs-rel and sc-inv of the last frame of each 10-frame window of the validation set."""
+    import evaluate as E
+
+    net.eval()
+    rows = []
+    for s in seqs:
+        for start in range(0, len(s.rgb) - window + 1, window):
+            img = E.window_input(s, start, window, variant)
+            d, _ = run_window(net, variant, img, bf16)
+            rows.append(E.depth_metrics(1.0 / d[-1, 0, 0].numpy(), s.depth[start + window - 1]))
+    net.train()
+    return {k: float(np.nanmean([r[k] for r in rows])) for k in ("abs_rel", "sc_inv")}
+
+
+def save_atomic(obj, path: Path):
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", choices=sorted(M.PRESETS), default="edge")
+    ap.add_argument("--variant", choices=["dsn", "single", "stack"], default="dsn")
+    ap.add_argument("--data", type=Path, required=True, help="folder with train/ and val/ sequences")
+    ap.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, log)")
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--minutes", type=float, default=0.0, help="also stop after this wall time (0 = no limit)")
+    ap.add_argument("--batch", type=int, default=2, help="windows per step")
+    ap.add_argument("--window", type=int, default=10)
+    ap.add_argument("--res", choices=["half", "full"], default="half")
+    ap.add_argument("--lr", type=float, default=2e-4)
+    ap.add_argument("--decay-every", type=int, default=10000)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--no-bf16", action="store_true", help="train in float32 (default: bfloat16 autocast)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--ckpt-every-s", type=float, default=120.0)
+    ap.add_argument("--val-every", type=int, default=50)
+    ap.add_argument("--print-every", type=int, default=5)
+    args = ap.parse_args()
+
+    torch.set_num_threads(args.threads)
+    bf16 = not args.no_bf16
+    args.out.mkdir(parents=True, exist_ok=True)
+    half = args.res == "half"
+    t_load = time.time()
+    train_seqs = D.load_split(args.data, "train", half)
+    val_seqs = D.load_split(args.data, "val", half)
+    print(f"data: {len(train_seqs)} training sequences ({sum(len(s.rgb) for s in train_seqs)} frames), "
+          f"{len(val_seqs)} validation, {train_seqs[0].rgb.shape[1]}x{train_seqs[0].rgb.shape[2]}, "
+          f"loaded in {time.time() - t_load:.1f} s", flush=True)
+    k = train_seqs[0].intrinsics
+    scale = M.INPUT_SIZE[1] / train_seqs[0].rgb.shape[2]
+    want = (M.INTRINSICS[0] / scale, M.INTRINSICS[1] / scale, (M.INTRINSICS[2] + 0.5) / scale - 0.5, (M.INTRINSICS[3] + 0.5) / scale - 0.5)
+    assert np.allclose(k, want, atol=1e-3), f"training intrinsics {k} differ from model.INTRINSICS scaled {want}"
+
+    torch.manual_seed(args.seed)
+    net = make_model(args.preset, args.variant)
+    M.init_weights(net, args.seed)
+    # Start the disparity head at the training set's median disparity (a faster start, same network).
+    all_d = np.concatenate([s.depth[::10][s.depth[::10] > 0] for s in train_seqs])
+    med = float(np.median(1.0 / all_d))
+    p = min(max((med - M.DISP_B) / M.DISP_A, 1e-3), 1 - 1e-3)
+    with torch.no_grad():
+        net.disp.bias.fill_(math.log(p / (1 - p)))
+    opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999))
+    rng = np.random.default_rng(args.seed)
+    step = 0
+    elapsed = 0.0
+    ckpt_path = args.out / "ckpt.pt"
+    if ckpt_path.exists():
+        ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        net.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["opt"])
+        step, elapsed = ck["step"], ck["elapsed"]
+        rng.bit_generator.state = ck["rng"]
+        torch.set_rng_state(ck["torch_rng"])
+        print(f"resumed from {ckpt_path} at step {step} ({elapsed / 60:.1f} min trained)", flush=True)
+    windows = Windows(train_seqs, args.window, args.variant, rng)
+    log_path = args.out / "log.csv"
+    fields = ["step", "elapsed_s", "lr", "loss", "disp", "grad", "rot", "trans", "val_abs_rel", "val_sc_inv"]
+    if not log_path.exists():
+        with open(log_path, "w", newline="") as f:
+            csv.writer(f).writerow(fields)
+    params = sum(p.numel() for p in net.parameters())
+    print(f"{args.preset} {args.variant}: {params} parameters, batch {args.batch} x {args.window} frames, "
+          f"{'bf16 autocast' if bf16 else 'float32'}, {args.threads} thread(s)", flush=True)
+
+    def checkpoint():
+        save_atomic({"model": net.state_dict(), "opt": opt.state_dict(), "step": step, "elapsed": elapsed,
+                     "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "args": vars(args)}, ckpt_path)
+        save_atomic(net.state_dict(), args.out / "weights.pt")
+
+    net.train()
+    last_ckpt = time.time()
+    acc = {k: 0.0 for k in ("loss", *WEIGHTS)}
+    n_acc = 0
+    while step < args.steps and (args.minutes <= 0 or elapsed < args.minutes * 60):
+        t0 = time.time()
+        lr = args.lr * 0.9 ** (step // args.decay_every)
+        for g in opt.param_groups:
+            g["lr"] = lr
+        img, gt_d, valid, gt_p = windows.sample(args.batch)
+        d, p = run_window(net, args.variant, img, bf16)
+        terms = frame_losses(d.flatten(0, 1), p.flatten(0, 1), gt_d.flatten(0, 1), valid.flatten(0, 1), gt_p.flatten(0, 1))
+        loss = total_loss(terms)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        step += 1
+        elapsed += time.time() - t0
+        acc["loss"] += float(loss.detach())
+        for kk, v in terms.items():
+            acc[kk] += float(v.detach()) * WEIGHTS[kk]
+        n_acc += 1
+        val = {}
+        if step % args.val_every == 0 or step == args.steps:
+            val = validate(net, args.variant, val_seqs, args.window, bf16)
+        if step % args.print_every == 0 or val:
+            mean = {kk: v / n_acc for kk, v in acc.items()}
+            sps = elapsed / step
+            eta = (args.steps - step) * sps
+            if args.minutes > 0:
+                eta = min(eta, args.minutes * 60 - elapsed)
+            msg = (f"step {step}/{args.steps} loss {mean['loss']:.3f} (disp {mean['disp']:.3f} grad {mean['grad']:.3f} "
+                   f"rot {mean['rot']:.3f} trans {mean['trans']:.3f}) {sps:.2f} s/step, {elapsed / 60:.1f} min, "
+                   f"eta {max(eta, 0) / 60:.1f} min")
+            if val:
+                msg += f" | val abs-rel {val['abs_rel']:.4f} sc-inv {val['sc_inv']:.4f}"
+            print(msg, flush=True)
+            with open(log_path, "a", newline="") as f:
+                csv.writer(f).writerow([step, f"{elapsed:.1f}", lr, *(f"{mean[kk]:.5f}" for kk in ("loss", *WEIGHTS)),
+                                        f"{val.get('abs_rel', float('nan')):.5f}", f"{val.get('sc_inv', float('nan')):.5f}"])
+            acc = {kk: 0.0 for kk in acc}
+            n_acc = 0
+        if time.time() - last_ckpt > args.ckpt_every_s:
+            checkpoint()
+            last_ckpt = time.time()
+    checkpoint()
+    print(f"done: step {step}, {elapsed / 60:.1f} min; weights in {args.out / 'weights.pt'}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
