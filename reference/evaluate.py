@@ -74,12 +74,39 @@ def load_net(preset: str, variant: str, run: Path):
     return net
 
 
+class OnnxNet:
+    """An exported one-step ONNX model run with onnxruntime, the state fed back frame to frame."""
+
+    def __init__(self, path: Path, threads: int = 1):
+        import onnxruntime as ort
+
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        self.sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        self.inputs = [i.name for i in self.sess.get_inputs()]
+        self.shapes = {i.name: i.shape for i in self.sess.get_inputs()}
+        self.outputs = [o.name for o in self.sess.get_outputs()]
+
+    def run(self, x: np.ndarray):
+        state = {n: np.zeros(self.shapes[n], np.float32) for n in self.inputs[1:]}
+        ds, ps = [], []
+        for t in range(len(x)):
+            out = dict(zip(self.outputs, self.sess.run(None, {"image": x[t], **state})))
+            ds.append(out["disparity"][0, 0])
+            ps.append(out["pose"][0])
+            state = {n: out[f"{n}_out"] for n in self.inputs[1:]}
+        return np.stack(ds), np.stack(ps)
+
+
 @torch.no_grad()
 def predict(net, variant, seq, start, length, bf16=False):
     """Disparity [T, H, W] and pose [T, 6] of frames start .. start+length-1, state reset at start."""
     import train as T
 
     x = window_input(seq, start, length, variant)
+    if isinstance(net, OnnxNet):
+        return net.run(x.numpy())
     d, p = T.run_window(net, variant, x, bf16)
     return d[:, 0, 0].numpy(), p[:, 0].numpy()
 
@@ -170,7 +197,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, required=True)
     ap.add_argument("--split", default="test")
-    ap.add_argument("--run", action="append", required=True, help="PRESET:VARIANT:RUN_DIR_OR_WEIGHTS[:LABEL]")
+    ap.add_argument("--run", action="append", required=True,
+                    help="PRESET:VARIANT:RUN_DIR_OR_WEIGHTS[:LABEL], or onnx:MODEL.onnx[:LABEL] (onnxruntime)")
     ap.add_argument("--res", choices=["half", "full"], default="full", help="full = 192x256, the export size")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", type=Path)
@@ -188,9 +216,13 @@ def main():
         results["constant"] = constant_baseline(seqs, med)
     for spec in args.run:
         parts = spec.split(":")
-        preset, variant, path = parts[0], parts[1], Path(parts[2])
-        label = parts[3] if len(parts) > 3 else f"{preset}-{variant}"
-        net = load_net(preset, variant, path)
+        if parts[0] == "onnx":
+            variant, label = "dsn", parts[2] if len(parts) > 2 else Path(parts[1]).name
+            net = OnnxNet(Path(parts[1]), args.threads)
+        else:
+            preset, variant, path = parts[0], parts[1], Path(parts[2])
+            label = parts[3] if len(parts) > 3 else f"{preset}-{variant}"
+            net = load_net(preset, variant, path)
         results[label] = evaluate(net, variant, seqs)
         print(f"{label}: evaluated", flush=True)
     hdr = f"{'model':<18} {'protocol':<9} " + " ".join(f"{k:>8}" for k in DEPTH_KEYS)
