@@ -47,8 +47,11 @@ pub struct RunOptions {
     pub stop: Arc<AtomicBool>,
     /// Observes each drawn frame (tests use it to measure the steady state).
     pub probe: Option<FrameProbe>,
-    /// Print a human-readable summary to stdout at the end.
+    /// Print a human-readable summary at the end (to stdout, or to stderr when
+    /// `summary_on_stderr`, e.g. because telemetry goes to stdout).
     pub print_summary: bool,
+    /// See `print_summary`.
+    pub summary_on_stderr: bool,
     /// Lockstep: the capture thread waits until inference took the previous frame, so no frame
     /// is superseded (for a simulated or recorded source, to measure every frame; a camera
     /// runs free).
@@ -67,6 +70,7 @@ impl Default for RunOptions {
             stop: Arc::new(AtomicBool::new(false)),
             probe: None,
             print_summary: false,
+            summary_on_stderr: false,
             lockstep: false,
         }
     }
@@ -461,35 +465,49 @@ pub fn run(
     };
     telemetry.emit(&Event::Stop { summary: &summary });
     if opts.print_summary {
-        print_summary(&summary);
+        if opts.summary_on_stderr {
+            let _ = write_summary(&mut std::io::stderr(), &summary);
+        } else {
+            let _ = write_summary(&mut std::io::stdout(), &summary);
+        }
     }
     summary
 }
 
-/// Prints the summary for a person.
-pub fn print_summary(s: &Summary) {
-    println!("dsn-board stopped ({}) after {:.1} s", s.reason, s.seconds);
-    println!(
+/// Writes the summary for a person.
+pub fn write_summary(out: &mut dyn std::io::Write, s: &Summary) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "dsn-board stopped ({}) after {:.1} s",
+        s.reason, s.seconds
+    )?;
+    writeln!(
+        out,
         "  frames: {} captured, {} processed, {} displayed; {} dropped by the camera, {} superseded in the mailbox",
         s.captured, s.processed, s.displayed, s.dropped, s.superseded
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "  speed: {:.1} fps displayed, {:.1} fps processed, {:.2} ms per frame in the processor",
         s.display_fps, s.process_fps, s.process_ms_mean
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "  latency (frame received -> drawn): mean {:.1} ms, p50 {} ms, p95 {} ms",
         s.latency_ms_mean, s.latency_ms_p50, s.latency_ms_p95
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "  faults: {} error buffers, {} short buffers, {} stream restarts, {} disconnects, {} reconnects, {} sequence wraps, {} state resets",
         s.error_buffers, s.short_buffers, s.stream_restarts, s.disconnects, s.reconnects, s.seq_wraps, s.state_resets
-    );
+    )?;
     match (s.depth_abs_rel, s.depth_rmse_mm) {
-        (Some(a), Some(r)) => println!(
+        (Some(a), Some(r)) => writeln!(
+        out,
             "  depth accuracy against the simulator's truth over {} frames: abs-rel {:.4}, RMSE {:.2} mm",
             s.depth_frames_compared, a, r
-        ),
-        _ => println!("  depth accuracy: not measured (no depth or no truth)"),
+        )?,
+        _ => writeln!(out, "  depth accuracy: not measured (no depth or no truth)")?,
     }
+    Ok(())
 }

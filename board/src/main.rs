@@ -435,6 +435,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
             file.display.far_mm.unwrap_or(120.0),
         ),
         print_summary: true,
+        summary_on_stderr: tpath == Path::new("-"),
         lockstep,
         ..RunOptions::default()
     };
