@@ -20,7 +20,7 @@ export CC_aarch64_unknown_linux_gnu=aarch64-linux-gnu-gcc
 # bindgen (for the v4l bindings) parses the target's kernel headers.
 export BINDGEN_EXTRA_CLANG_ARGS_aarch64_unknown_linux_gnu="--target=aarch64-linux-gnu --sysroot=/usr/aarch64-linux-gnu -I/usr/aarch64-linux-gnu/include"
 target_dir=${CARGO_TARGET_DIR:-$repo/target}
-cargo build --release --locked --target aarch64-unknown-linux-gnu -p dsn-board
+cargo build --release --target aarch64-unknown-linux-gnu -p dsn-board
 bin=$target_dir/aarch64-unknown-linux-gnu/release/dsn-board
 file_type=$(od -An -tx1 -j18 -N2 "$bin" | tr -d ' ')
 [ "$file_type" = "b700" ] || { echo "$bin is not an aarch64 ELF (e_machine $file_type)" >&2; exit 1; }

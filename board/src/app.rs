@@ -19,9 +19,11 @@ use crate::mailbox::{mailbox, Take};
 use crate::processor::{DepthMap, FrameProcessor, ProcessedView};
 use crate::signals;
 use crate::sinks::Sink;
-use crate::stats::{Counters, DepthAccuracy, LatencyHistogram, SourceState, Summary};
+use crate::stats::{Counters, LatencyHistogram, SourceState, Summary};
 use crate::telemetry::{Event, Telemetry};
 use core::fmt::Write as _;
+use dsn_runtime::metrics::{ate, depth_metrics, Alignment, DepthMetricsMean};
+use dsn_runtime::Pose;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -81,9 +83,27 @@ fn stopping(stop: &AtomicBool) -> bool {
 }
 
 struct InferenceReport {
-    accuracy: DepthAccuracy,
+    depth: DepthMetricsMean,
+    ate_rigid_mm: Option<f64>,
+    ate_sim3_mm: Option<f64>,
+    ate_frames: u64,
     process_us_sum: u64,
 }
+
+impl InferenceReport {
+    fn empty() -> Self {
+        InferenceReport {
+            depth: DepthMetricsMean::default(),
+            ate_rigid_mm: None,
+            ate_sim3_mm: None,
+            ate_frames: 0,
+            process_us_sum: 0,
+        }
+    }
+}
+
+/// Poses kept for the trajectory error (allocated once; later poses are not compared).
+const MAX_TRACK: usize = 100_000;
 
 /// Runs the board until the source ends, the frame limit is reached, `stop` is set or a
 /// signal arrives. Never panics on anything a source, processor or sink does.
@@ -168,10 +188,9 @@ pub fn run(
         std::thread::Builder::new()
             .name("inference".into())
             .spawn(move || {
-                let mut report = InferenceReport {
-                    accuracy: DepthAccuracy::default(),
-                    process_us_sum: 0,
-                };
+                let mut report = InferenceReport::empty();
+                let mut est: Vec<Pose> = Vec::with_capacity(MAX_TRACK);
+                let mut gt: Vec<Pose> = Vec::with_capacity(MAX_TRACK);
                 let mut last_epoch: Option<u32> = None;
                 let mut truth = DepthMap::default();
                 let mut reason: heapless::String<96> = heapless::String::new();
@@ -189,6 +208,8 @@ pub fn run(
                         _ => None,
                     };
                     if let Some(why) = why {
+                        est.clear();
+                        gt.clear();
                         processor.reset();
                         counters.state_resets.fetch_add(1, Relaxed);
                         telemetry.emit(&Event::StateReset {
@@ -226,11 +247,21 @@ pub fn run(
                         if processor.resample_truth(&frame.truth, &mut truth)
                             && (truth.width, truth.height) == (dw, dh)
                         {
-                            if let Some(r) =
-                                report.accuracy.add(view.depth.values(), truth.values())
+                            if let Ok(m) = depth_metrics(view.depth.values(), truth.values(), None)
                             {
-                                view.abs_rel = Some(r as f32);
+                                report.depth.add(&m);
+                                view.abs_rel = Some(m.abs_rel as f32);
                             }
+                        }
+                    }
+                    if res.is_ok() && view.reset.is_some() {
+                        est.clear();
+                        gt.clear();
+                    }
+                    if let (Ok(()), Some(w), Some(g)) = (&res, view.world, frame.truth.pose) {
+                        if est.len() < MAX_TRACK {
+                            est.push(w);
+                            gt.push(g);
                         }
                     }
                     if let (Ok(()), Some(why)) = (&res, view.reset) {
@@ -263,6 +294,13 @@ pub fn run(
                     }
                 }
                 drop(view_w);
+                if est.len() >= 3 {
+                    report.ate_frames = est.len() as u64;
+                    report.ate_rigid_mm = ate(&est, &gt, Alignment::Rigid).ok().map(|a| a.rmse_mm);
+                    report.ate_sim3_mm = ate(&est, &gt, Alignment::Similarity)
+                        .ok()
+                        .map(|a| a.rmse_mm);
+                }
                 let superseded = frame_r.counts().1;
                 (report, superseded)
             })
@@ -409,13 +447,7 @@ pub fn run(
     let _ = capture.map(|h| h.join());
     let (report, superseded) = match inference.map(|h| h.join()) {
         Ok(Ok(r)) => r,
-        _ => (
-            InferenceReport {
-                accuracy: DepthAccuracy::default(),
-                process_us_sum: 0,
-            },
-            0,
-        ),
+        _ => (InferenceReport::empty(), 0),
     };
     for s in sinks.iter_mut() {
         if let Err(e) = s.finish(display.canvas()) {
@@ -459,9 +491,13 @@ pub fn run(
         } else {
             0.0
         },
-        depth_abs_rel: report.accuracy.abs_rel(),
-        depth_rmse_mm: report.accuracy.rmse_mm(),
-        depth_frames_compared: report.accuracy.frames,
+        depth_abs_rel: report.depth.mean().map(|m| m.abs_rel),
+        depth_rmse_mm: report.depth.mean().map(|m| m.rmse),
+        depth_sc_inv: report.depth.mean().map(|m| m.sc_inv),
+        depth_frames_compared: report.depth.frames() as u64,
+        ate_rigid_mm: report.ate_rigid_mm,
+        ate_sim3_mm: report.ate_sim3_mm,
+        ate_frames: report.ate_frames,
     };
     telemetry.emit(&Event::Stop { summary: &summary });
     if opts.print_summary {
@@ -501,13 +537,20 @@ pub fn write_summary(out: &mut dyn std::io::Write, s: &Summary) -> std::io::Resu
         "  faults: {} error buffers, {} short buffers, {} stream restarts, {} disconnects, {} reconnects, {} sequence wraps, {} state resets",
         s.error_buffers, s.short_buffers, s.stream_restarts, s.disconnects, s.reconnects, s.seq_wraps, s.state_resets
     )?;
-    match (s.depth_abs_rel, s.depth_rmse_mm) {
-        (Some(a), Some(r)) => writeln!(
-        out,
-            "  depth accuracy against the simulator's truth over {} frames: abs-rel {:.4}, RMSE {:.2} mm",
-            s.depth_frames_compared, a, r
+    match (s.depth_abs_rel, s.depth_rmse_mm, s.depth_sc_inv) {
+        (Some(a), Some(r), Some(sc)) => writeln!(
+            out,
+            "  depth accuracy against the simulator's truth (mean over {} frames): abs-rel {:.4}, RMSE {:.2} mm, sc-inv {:.4}",
+            s.depth_frames_compared, a, r, sc
         )?,
         _ => writeln!(out, "  depth accuracy: not measured (no depth or no truth)")?,
+    }
+    if let (Some(r), Some(m)) = (s.ate_rigid_mm, s.ate_sim3_mm) {
+        writeln!(
+            out,
+            "  trajectory against the simulator's poses ({} poses since the last reset): ATE {:.2} mm rigid, {:.2} mm with scale",
+            s.ate_frames, r, m
+        )?;
     }
     Ok(())
 }

@@ -358,6 +358,8 @@ pub struct TruthDepth {
     pub depth_mm: Vec<f32>,
     /// True when `depth_mm` holds this frame's truth.
     pub present: bool,
+    /// The true camera-to-world pose (OpenCV camera axes, mm), when known.
+    pub pose: Option<dsn_runtime::Pose>,
 }
 
 /// An owned frame whose storage is reused from frame to frame (it only grows).
@@ -391,6 +393,7 @@ impl FrameBuf {
         self.meta = meta;
         self.len = len;
         self.truth.present = false;
+        self.truth.pose = None;
         &mut self.data[..len]
     }
 

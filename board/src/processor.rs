@@ -101,6 +101,9 @@ pub struct ProcessedView {
     /// Camera position in mm in the first frame's camera coordinates (x right, y down,
     /// z forward), integrated from the relative poses; `None` without a pose.
     pub position_mm: Option<[f32; 3]>,
+    /// The integrated camera-to-world pose (world = the camera of the first frame after the
+    /// last reset; mm); `None` without a pose.
+    pub world: Option<dsn_runtime::Pose>,
     /// Time the processor took for this frame, in microseconds.
     pub process_us: u32,
     /// abs-rel of this frame's depth against the simulator's truth, when known.
@@ -119,6 +122,7 @@ impl ProcessedView {
             has_depth: false,
             depth: DepthMap::default(),
             position_mm: None,
+            world: None,
             process_us: 0,
             abs_rel: None,
             reset: None,
@@ -230,6 +234,7 @@ impl FrameProcessor for Passthrough {
         out.has_depth = false;
         out.depth.set_size(0, 0);
         out.position_mm = None;
+        out.world = None;
         out.abs_rel = None;
         out.reset = None;
         Ok(())

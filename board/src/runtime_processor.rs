@@ -225,6 +225,7 @@ impl FrameProcessor for RuntimeProcessor {
         }
         out.has_depth = true;
         out.position_mm = Some(o.world.t);
+        out.world = Some(o.world);
         out.reset = o.reset.and_then(reset_name);
         let (iw, ih) = fit_size(w, h, self.max_image.0, self.max_image.1);
         out.image.set_size(iw, ih);

@@ -150,55 +150,6 @@ impl LatencyHistogram {
     }
 }
 
-/// Depth accuracy against a known truth, accumulated over frames (the paper's abs-rel and
-/// RMSE, over pixels valid in both maps).
-#[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct DepthAccuracy {
-    /// Frames compared.
-    pub frames: u64,
-    /// Pixels compared.
-    pub pixels: u64,
-    /// Sum of |d - t| / t over pixels.
-    pub sum_abs_rel: f64,
-    /// Sum of (d - t)^2 over pixels, in mm^2.
-    pub sum_sq_mm2: f64,
-}
-
-impl DepthAccuracy {
-    /// Compares one predicted map with its truth (both `[H, W]` in mm, same size; a value
-    /// `<= 0` or not finite is invalid and skipped). Returns that frame's abs-rel, if any pixel
-    /// was valid.
-    pub fn add(&mut self, pred_mm: &[f32], truth_mm: &[f32]) -> Option<f64> {
-        let (mut n, mut ar, mut sq) = (0u64, 0f64, 0f64);
-        for (&p, &t) in pred_mm.iter().zip(truth_mm) {
-            if p > 0.0 && t > 0.0 && p.is_finite() && t.is_finite() {
-                let d = (p - t) as f64;
-                ar += d.abs() / t as f64;
-                sq += d * d;
-                n += 1;
-            }
-        }
-        if n == 0 {
-            return None;
-        }
-        self.frames += 1;
-        self.pixels += n;
-        self.sum_abs_rel += ar;
-        self.sum_sq_mm2 += sq;
-        Some(ar / n as f64)
-    }
-
-    /// Mean abs-rel over all compared pixels.
-    pub fn abs_rel(&self) -> Option<f64> {
-        (self.pixels > 0).then(|| self.sum_abs_rel / self.pixels as f64)
-    }
-
-    /// RMSE in mm over all compared pixels.
-    pub fn rmse_mm(&self) -> Option<f64> {
-        (self.pixels > 0).then(|| (self.sum_sq_mm2 / self.pixels as f64).sqrt())
-    }
-}
-
 /// What a run did, printed and written to telemetry when it stops.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct Summary {
@@ -246,12 +197,21 @@ pub struct Summary {
     pub latency_ms_p95: u32,
     /// Mean time the processor took per frame, in ms.
     pub process_ms_mean: f64,
-    /// Depth abs-rel against the simulator's truth, when known.
+    /// Depth abs-rel against the simulator's truth (per-frame mean), when known.
     pub depth_abs_rel: Option<f64>,
-    /// Depth RMSE against the simulator's truth in mm, when known.
+    /// Depth RMSE against the simulator's truth in mm (per-frame mean), when known.
     pub depth_rmse_mm: Option<f64>,
+    /// Scale-invariant log error against the truth (per-frame mean), when known.
+    pub depth_sc_inv: Option<f64>,
     /// Frames compared against truth.
     pub depth_frames_compared: u64,
+    /// Absolute trajectory error (RMSE, mm) against the simulator's poses over the last
+    /// segment (since the last state reset), rigidly aligned; when known.
+    pub ate_rigid_mm: Option<f64>,
+    /// The same with a similarity (scale) alignment.
+    pub ate_sim3_mm: Option<f64>,
+    /// Poses in that segment.
+    pub ate_frames: u64,
 }
 
 #[cfg(test)]
@@ -271,18 +231,6 @@ mod tests {
         assert!((h.mean_ms() - 51.0).abs() < 1e-9);
         h.record_us(10_000_000);
         assert_eq!(h.quantile_ms(1.0), LatencyHistogram::MAX_MS);
-    }
-
-    #[test]
-    fn depth_accuracy_skips_invalid_pixels() {
-        let mut a = DepthAccuracy::default();
-        assert_eq!(a.add(&[0.0, 1.0], &[5.0, 0.0]), None);
-        let r = a
-            .add(&[110.0, 90.0, 0.0, f32::NAN], &[100.0, 100.0, 100.0, 100.0])
-            .unwrap();
-        assert!((r - 0.1).abs() < 1e-9);
-        assert_eq!(a.pixels, 2);
-        assert!((a.rmse_mm().unwrap() - 10.0).abs() < 1e-9);
     }
 
     #[test]

@@ -50,6 +50,7 @@ fn sim_frames_through_the_network_give_depth_trajectory_and_accuracy() {
     let opts = RunOptions {
         mode: "sim",
         display: (640, 360),
+        lockstep: true,
         ..RunOptions::default()
     };
     let s = run(
@@ -62,8 +63,17 @@ fn sim_frames_through_the_network_give_depth_trajectory_and_accuracy() {
     );
     assert_eq!(s.reason, "source_ended");
     assert_eq!(s.captured, 40);
-    assert!(s.processed >= 1 && s.process_errors == 0, "{s:?}");
-    assert!(s.depth_frames_compared >= 1, "{s:?}");
+    // Lockstep: every frame is processed, none superseded, each compared with its truth.
+    assert_eq!(
+        (s.processed, s.superseded, s.process_errors),
+        (40, 0, 0),
+        "{s:?}"
+    );
+    assert_eq!(s.depth_frames_compared, 40, "{s:?}");
+    assert!(s.depth_sc_inv.unwrap().is_finite());
+    // The trajectory is compared with the simulator's poses over the last segment.
+    assert!(s.ate_frames >= 3, "{s:?}");
+    assert!(s.ate_rigid_mm.unwrap().is_finite() && s.ate_sim3_mm.unwrap().is_finite());
     let a = s.depth_abs_rel.unwrap();
     assert!(a.is_finite() && a > 0.0, "abs-rel {a}");
     assert!(s.depth_rmse_mm.unwrap().is_finite());

@@ -30,7 +30,7 @@ target_dir=${DSN_VM_TARGET_DIR:-$out/target}
 (
 	cd "$repo"
 	CARGO_PROFILE_RELEASE_LTO=false CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16 \
-		cargo build --release --locked --target x86_64-unknown-linux-musl -p dsn-board \
+		cargo build --release --target x86_64-unknown-linux-musl -p dsn-board \
 		--target-dir "$target_dir"
 )
 bin=$target_dir/x86_64-unknown-linux-musl/release/dsn-board

@@ -79,6 +79,12 @@ impl FrameSource for SimSource {
         t.width = self.width;
         t.height = self.height;
         t.present = true;
+        let m = info.pose.matrix();
+        let r = m.map(|row| row.map(|v| v as f32));
+        t.pose = Some(dsn_runtime::Pose {
+            r,
+            t: info.pose.t.map(|v| v as f32),
+        });
         self.sent += 1;
         Ok(Next::Frame)
     }
@@ -98,6 +104,7 @@ mod tests {
             (64, 48, PixelFormat::Rgb24)
         );
         assert!(b.truth.present);
+        assert!(b.truth.pose.is_some_and(|p| p.is_finite()));
         assert!(b.truth.depth_mm.iter().any(|&d| d > 0.0));
         assert_eq!(s.next_frame(&mut b).unwrap(), Next::Frame);
         assert_eq!(b.meta.sequence, 1);
