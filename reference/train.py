@@ -5,17 +5,19 @@ starting at zero and carried through the window, the loss on every frame:
 
     loss = 500 * L1(disparity) + 1000 * L_grad(disparity) + 500 * L2(rotation) + 100 * L2(translation)
 
-* L1(disparity): mean over valid pixels of |d - d*|, disparity in 1/mm (d* = 1 / depth, depth 0 = invalid
+* L1(disparity): mean over valid pixels of |d - d*|, disparity in 1/cm (d* = 1 / depth, depth 0 = invalid
   is masked: the round field of view's black corners and lumen beyond the far limit).
 * L_grad: the scale-invariant gradient loss of DeMoN at steps h = 1, 2, 4, 8, 16:
   g_h(f)(i, j) = ((f(i, j+h) - f(i, j)) / (|f(i, j+h)| + |f(i, j)|), (f(i+h, j) - f(i, j)) / (...)),
   summed over h of the mean (over pixels whose three taps are valid) of || g_h(d) - g_h(d*) ||_2.
 * L2(rotation): mean over frames of the squared error of rx, ry, rz (rad); L2(translation): the same
-  for tx, ty, tz in cm (mm / 10, so that a typical frame-to-frame step is of order 0.1 and the four
-  terms start at comparable sizes). Targets: the current camera in the previous camera's frame; the
+  for tx, ty, tz in cm. Lengths are in cm in the loss (the network's outputs stay in mm and 1/mm) so
+  that disparities are of order 0.1 to 1 and frame-to-frame steps of order 0.1, and the four weighted
+  terms start at comparable sizes (in 1/mm the disparity term would be 50 times smaller than the
+  gradient term). Targets: the current camera in the previous camera's frame; the
   first frame of a window (state reset) has the identity. CNN-STACK sees the previous frames in its
   stack, so its first frame has the true motion (identity only at a sequence's first frame).
-* Adam (0.9, 0.999), lr 2e-4, times 0.9 every 10k steps.
+* Adam (0.9, 0.999), lr 2e-4 (``--lr``), times 0.9 every 10k steps (``--decay-every``).
 
 Variants (``--variant``): ``dsn`` DenseSLAMNet; ``single`` CNN-SINGLE (the cells replaced by plain
 convs, one frame in); ``stack`` CNN-STACK (no cells, 30 input channels: the current frame and the
@@ -51,6 +53,7 @@ import model as M  # noqa: E402
 WEIGHTS = {"disp": 500.0, "grad": 1000.0, "rot": 500.0, "trans": 100.0}
 GRAD_STEPS = (1, 2, 4, 8, 16)
 STACK = 10
+#: Length unit of the loss, mm (cm): disparity in 1/cm, translation in cm.
 TRANS_UNIT_MM = 10.0
 
 
@@ -82,7 +85,7 @@ def frame_losses(disp, pose, gt_disp, valid, gt_pose):
     """Per-term losses for a batch of frames (disp [N,1,H,W], pose [N,6])."""
     disp = disp.float()
     pose = pose.float()
-    l1 = ((disp - gt_disp).abs() * valid).sum() / valid.sum().clamp(min=1)
+    l1 = ((disp - gt_disp).abs() * valid).sum() / valid.sum().clamp(min=1) * TRANS_UNIT_MM
     lg = grad_loss(disp, gt_disp, valid)
     lr = ((pose[:, :3] - gt_pose[:, :3]) ** 2).sum(dim=1).mean()
     lt = (((pose[:, 3:] - gt_pose[:, 3:]) / TRANS_UNIT_MM) ** 2).sum(dim=1).mean()
