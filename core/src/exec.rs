@@ -6,7 +6,7 @@
 use crate::arena::split_many;
 use crate::blob::Model;
 use crate::error::ExecError;
-use crate::kernels::{activation, concat, conv, heads, lstm, ShapeError};
+use crate::kernels::{activation, concat, conv, f16, heads, lstm, FloatElem, ShapeError};
 use crate::layer::{LayerDesc, Op, Precision};
 use crate::tensor::{DType, Region, TensorDesc, TensorView};
 
@@ -22,12 +22,20 @@ impl From<ShapeError> for ExecError {
     }
 }
 
+fn cast<T: bytemuck::Pod>(bytes: &[u8]) -> Result<&[T], ExecError> {
+    bytemuck::try_cast_slice(bytes).map_err(|_| ExecError::Internal("misaligned tensor"))
+}
+
+fn cast_mut<T: bytemuck::Pod>(bytes: &mut [u8]) -> Result<&mut [T], ExecError> {
+    bytemuck::try_cast_slice_mut(bytes).map_err(|_| ExecError::Internal("misaligned tensor"))
+}
+
 fn f32s(bytes: &[u8]) -> Result<&[f32], ExecError> {
-    bytemuck::try_cast_slice(bytes).map_err(|_| ExecError::Internal("misaligned f32 tensor"))
+    cast(bytes)
 }
 
 fn f32s_mut(bytes: &mut [u8]) -> Result<&mut [f32], ExecError> {
-    bytemuck::try_cast_slice_mut(bytes).map_err(|_| ExecError::Internal("misaligned f32 tensor"))
+    cast_mut(bytes)
 }
 
 impl<'m, 'a> Executor<'m, 'a> {
@@ -102,10 +110,22 @@ impl<'m, 'a> Executor<'m, 'a> {
         let t = self.model.tensor(index).map_err(|_| ExecError::NoSuchTensor(index))?;
         let (start, len) = self.range(&t)?;
         let bytes = self.arena.get(start..start + len).ok_or(ExecError::Internal("tensor outside arena"))?;
+        let (scale, zero_point) = (t.scale, t.zero_point);
         match t.dtype {
             DType::F32 => Ok(TensorView::F32(f32s(bytes)?)),
-            _ => Err(ExecError::Unsupported { layer: usize::MAX, why: "quantized tensor views" }),
+            DType::F16 => Ok(TensorView::F16(cast(bytes)?)),
+            DType::I8 => Ok(TensorView::I8 { data: cast(bytes)?, scale, zero_point }),
+            DType::I16 => Ok(TensorView::I16 { data: cast(bytes)?, scale, zero_point }),
+            DType::I32 => Err(ExecError::Internal("i32 arena tensor")),
         }
+    }
+
+    /// The raw little-endian bytes of any arena tensor (activations or state) as the last step left
+    /// them, in its stored dtype: what the bit-exact suites compare.
+    pub fn tensor_bytes(&self, index: usize) -> Result<&[u8], ExecError> {
+        let t = self.model.tensor(index).map_err(|_| ExecError::NoSuchTensor(index))?;
+        let (start, len) = self.range(&t)?;
+        self.arena.get(start..start + len).ok_or(ExecError::Internal("tensor outside arena"))
     }
 
     fn tensor_f32_mut(&mut self, index: usize) -> Result<&mut [f32], ExecError> {
@@ -136,7 +156,8 @@ impl<'m, 'a> Executor<'m, 'a> {
     }
 
     /// Writes input row `y` from `W` RGB8 pixels (`rgb8.len() == 3 * W`), converting to the input
-    /// tensor's precision: value / 255 for f32.
+    /// tensor's dtype: f32 `v as f32 / 255.0`; f16 that f32 quotient rounded to f16 (nearest, ties to
+    /// even).
     pub fn write_input_row(&mut self, y: usize, rgb8: &[u8]) -> Result<(), ExecError> {
         let meta = *self.model.meta();
         let (h, w) = (meta.input_height as usize, meta.input_width as usize);
@@ -146,9 +167,23 @@ impl<'m, 'a> Executor<'m, 'a> {
         if rgb8.len() != 3 * w {
             return Err(ExecError::BadInput { why: "row length is not 3 * input width" });
         }
-        let input = self.input_f32_mut()?;
-        for (o, &v) in input[y * 3 * w..(y + 1) * 3 * w].iter_mut().zip(rgb8) {
-            *o = v as f32 / 255.0;
+        let t = self.desc(meta.input_tensor)?;
+        let (start, len) = self.range(&t)?;
+        let bytes = self.arena.get_mut(start..start + len).ok_or(ExecError::Internal("tensor outside arena"))?;
+        match t.dtype {
+            DType::F32 => {
+                let input = f32s_mut(bytes)?;
+                for (o, &v) in input[y * 3 * w..(y + 1) * 3 * w].iter_mut().zip(rgb8) {
+                    *o = v as f32 / 255.0;
+                }
+            }
+            DType::F16 => {
+                let input: &mut [f16] = cast_mut(bytes)?;
+                for (o, &v) in input[y * 3 * w..(y + 1) * 3 * w].iter_mut().zip(rgb8) {
+                    *o = f16::from_f32(v as f32 / 255.0);
+                }
+            }
+            _ => return Err(ExecError::BadInput { why: "input dtype without an RGB8 conversion" }),
         }
         Ok(())
     }
@@ -174,36 +209,38 @@ impl<'m, 'a> Executor<'m, 'a> {
     pub fn run(&mut self) -> Result<(), ExecError> {
         for i in 0..self.model.layer_count() {
             let l = self.model.layer(i).map_err(|_| ExecError::Internal("layer record"))?;
-            if l.precision != Precision::F32 {
-                return Err(ExecError::Unsupported { layer: i, why: "only f32 layers run in this build" });
+            match l.precision {
+                Precision::F32 => self.run_float::<f32>(&l)?,
+                Precision::F16 => self.run_float::<f16>(&l)?,
+                Precision::I8 => return Err(ExecError::Unsupported { layer: i, why: "int8 layers do not run in this build" }),
             }
-            self.run_layer(&l)?;
         }
         Ok(())
     }
 
-    fn weights(&self, l: &LayerDesc) -> Result<(&'m [f32], &'m [f32]), ExecError> {
+    /// A float layer's weights (`T`) and bias (always f32).
+    fn weights<T: FloatElem>(&self, l: &LayerDesc) -> Result<(&'m [T], &'m [f32]), ExecError> {
         let w = self.desc(l.weight)?;
         let b = self.desc(l.bias)?;
         let model = self.model;
-        Ok((
-            model.weight_f32(&w).ok_or(ExecError::Internal("weights"))?,
-            model.weight_f32(&b).ok_or(ExecError::Internal("bias"))?,
-        ))
+        let wb = model.weight_bytes(&w).ok_or(ExecError::Internal("weights"))?;
+        Ok((cast(wb)?, model.weight_f32(&b).ok_or(ExecError::Internal("bias"))?))
     }
 
-    fn run_layer(&mut self, l: &LayerDesc) -> Result<(), ExecError> {
+    /// Runs one layer of a float precision whose arena tensors are all stored as `T` (the validator
+    /// guarantees it).
+    fn run_float<T: FloatElem>(&mut self, l: &LayerDesc) -> Result<(), ExecError> {
         let x = self.desc(l.inputs[0])?;
         let (h, w, cin) = x.hwc();
         match l.op {
             Op::Conv | Op::ConvTranspose | Op::DisparityHead | Op::PoseHead => {
                 let y = self.desc(l.outputs[0])?;
                 let (ho, wo, cout) = y.hwc();
-                let (wt, bias) = self.weights(l)?;
+                let (wt, bias) = self.weights::<T>(l)?;
                 let meta = *self.model.meta();
                 let ranges = [self.range(&x)?, self.range(&y)?];
                 let [xb, yb] = split_many(self.arena, ranges)?;
-                let (xs, ys) = (f32s(xb)?, f32s_mut(yb)?);
+                let (xs, ys) = (cast::<T>(xb)?, cast_mut::<T>(yb)?);
                 let g = conv::ConvGeometry {
                     in_hw: (h, w),
                     out_hw: (ho, wo),
@@ -215,12 +252,10 @@ impl<'m, 'a> Executor<'m, 'a> {
                 };
                 let src = conv::Source { data: xs, channels: cin };
                 match l.op {
-                    Op::Conv => conv::conv2d_f32(&[src], &g, wt, bias, ys)?,
-                    Op::ConvTranspose => conv::conv_transpose2d_f32(src, &g, wt, bias, ys)?,
-                    Op::DisparityHead => {
-                        heads::disparity_head_f32(xs, cin, (h, w), g.kernel, wt, bias, meta.disp_a, meta.disp_b, ys)?
-                    }
-                    _ => heads::pose_head_f32(xs, cin, h * w, wt, bias, &meta.pose_scale, ys)?,
+                    Op::Conv => conv::conv2d(&[src], &g, wt, bias, ys)?,
+                    Op::ConvTranspose => conv::conv_transpose2d(src, &g, wt, bias, ys)?,
+                    Op::DisparityHead => heads::disparity_head(xs, cin, (h, w), g.kernel, wt, bias, meta.disp_a, meta.disp_b, ys)?,
+                    _ => heads::pose_head(xs, cin, h * w, wt, bias, &meta.pose_scale, ys)?,
                 }
             }
             Op::Concat => {
@@ -228,32 +263,32 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let y = self.desc(l.outputs[0])?;
                 let ranges = [self.range(&x)?, self.range(&b)?, self.range(&y)?];
                 let [ab, bb, yb] = split_many(self.arena, ranges)?;
-                concat::concat_f32(f32s(ab)?, cin, f32s(bb)?, b.dims[2] as usize, h * w, f32s_mut(yb)?)?;
+                concat::concat(cast::<T>(ab)?, cin, cast::<T>(bb)?, b.dims[2] as usize, h * w, cast_mut::<T>(yb)?)?;
             }
             Op::Activation => {
                 let y = self.desc(l.outputs[0])?;
                 let ranges = [self.range(&x)?, self.range(&y)?];
                 let [xb, yb] = split_many(self.arena, ranges)?;
-                activation::activation_f32(l.act, f32s(xb)?, f32s_mut(yb)?)?;
+                activation::activation(l.act, cast::<T>(xb)?, cast_mut::<T>(yb)?)?;
             }
             Op::ConvLstm => {
                 let hs = self.desc(l.inputs[1])?;
                 let cs = self.desc(l.inputs[2])?;
                 let gates = self.desc(l.inputs[3])?;
-                let (wt, bias) = self.weights(l)?;
+                let (wt, bias) = self.weights::<T>(l)?;
                 let ranges = [self.range(&x)?, self.range(&hs)?, self.range(&cs)?, self.range(&gates)?];
                 let [xb, hb, cb, gb] = split_many(self.arena, ranges)?;
-                lstm::conv_lstm_f32(
-                    f32s(xb)?,
+                lstm::conv_lstm(
+                    cast::<T>(xb)?,
                     cin,
-                    f32s_mut(hb)?,
-                    f32s_mut(cb)?,
+                    cast_mut::<T>(hb)?,
+                    cast_mut::<T>(cb)?,
                     hs.dims[2] as usize,
                     (h, w),
                     l.kernel as usize,
                     wt,
                     bias,
-                    f32s_mut(gb)?,
+                    cast_mut::<T>(gb)?,
                 )?;
             }
         }

@@ -159,11 +159,33 @@ impl TensorDesc {
     }
 }
 
-/// A read-only view of a tensor's elements, whatever its precision.
+/// A read-only view of a tensor's elements, whatever its precision. [`TensorView::get`] gives every
+/// element as a real number, so callers that only read outputs need not care about the precision.
 #[derive(Clone, Copy, Debug)]
 pub enum TensorView<'a> {
     /// f32 elements.
     F32(&'a [f32]),
+    /// f16 elements (IEEE binary16).
+    F16(&'a [half::f16]),
+    /// int8 elements, real = `scale * (q - zero_point)`.
+    I8 {
+        /// The stored integers.
+        data: &'a [i8],
+        /// Real units per integer step.
+        scale: f32,
+        /// The integer that stands for 0.0.
+        zero_point: i32,
+    },
+    /// int16 elements, real = `scale * (q - zero_point)` (the int8 contract's cell state: scale
+    /// 2^-k, zero point 0).
+    I16 {
+        /// The stored integers.
+        data: &'a [i16],
+        /// Real units per integer step.
+        scale: f32,
+        /// The integer that stands for 0.0.
+        zero_point: i32,
+    },
 }
 
 impl<'a> TensorView<'a> {
@@ -171,22 +193,39 @@ impl<'a> TensorView<'a> {
     pub fn len(&self) -> usize {
         match self {
             TensorView::F32(s) => s.len(),
+            TensorView::F16(s) => s.len(),
+            TensorView::I8 { data, .. } => data.len(),
+            TensorView::I16 { data, .. } => data.len(),
         }
     }
     /// True when the tensor has no elements.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-    /// Element `i` as a real number (dequantized where the tensor is quantized); `None` out of range.
+    /// Element `i` as a real number (widened from f16, or dequantized as
+    /// `scale * (q - zero_point)` computed in f32); `None` out of range.
     pub fn get(&self, i: usize) -> Option<f32> {
         match self {
             TensorView::F32(s) => s.get(i).copied(),
+            TensorView::F16(s) => s.get(i).map(|v| v.to_f32()),
+            TensorView::I8 { data, scale, zero_point } => data.get(i).map(|&q| scale * (q as i32 - zero_point) as f32),
+            TensorView::I16 { data, scale, zero_point } => data.get(i).map(|&q| scale * (q as i32 - zero_point) as f32),
         }
     }
     /// The f32 elements, when the tensor is stored as f32.
     pub fn as_f32(&self) -> Option<&'a [f32]> {
         match self {
             TensorView::F32(s) => Some(s),
+            _ => None,
+        }
+    }
+    /// The element type of the stored data.
+    pub fn dtype(&self) -> DType {
+        match self {
+            TensorView::F32(_) => DType::F32,
+            TensorView::F16(_) => DType::F16,
+            TensorView::I8 { .. } => DType::I8,
+            TensorView::I16 { .. } => DType::I16,
         }
     }
 }

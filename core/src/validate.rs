@@ -3,7 +3,7 @@
 
 use crate::blob::{fusable, supported, Model, ALIGN};
 use crate::error::BlobError;
-use crate::layer::{Activation, LayerDesc, Op, NO_TENSOR};
+use crate::layer::{Activation, LayerDesc, Op, Precision, NO_TENSOR};
 use crate::tensor::{DType, Region, TensorDesc};
 
 /// Runs every check. Called by [`Model::parse`].
@@ -53,11 +53,11 @@ fn check_tensor(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
     if name_end > m.header().strings_len as usize || name.len() != t.name_len as usize {
         return Err(bad("name outside the string section or not UTF-8"));
     }
-    if t.dtype == DType::F32 && (t.scale != 1.0 || t.zero_point != 0) {
-        return Err(bad("f32 tensor with quantization parameters"));
+    if matches!(t.dtype, DType::F32 | DType::F16) && (t.scale.to_bits() != 1.0f32.to_bits() || t.zero_point != 0) {
+        return Err(bad("float tensor with quantization parameters"));
     }
-    if t.region != Region::Weights && t.dtype != DType::F32 {
-        return Err(bad("quantized activations are not supported by this build"));
+    if t.region != Region::Weights && !matches!(t.dtype, DType::F32 | DType::F16) {
+        return Err(bad("arena tensor of a dtype this build does not run"));
     }
     Ok(())
 }
@@ -107,6 +107,15 @@ fn check_meta(m: &Model<'_>) -> Result<(), BlobError> {
     Ok(())
 }
 
+/// The dtype of every arena tensor a float layer of `p` reads and writes, and of its weights.
+fn activation_dtype(p: Precision) -> DType {
+    match p {
+        Precision::F32 => DType::F32,
+        Precision::F16 => DType::F16,
+        Precision::I8 => DType::I8,
+    }
+}
+
 /// Looks up a tensor slot of a layer, requiring it to be present.
 fn slot(m: &Model<'_>, index: usize, t: u16) -> Result<TensorDesc, BlobError> {
     if t == NO_TENSOR {
@@ -150,16 +159,17 @@ fn check_layer(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
     if weighted == (l.weight == NO_TENSOR) || weighted == (l.bias == NO_TENSOR) {
         return Err(bad("weight slots disagree with the op"));
     }
-    // Every activation tensor of the layer is f32 in the arena; distinct tensors except the in-place
-    // ConvLSTM state.
+    // Every activation tensor of the layer is an arena tensor of the layer's dtype (f32 layers: f32,
+    // f16 layers: f16); distinct tensors except the in-place ConvLSTM state.
+    let act_dtype = activation_dtype(l.precision);
     let used = used_tensors(&l);
     for (a, &ta) in used.iter().enumerate() {
         if ta == NO_TENSOR {
             continue;
         }
         let d = slot(m, index, ta)?;
-        if d.region == Region::Weights || d.dtype != DType::F32 {
-            return Err(bad("activations must be f32 arena tensors"));
+        if d.region == Region::Weights || d.dtype != act_dtype {
+            return Err(bad("activations must be arena tensors of the layer's precision"));
         }
         if used[a + 1..].contains(&ta) {
             return Err(bad("a tensor appears twice in one layer"));
@@ -181,8 +191,8 @@ fn check_layer(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
         if wt.region != Region::Weights || bs.region != Region::Weights {
             return Err(bad("weights must live in the weight section"));
         }
-        if wt.dtype != DType::F32 || bs.dtype != DType::F32 {
-            return Err(bad("f32 layers take f32 weights"));
+        if wt.dtype != act_dtype || bs.dtype != DType::F32 {
+            return Err(bad("weights must have the layer's dtype and biases f32"));
         }
         if wt.dims != [k as u16, k as u16, cin_w as u16, cout_w as u16] || cin_w > u16::MAX as usize {
             return Err(bad("weight shape disagrees with the layer"));

@@ -35,10 +35,17 @@ pub fn convert(onnx: &Path, precision: TargetPrecision, intrinsics: Option<[f32;
             let plan = plan::plan(&graph);
             Ok(write::write_f32(&graph, &plan)?)
         }
-        TargetPrecision::Int8 | TargetPrecision::F16 => {
-            anyhow::bail!("precision {precision:?} is not implemented in this build; use --precision f32")
+        TargetPrecision::F16 => Ok(write_f16(&graph)?),
+        TargetPrecision::Int8 => {
+            anyhow::bail!("precision int8 is not implemented in this build; use --precision f32 or f16")
         }
     }
+}
+
+/// The f16 blob of an IR graph: every layer f16, arena tensors and weights f16, biases f32.
+pub fn write_f16(graph: &ir::Graph) -> Result<Vec<u8>, write::WriteError> {
+    let plan = plan::plan_sized(graph, &|t| graph.tensors[t].shape.iter().product::<usize>() * 2);
+    write::write_float(graph, &plan, dsn_core::Precision::F16)
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder, so a failure leaves no

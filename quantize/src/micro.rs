@@ -73,6 +73,11 @@ pub fn micro_blob() -> Vec<u8> {
     crate::write::write_f32(&g, &plan).expect("the micro graph is valid by construction")
 }
 
+/// The micro graph as f16 blob bytes.
+pub fn micro_blob_f16() -> Vec<u8> {
+    crate::write_f16(&micro_graph()).expect("the micro graph is valid by construction")
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

@@ -48,21 +48,27 @@ pub fn live_intervals(g: &Graph) -> Vec<(usize, usize)> {
     live
 }
 
-/// Plans both regions.
+/// Plans both regions for an f32 blob.
 pub fn plan(g: &Graph) -> Plan {
+    plan_sized(g, &|t| f32_bytes(g.tensors[t].shape))
+}
+
+/// Plans both regions with `bytes(t)` the stored size of IR tensor `t` (it depends on the tensor's
+/// dtype: 4 bytes per element for f32, 2 for f16 and i16, 1 for i8).
+pub fn plan_sized(g: &Graph, bytes: &dyn Fn(usize) -> usize) -> Plan {
     let mut offsets = vec![0usize; g.tensors.len()];
     let mut persistent_len = 0;
     for &s in &g.states {
         offsets[s] = persistent_len;
-        persistent_len = align_up(persistent_len + f32_bytes(g.tensors[s].shape));
+        persistent_len = align_up(persistent_len + bytes(s));
     }
     let live = live_intervals(g);
     let mut scratch: Vec<usize> = (0..g.tensors.len()).filter(|&t| g.tensors[t].role != TensorRole::State && live[t].0 != usize::MAX).collect();
-    scratch.sort_by_key(|&t| (std::cmp::Reverse(f32_bytes(g.tensors[t].shape)), t));
+    scratch.sort_by_key(|&t| (std::cmp::Reverse(bytes(t)), t));
     let mut placed: Vec<(usize, usize, usize)> = vec![]; // (offset, len, tensor)
     let mut scratch_len = 0;
     for &t in &scratch {
-        let len = align_up(f32_bytes(g.tensors[t].shape));
+        let len = align_up(bytes(t));
         let (d, l) = live[t];
         let mut conflicts: Vec<(usize, usize)> = placed
             .iter()

@@ -7,7 +7,7 @@ use dsn_core::tensor::TENSOR_RECORD_LEN;
 use dsn_core::{DType, Intrinsics, LayerDesc, Precision, Region, TensorDesc, NO_TENSOR};
 
 use crate::ir::{Graph, TensorRole};
-use crate::plan::{f32_bytes, Plan};
+use crate::plan::Plan;
 
 /// A blob held in 64-byte aligned memory, as [`dsn_core::Model::parse`] requires.
 #[derive(Clone)]
@@ -71,6 +71,27 @@ fn u32_of(v: usize, what: &'static str) -> Result<u32, WriteError> {
 
 /// Writes the f32 blob for `g` laid out by `plan`, and parses it back to prove it valid.
 pub fn write_f32(g: &Graph, plan: &Plan) -> Result<Vec<u8>, WriteError> {
+    write_float(g, plan, Precision::F32)
+}
+
+/// Bytes of one stored element of a float precision's arena tensors and weights.
+pub fn float_elem_bytes(p: Precision) -> usize {
+    if p == Precision::F16 {
+        2
+    } else {
+        4
+    }
+}
+
+/// Writes a float blob (`precision` F32 or F16; every layer in that precision) for `g` laid out by
+/// `plan` (planned with [`float_elem_bytes`]), and parses it back to prove it valid. f16 blobs store
+/// arena tensors and weights as f16 (rounded to nearest, ties to even) and biases as f32.
+pub fn write_float(g: &Graph, plan: &Plan, precision: Precision) -> Result<Vec<u8>, WriteError> {
+    let (dtype, esize) = match precision {
+        Precision::F32 => (DType::F32, 4),
+        Precision::F16 => (DType::F16, 2),
+        Precision::I8 => return Err(WriteError::TooLarge("int8 is not a float precision")),
+    };
     let mut strings = Strings(Vec::new());
     let mut tensors: Vec<TensorDesc> = Vec::new();
     let mut weights: Vec<u8> = Vec::new();
@@ -86,29 +107,33 @@ pub fn write_f32(g: &Graph, plan: &Plan) -> Result<Vec<u8>, WriteError> {
         index_of[t] = u16::try_from(tensors.len()).map_err(|_| WriteError::TooLarge("tensor count"))?;
         tensors.push(TensorDesc {
             region,
-            dtype: DType::F32,
+            dtype,
             dims: dims4([h, w, c, 1])?,
             offset: u32_of(plan.offsets[t], "arena offset")?,
-            len: u32_of(f32_bytes(it.shape), "tensor length")?,
+            len: u32_of(h * w * c * esize, "tensor length")?,
             scale: 1.0,
             zero_point: 0,
             name_offset,
             name_len,
         });
     }
-    let mut add_weight = |tensors: &mut Vec<TensorDesc>, strings: &mut Strings, name: &str, dims: [usize; 4], data: &[f32]| -> Result<u16, WriteError> {
+    let mut add_weight = |tensors: &mut Vec<TensorDesc>, strings: &mut Strings, name: &str, dims: [usize; 4], data: &[f32], wdtype: DType| -> Result<u16, WriteError> {
         let offset = weights.len();
-        for v in data {
-            weights.extend_from_slice(&v.to_le_bytes());
+        for &v in data {
+            if wdtype == DType::F16 {
+                weights.extend_from_slice(&half::f16::from_f32(v).to_le_bytes());
+            } else {
+                weights.extend_from_slice(&v.to_le_bytes());
+            }
         }
         weights.resize(align_up(weights.len()), 0);
         let (name_offset, name_len) = strings.add(name)?;
         tensors.push(TensorDesc {
             region: Region::Weights,
-            dtype: DType::F32,
+            dtype: wdtype,
             dims: dims4(dims)?,
             offset: u32_of(offset, "weight offset")?,
-            len: u32_of(data.len() * 4, "weight length")?,
+            len: u32_of(data.len() * wdtype.size(), "weight length")?,
             scale: 1.0,
             zero_point: 0,
             name_offset,
@@ -120,8 +145,8 @@ pub fn write_f32(g: &Graph, plan: &Plan) -> Result<Vec<u8>, WriteError> {
     for l in &g.layers {
         let (weight, bias) = match &l.weights {
             Some(w) => (
-                add_weight(&mut tensors, &mut strings, &format!("{}.weight", l.name), [w.kernel, w.kernel, w.cin, w.cout], &w.weight)?,
-                add_weight(&mut tensors, &mut strings, &format!("{}.bias", l.name), [w.cout, 1, 1, 1], &w.bias)?,
+                add_weight(&mut tensors, &mut strings, &format!("{}.weight", l.name), [w.kernel, w.kernel, w.cin, w.cout], &w.weight, dtype)?,
+                add_weight(&mut tensors, &mut strings, &format!("{}.bias", l.name), [w.cout, 1, 1, 1], &w.bias, DType::F32)?,
             ),
             None => (NO_TENSOR, NO_TENSOR),
         };
@@ -137,7 +162,7 @@ pub fn write_f32(g: &Graph, plan: &Plan) -> Result<Vec<u8>, WriteError> {
         let kernel = l.weights.as_ref().map(|w| w.kernel).unwrap_or(0);
         layers.push(LayerDesc {
             op: l.op,
-            precision: Precision::F32,
+            precision,
             act: l.act,
             kernel: u8::try_from(kernel).map_err(|_| WriteError::TooLarge("kernel"))?,
             stride: u8::try_from(l.stride).map_err(|_| WriteError::TooLarge("stride"))?,

@@ -1,5 +1,6 @@
-//! Activation functions, f32 reference.
+//! Activation functions, float references (f32, and f16 storage with f32 arithmetic).
 
+use super::FloatElem;
 use crate::layer::Activation;
 
 /// The logistic function 1 / (1 + e^-x), with `libm`'s `expf` so every target agrees.
@@ -19,7 +20,15 @@ pub fn tanh_f32(x: f32) -> f32 {
 pub fn apply_f32(act: Activation, x: f32) -> f32 {
     match act {
         Activation::None => x,
-        Activation::Relu => x.max(0.0),
+        // `x > 0 ? x : +0.0`: -0.0 and NaN give +0.0 on every target (f32::max leaves the sign of a
+        // zero unspecified).
+        Activation::Relu => {
+            if x > 0.0 {
+                x
+            } else {
+                0.0
+            }
+        }
         Activation::LeakyRelu(slope) => {
             if x >= 0.0 {
                 x
@@ -32,13 +41,30 @@ pub fn apply_f32(act: Activation, x: f32) -> f32 {
     }
 }
 
-/// `out[i] = act(x[i])`; the slices must have equal lengths.
-pub fn activation_f32(act: Activation, x: &[f32], out: &mut [f32]) -> Result<(), super::ShapeError> {
+/// Applies `act` to one f32 value with the transcendentals of precision `T` (f32: `libm`; f16: the
+/// contract's own, [`super::math`]).
+#[inline]
+pub fn apply<T: FloatElem>(act: Activation, x: f32) -> f32 {
+    match act {
+        Activation::Sigmoid => T::sigmoid(x),
+        Activation::Tanh => T::tanh(x),
+        other => apply_f32(other, x),
+    }
+}
+
+/// `out[i] = act(x[i])`, computed in f32 and stored as `T` (one rounding for f16); the slices must
+/// have equal lengths.
+pub fn activation<T: FloatElem>(act: Activation, x: &[T], out: &mut [T]) -> Result<(), super::ShapeError> {
     super::ensure(x.len() == out.len())?;
     for (o, &v) in out.iter_mut().zip(x) {
-        *o = apply_f32(act, v);
+        *o = T::narrow(apply::<T>(act, v.widen()));
     }
     Ok(())
+}
+
+/// [`activation`] on f32 tensors (the float reference).
+pub fn activation_f32(act: Activation, x: &[f32], out: &mut [f32]) -> Result<(), super::ShapeError> {
+    activation(act, x, out)
 }
 
 #[cfg(test)]

@@ -1,8 +1,9 @@
-//! Channel concat, f32 reference.
+//! Channel concat: a copy, the same for every precision (int8 inputs already share one scale and zero
+//! point, so no requantization happens here).
 
 /// `out[y, x, :] = [a[y, x, :], b[y, x, :]]` for `pixels` pixels, `a` with `ca` and `b` with `cb`
-/// channels.
-pub fn concat_f32(a: &[f32], ca: usize, b: &[f32], cb: usize, pixels: usize, out: &mut [f32]) -> Result<(), super::ShapeError> {
+/// channels, elements of any plain type (f32, f16, i8).
+pub fn concat<T: Copy>(a: &[T], ca: usize, b: &[T], cb: usize, pixels: usize, out: &mut [T]) -> Result<(), super::ShapeError> {
     super::ensure(a.len() == pixels * ca && b.len() == pixels * cb && out.len() == pixels * (ca + cb))?;
     if ca + cb == 0 {
         return Ok(());
@@ -12,4 +13,9 @@ pub fn concat_f32(a: &[f32], ca: usize, b: &[f32], cb: usize, pixels: usize, out
         o[ca..].copy_from_slice(&b[p * cb..(p + 1) * cb]);
     }
     Ok(())
+}
+
+/// [`concat`] on f32 tensors.
+pub fn concat_f32(a: &[f32], ca: usize, b: &[f32], cb: usize, pixels: usize, out: &mut [f32]) -> Result<(), super::ShapeError> {
+    concat(a, ca, b, cb, pixels, out)
 }

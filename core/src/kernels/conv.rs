@@ -1,11 +1,14 @@
-//! Convolution and transposed convolution, f32 reference.
+//! Convolution and transposed convolution, float references (f32 and f16 storage).
 //!
 //! For every output element the sum is taken in one fixed order: the bias, then kernel row `ky`,
 //! kernel column `kx`, then input channel (over the sources in order). Blocks of up to
 //! [`COUT_BLOCK`] output channels are accumulated side by side, which changes nothing in that order.
+//! The accumulator is f32 for both float precisions; an f16 kernel widens every input and weight to
+//! f32 (exactly), so each product of two f16 values is exact in f32, and rounds once, at the output
+//! (docs/numerics.md, "f16").
 
 use super::activation::apply_f32;
-use super::{ensure, ShapeError};
+use super::{ensure, FloatElem, ShapeError};
 use crate::layer::Activation;
 
 /// Output channels accumulated together in one pass.
@@ -13,9 +16,9 @@ pub const COUT_BLOCK: usize = 64;
 
 /// One input of a convolution that reads the channel concat of its sources (`[H, W, channels]`).
 #[derive(Clone, Copy, Debug)]
-pub struct Source<'a> {
+pub struct Source<'a, T = f32> {
     /// The elements, `[H, W, channels]`.
-    pub data: &'a [f32],
+    pub data: &'a [T],
     /// Channels of this source.
     pub channels: usize,
 }
@@ -39,7 +42,7 @@ pub struct ConvGeometry {
     pub act: Activation,
 }
 
-fn check(srcs: &[Source<'_>], g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &[f32]) -> Result<usize, ShapeError> {
+fn check<T>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], out_len: usize) -> Result<usize, ShapeError> {
     let (h, w) = g.in_hw;
     let (ho, wo) = g.out_hw;
     let cin: usize = srcs.iter().map(|s| s.channels).sum();
@@ -48,32 +51,40 @@ fn check(srcs: &[Source<'_>], g: &ConvGeometry, weights: &[f32], bias: &[f32], o
     }
     ensure(g.stride > 0 && g.kernel > 0)?;
     ensure(weights.len() == g.kernel * g.kernel * cin * g.cout && bias.len() == g.cout)?;
-    ensure(out.len() == ho * wo * g.cout)?;
+    ensure(out_len == ho * wo * g.cout)?;
     Ok(cin)
 }
 
 /// Accumulates one input pixel (all sources) into `acc` for output channels `co0 .. co0 + acc.len()`.
 #[inline]
-fn accumulate_pixel(acc: &mut [f32], srcs: &[Source<'_>], pixel: usize, wtap: &[f32], cout: usize, co0: usize) {
+fn accumulate_pixel<T: FloatElem>(acc: &mut [f32], srcs: &[Source<'_, T>], pixel: usize, wtap: &[T], cout: usize, co0: usize) {
     let n = acc.len();
     let mut ci = 0;
     for s in srcs {
         let px = &s.data[pixel * s.channels..(pixel + 1) * s.channels];
         for &xv in px {
+            let xv = xv.widen();
             let wrow = &wtap[ci * cout + co0..ci * cout + co0 + n];
             for (a, &wv) in acc.iter_mut().zip(wrow) {
-                *a += xv * wv;
+                *a += xv * wv.widen();
             }
             ci += 1;
         }
     }
 }
 
-/// 2-D convolution over the channel concat of `srcs`: `out[oy, ox, co] = act(bias[co] +
-/// sum_{ky, kx, ci} in[oy*s + ky - pad, ox*s + kx - pad, ci] * w[ky, kx, ci, co])`, zero outside the
-/// input. `weights` is `[K, K, Cin, Cout]` with Cin the sum of the sources' channels.
-pub fn conv2d_f32(srcs: &[Source<'_>], g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
-    let cin = check(srcs, g, weights, bias, out)?;
+/// The accumulation of [`conv2d`] without its output step: calls `emit(index, acc)` once per output
+/// element, `index` into `[Ho, Wo, Cout]`, `acc` the f32 sum `bias + sum_{ky, kx, ci} x * w` before
+/// any activation or rounding. Used by the heads, which transform the sum before storing it.
+pub fn conv2d_with<T: FloatElem>(
+    srcs: &[Source<'_, T>],
+    g: &ConvGeometry,
+    weights: &[T],
+    bias: &[f32],
+    out_len: usize,
+    mut emit: impl FnMut(usize, f32),
+) -> Result<(), ShapeError> {
+    let cin = check(srcs, g, weights, bias, out_len)?;
     let (h, w) = g.in_hw;
     let (ho, wo) = g.out_hw;
     let (k, s, p, cout) = (g.kernel, g.stride, g.pad, g.cout);
@@ -94,8 +105,8 @@ pub fn conv2d_f32(srcs: &[Source<'_>], g: &ConvGeometry, weights: &[f32], bias: 
                         accumulate_pixel(acc, srcs, iy * w + ix, &weights[tap..tap + cin * cout], cout, co0);
                     }
                 }
-                for (o, &a) in out[obase + co0..obase + co0 + n].iter_mut().zip(acc.iter()) {
-                    *o = apply_f32(g.act, a);
+                for (j, &a) in acc.iter().enumerate() {
+                    emit(obase + co0 + j, a);
                 }
                 co0 += n;
             }
@@ -104,14 +115,31 @@ pub fn conv2d_f32(srcs: &[Source<'_>], g: &ConvGeometry, weights: &[f32], bias: 
     Ok(())
 }
 
+/// 2-D convolution over the channel concat of `srcs`: `out[oy, ox, co] = act(bias[co] +
+/// sum_{ky, kx, ci} in[oy*s + ky - pad, ox*s + kx - pad, ci] * w[ky, kx, ci, co])`, zero outside the
+/// input (taps outside are skipped, not added as zeros). `weights` is `[K, K, Cin, Cout]` with Cin
+/// the sum of the sources' channels; the sum and the activation are f32, stored as `T` (one rounding
+/// for f16).
+pub fn conv2d<T: FloatElem>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
+    let act = g.act;
+    let n = out.len();
+    conv2d_with(srcs, g, weights, bias, n, |i, a| out[i] = T::narrow(apply_f32(act, a)))
+}
+
+/// [`conv2d`] on f32 tensors (the float reference).
+pub fn conv2d_f32(srcs: &[Source<'_>], g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
+    conv2d(srcs, g, weights, bias, out)
+}
+
 /// Transposed convolution (the gradient of a strided conv), gathered per output pixel and cropped to
 /// `out_hw`: `out[oy, ox, co] = act(bias[co] + sum over ky, kx with (oy + pad - ky) = iy * s and
 /// (ox + pad - kx) = ix * s, (iy, ix) inside the input, of sum_ci in[iy, ix, ci] * w[ky, kx, ci, co])`.
 /// This equals PyTorch's `ConvTranspose2d(k, stride=s, padding=pad)` whose weight `[Cin, Cout, K, K]`
-/// was stored as `[K, K, Cin, Cout]`, followed by a crop to the top-left `out_hw`.
-pub fn conv_transpose2d_f32(src: Source<'_>, g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
+/// was stored as `[K, K, Cin, Cout]`, followed by a crop to the top-left `out_hw`. Summation order and
+/// rounding as in [`conv2d`].
+pub fn conv_transpose2d<T: FloatElem>(src: Source<'_, T>, g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
     let srcs = [src];
-    let cin = check(&srcs, g, weights, bias, out)?;
+    let cin = check(&srcs, g, weights, bias, out.len())?;
     let (h, w) = g.in_hw;
     let (ho, wo) = g.out_hw;
     let (k, s, p, cout) = (g.kernel, g.stride, g.pad, g.cout);
@@ -137,13 +165,18 @@ pub fn conv_transpose2d_f32(src: Source<'_>, g: &ConvGeometry, weights: &[f32], 
                     }
                 }
                 for (o, &a) in out[obase + co0..obase + co0 + n].iter_mut().zip(acc.iter()) {
-                    *o = apply_f32(g.act, a);
+                    *o = T::narrow(apply_f32(g.act, a));
                 }
                 co0 += n;
             }
         }
     }
     Ok(())
+}
+
+/// [`conv_transpose2d`] on f32 tensors (the float reference).
+pub fn conv_transpose2d_f32(src: Source<'_>, g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
+    conv_transpose2d(src, g, weights, bias, out)
 }
 
 #[cfg(test)]

@@ -1,14 +1,43 @@
-//! ConvLSTM cell, f32 reference. Gate order i, j, f, o (the forget bias is folded into the f bias).
+//! ConvLSTM cell, float references (f32, and f16 storage with f32 arithmetic). Gate order i, j, f, o
+//! (the forget bias is folded into the f bias).
 
-use super::activation::{sigmoid_f32, tanh_f32};
-use super::conv::{conv2d_f32, ConvGeometry, Source};
-use super::{ensure, ShapeError};
+use super::conv::{conv2d, ConvGeometry, Source};
+use super::{ensure, FloatElem, ShapeError};
 use crate::layer::Activation;
 
 /// One ConvLSTM step over `[H, W]` with `C` state channels:
-/// `g = conv([x, h])` into `gates` (`[H, W, 4C]`, scratch), then in place
+/// `g = conv([x, h])` into `gates` (`[H, W, 4C]`, scratch, stored as `T`), then in place
 /// `c = c * sigmoid(f) + sigmoid(i) * tanh(j)` and `h = tanh(c) * sigmoid(o)`.
-/// `weights` is `[K, K, Cx + C, 4C]`, `bias` `[4C]`.
+/// `weights` is `[K, K, Cx + C, 4C]`, `bias` `[4C]` (f32).
+#[allow(clippy::too_many_arguments)]
+pub fn conv_lstm<T: FloatElem>(
+    x: &[T],
+    cx: usize,
+    h: &mut [T],
+    c: &mut [T],
+    channels: usize,
+    hw: (usize, usize),
+    kernel: usize,
+    weights: &[T],
+    bias: &[f32],
+    gates: &mut [T],
+) -> Result<(), ShapeError> {
+    let pixels = hw.0 * hw.1;
+    ensure(h.len() == pixels * channels && c.len() == h.len() && gates.len() == 4 * h.len())?;
+    let g = ConvGeometry {
+        in_hw: hw,
+        out_hw: hw,
+        kernel,
+        stride: 1,
+        pad: kernel / 2,
+        cout: 4 * channels,
+        act: Activation::None,
+    };
+    conv2d(&[Source { data: x, channels: cx }, Source { data: &*h, channels }], &g, weights, bias, gates)?;
+    lstm_update(gates, h, c, channels)
+}
+
+/// [`conv_lstm`] on f32 tensors (the float reference).
 #[allow(clippy::too_many_arguments)]
 pub fn conv_lstm_f32(
     x: &[f32],
@@ -22,23 +51,14 @@ pub fn conv_lstm_f32(
     bias: &[f32],
     gates: &mut [f32],
 ) -> Result<(), ShapeError> {
-    let pixels = hw.0 * hw.1;
-    ensure(h.len() == pixels * channels && c.len() == h.len() && gates.len() == 4 * h.len())?;
-    let g = ConvGeometry {
-        in_hw: hw,
-        out_hw: hw,
-        kernel,
-        stride: 1,
-        pad: kernel / 2,
-        cout: 4 * channels,
-        act: Activation::None,
-    };
-    conv2d_f32(&[Source { data: x, channels: cx }, Source { data: h, channels }], &g, weights, bias, gates)?;
-    lstm_update_f32(gates, h, c, channels)
+    conv_lstm(x, cx, h, c, channels, hw, kernel, weights, bias, gates)
 }
 
 /// The elementwise half of the cell: reads `gates` `[P, 4C]`, updates `h` and `c` `[P, C]` in place.
-pub fn lstm_update_f32(gates: &[f32], h: &mut [f32], c: &mut [f32], channels: usize) -> Result<(), ShapeError> {
+/// In f32 with the transcendentals of `T`: `cn = c * sigmoid(f) + sigmoid(i) * tanh(j)` (two products,
+/// then their sum), `h = tanh(cn) * sigmoid(o)` from the unrounded `cn`; `c` and `h` are then stored
+/// as `T` (one rounding each for f16).
+pub fn lstm_update<T: FloatElem>(gates: &[T], h: &mut [T], c: &mut [T], channels: usize) -> Result<(), ShapeError> {
     ensure(channels > 0 && h.len() == c.len() && gates.len() == 4 * h.len() && h.len().is_multiple_of(channels))?;
     let rows = gates.chunks_exact(4 * channels).zip(h.chunks_exact_mut(channels)).zip(c.chunks_exact_mut(channels));
     for ((g, hp), cp) in rows {
@@ -46,12 +66,17 @@ pub fn lstm_update_f32(gates: &[f32], h: &mut [f32], c: &mut [f32], channels: us
         let (gj, rest) = rest.split_at(channels);
         let (gf, go) = rest.split_at(channels);
         for ch in 0..channels {
-            let cn = cp[ch] * sigmoid_f32(gf[ch]) + sigmoid_f32(gi[ch]) * tanh_f32(gj[ch]);
-            cp[ch] = cn;
-            hp[ch] = tanh_f32(cn) * sigmoid_f32(go[ch]);
+            let cn = cp[ch].widen() * T::sigmoid(gf[ch].widen()) + T::sigmoid(gi[ch].widen()) * T::tanh(gj[ch].widen());
+            cp[ch] = T::narrow(cn);
+            hp[ch] = T::narrow(T::tanh(cn) * T::sigmoid(go[ch].widen()));
         }
     }
     Ok(())
+}
+
+/// [`lstm_update`] on f32 tensors (the float reference).
+pub fn lstm_update_f32(gates: &[f32], h: &mut [f32], c: &mut [f32], channels: usize) -> Result<(), ShapeError> {
+    lstm_update(gates, h, c, channels)
 }
 
 #[cfg(test)]

@@ -3,12 +3,19 @@
 //!
 //! Layouts: activations `[H, W, C]`, conv weights `[K, K, Cin, Cout]`, biases `[Cout]`.
 //! Every kernel checks its slice lengths first and returns [`ShapeError`] instead of panicking.
+//!
+//! The float kernels are generic over [`FloatElem`], the storage type of a float precision: f32 (the
+//! reference) or [`half::f16`]. Both accumulate in f32 in the same order; docs/numerics.md states the
+//! f16 contract.
 
 pub mod activation;
 pub mod concat;
 pub mod conv;
 pub mod heads;
 pub mod lstm;
+pub mod math;
+
+pub use half::f16;
 
 /// A kernel was called with slices whose lengths disagree with the shape it was given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -20,5 +27,58 @@ pub(crate) fn ensure(cond: bool) -> Result<(), ShapeError> {
         Ok(())
     } else {
         Err(ShapeError)
+    }
+}
+
+/// The storage type of a float precision and that precision's transcendentals. Arithmetic is f32
+/// for both: values are widened on load and narrowed once on store.
+pub trait FloatElem: Copy + bytemuck::Pod + Default {
+    /// The value as f32 (exact for f32 and f16).
+    fn widen(self) -> f32;
+    /// An f32 rounded to this type (identity for f32; round to nearest, ties to even, for f16).
+    fn narrow(v: f32) -> Self;
+    /// The logistic function of this precision, evaluated in f32.
+    fn sigmoid(x: f32) -> f32;
+    /// tanh of this precision, evaluated in f32.
+    fn tanh(x: f32) -> f32;
+}
+
+impl FloatElem for f32 {
+    #[inline]
+    fn widen(self) -> f32 {
+        self
+    }
+    #[inline]
+    fn narrow(v: f32) -> f32 {
+        v
+    }
+    /// `libm`'s `expf`: the float reference, close to tract, not a bit-exact contract.
+    #[inline]
+    fn sigmoid(x: f32) -> f32 {
+        activation::sigmoid_f32(x)
+    }
+    #[inline]
+    fn tanh(x: f32) -> f32 {
+        activation::tanh_f32(x)
+    }
+}
+
+impl FloatElem for f16 {
+    #[inline]
+    fn widen(self) -> f32 {
+        self.to_f32()
+    }
+    #[inline]
+    fn narrow(v: f32) -> f16 {
+        f16::from_f32(v)
+    }
+    /// [`math::sigmoid`]: basic f32 operations only, so every target and numpy agree bit for bit.
+    #[inline]
+    fn sigmoid(x: f32) -> f32 {
+        math::sigmoid(x)
+    }
+    #[inline]
+    fn tanh(x: f32) -> f32 {
+        math::tanh(x)
     }
 }
