@@ -6,12 +6,13 @@
 //!
 //! The float kernels are generic over [`FloatElem`], the storage type of a float precision: f32 (the
 //! reference) or [`half::f16`]. Both accumulate in f32 in the same order; docs/numerics.md states the
-//! f16 contract.
+//! f16 contract. The int8 kernels live in [`int8`].
 
 pub mod activation;
 pub mod concat;
 pub mod conv;
 pub mod heads;
+pub mod int8;
 pub mod lstm;
 pub mod math;
 
