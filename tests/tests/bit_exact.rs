@@ -4,6 +4,9 @@
 //! The simulator runs as a subprocess: `$DSN_PYTHON` if set, else `python3`, which must import numpy
 //! (reference/requirements-ci.txt). Where that interpreter has no numpy the suite says so and passes,
 //! unless `DSN_REQUIRE_NUMPY=1` (CI sets it), which makes a missing numpy a failure.
+//!
+//! Default run: the f16 micro model over 30 frames (reset at 17) and f16 tiny over 30 frames (reset
+//! at 20). Edge over 30 frames is `--ignored` (about a minute of numpy).
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -165,6 +168,18 @@ fn f16_tiny_matches_numpy() {
         return;
     }
     let blob = convert(&onnx("tiny"), TargetPrecision::F16, None).expect("convert tiny to f16");
-    compare("f16 tiny", &blob, &frames_for(&blob, 2, 2), &[]);
+    compare("f16 tiny", &blob, &frames_for(&blob, 2, 30), &[20]);
 }
 
+/// Edge over 30 frames (a reset at frame 20): about 1.5 s of numpy and 2 s of engine per frame on
+/// one core, so it is not part of the default run: `cargo test -p dsn-tests --test bit_exact --
+/// --ignored`.
+#[test]
+#[ignore]
+fn f16_edge_30_frames_matches_numpy() {
+    if !numpy_available() {
+        return;
+    }
+    let blob = convert(&onnx("edge"), TargetPrecision::F16, None).expect("convert edge to f16");
+    compare("f16 edge", &blob, &frames_for(&blob, 11, 30), &[20]);
+}

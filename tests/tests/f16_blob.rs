@@ -1,0 +1,114 @@
+//! f16 blobs: they parse, run and read back through `TensorView`, and every way of mixing dtypes
+//! that the f16 rules forbid (docs/blob-format.md, "Precisions") is a typed error, never a panic.
+
+use dsn_core::{BlobError, DType, Executor, Model, TensorView};
+use dsn_quantize::{micro, AlignedBlob};
+use dsn_tests::Rng;
+
+fn parse(bytes: &[u8]) -> Result<(), BlobError> {
+    let b = AlignedBlob::from_bytes(bytes);
+    Model::parse(b.bytes()).map(|_| ())
+}
+
+fn u32_at(b: &[u8], o: usize) -> u32 {
+    u32::from_le_bytes(b[o..o + 4].try_into().unwrap())
+}
+
+fn fix_crc(b: &mut [u8]) {
+    let crc = dsn_core::crc32::crc32(&b[128..]);
+    b[20..24].copy_from_slice(&crc.to_le_bytes());
+}
+
+fn tensor_rec(b: &[u8], i: usize) -> usize {
+    u32_at(b, 32) as usize + 40 * i
+}
+
+fn layer_rec(b: &[u8], i: usize) -> usize {
+    u32_at(b, 40) as usize + 40 * i
+}
+
+/// Index of the first tensor of `region` (0 weights, 1 persistent, 2 scratch) and `dtype` code.
+fn first_tensor(b: &[u8], region: u8, dtype: u8) -> usize {
+    (0..u32_at(b, 36) as usize).find(|&i| b[tensor_rec(b, i)] == region && b[tensor_rec(b, i) + 1] == dtype).unwrap()
+}
+
+#[test]
+fn f16_micro_parses_runs_and_reads_back() {
+    let bytes = micro::micro_blob_f16();
+    let blob = AlignedBlob::from_bytes(&bytes);
+    let m = Model::parse(blob.bytes()).unwrap();
+    // Half the f32 arena (up to 64-byte rounding).
+    let f32_bytes = micro::micro_blob();
+    let f32_blob = AlignedBlob::from_bytes(&f32_bytes);
+    assert!(m.arena_len() < Model::parse(f32_blob.bytes()).unwrap().arena_len());
+    let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(m.arena_len())];
+    let mut exec = Executor::new(&m, dsn_core::as_bytes_mut(&mut arena)).unwrap();
+    let mut rng = Rng::new(3);
+    let row: Vec<u8> = (0..24).map(|_| rng.byte()).collect();
+    for y in 0..8 {
+        exec.write_input_row(y, &row).unwrap();
+    }
+    assert!(exec.input_f32_mut().is_err(), "an f16 input is not an f32 slice");
+    exec.run().unwrap();
+    let disp = exec.disparity().unwrap();
+    assert!(matches!(disp, TensorView::F16(_)) && disp.dtype() == DType::F16 && disp.as_f32().is_none());
+    assert_eq!(disp.len(), 64);
+    let meta = *m.meta();
+    for i in 0..disp.len() {
+        let d = disp.get(i).unwrap();
+        assert!(d >= meta.disp_b * 0.999 && d <= (meta.disp_a + meta.disp_b) * 1.001, "disparity {d}");
+    }
+    assert!(disp.get(64).is_none());
+    let pose = exec.pose().unwrap();
+    assert!(pose.iter().all(|v| v.is_finite()));
+    assert_eq!(exec.tensor_bytes(meta.disparity_tensor as usize).unwrap().len(), 128);
+}
+
+#[test]
+fn f16_rules_are_enforced() {
+    let b = micro::micro_blob_f16();
+    parse(&b).unwrap();
+    let edited = |edit: &dyn Fn(&mut Vec<u8>)| {
+        let mut t = b.clone();
+        edit(&mut t);
+        fix_crc(&mut t);
+        parse(&t)
+    };
+    // An f16 layer declared f32: its tensors are f16.
+    assert!(matches!(edited(&|t| { let r = layer_rec(t, 0); t[r + 1] = 0 }), Err(BlobError::BadLayer { index: 0, .. })));
+    // int8 is not accepted by this build.
+    assert!(matches!(edited(&|t| { let r = layer_rec(t, 1); t[r + 1] = 1 }), Err(BlobError::BadLayer { index: 1, .. })));
+    // An f16 arena tensor with quantization parameters.
+    let act = first_tensor(&b, 2, 3);
+    assert!(matches!(
+        edited(&|t| { let r = tensor_rec(t, act); t[r + 20..r + 24].copy_from_slice(&0.5f32.to_le_bytes()) }),
+        Err(BlobError::BadTensor { .. })
+    ));
+    assert!(matches!(
+        edited(&|t| { let r = tensor_rec(t, act); t[r + 24..r + 28].copy_from_slice(&3i32.to_le_bytes()) }),
+        Err(BlobError::BadTensor { .. })
+    ));
+    // An f16 bias (biases of f16 layers are f32): the dtype disagrees with the length first.
+    let bias = first_tensor(&b, 0, 0);
+    assert!(edited(&|t| { let r = tensor_rec(t, bias); t[r + 1] = 3 }).is_err());
+    // An f16 weight relabelled i8 (length then disagrees) and an f16 activation relabelled i16 (same
+    // length, a dtype this build does not run in the arena).
+    let weight = first_tensor(&b, 0, 3);
+    assert!(edited(&|t| { let r = tensor_rec(t, weight); t[r + 1] = 1 }).is_err());
+    assert!(matches!(edited(&|t| { let r = tensor_rec(t, act); t[r + 1] = 2 }), Err(BlobError::BadTensor { .. })));
+    // Random damage to the tensor and layer tables never panics.
+    let mut rng = Rng::new(11);
+    let (t0, l0) = (tensor_rec(&b, 0), layer_rec(&b, 0));
+    for _ in 0..3000 {
+        let mut t = b.clone();
+        let o = if rng.byte() & 1 == 0 { t0 } else { l0 } + (rng.next_u64() % 400) as usize;
+        t[o] = rng.byte();
+        fix_crc(&mut t);
+        let a = AlignedBlob::from_bytes(&t);
+        if let Ok(m) = Model::parse(a.bytes()) {
+            let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(m.arena_len())];
+            let mut exec = Executor::new(&m, dsn_core::as_bytes_mut(&mut arena)).unwrap();
+            let _ = exec.run();
+        }
+    }
+}
