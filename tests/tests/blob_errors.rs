@@ -194,7 +194,8 @@ fn layers_and_meta_out_of_range() {
         fix_crc(&mut t);
         parse(&t).unwrap_err()
     };
-    let cases: Vec<(&str, Box<dyn Fn(&mut Vec<u8>)>)> = vec![
+    type Edit = Box<dyn Fn(&mut Vec<u8>)>;
+    let cases: Vec<(&str, Edit)> = vec![
         ("unknown op", Box::new(|t: &mut Vec<u8>| {
             let r = layer_rec(t, 2);
             t[r] = 99
