@@ -11,7 +11,7 @@ every state tensor's bytes in table order (h0, c0, h1, c1, ...), each exactly as
 tensor (little endian, its dtype). The state is zero before frame 0 and before every frame listed in
 --reset-at.
 
-It implements the f16 contract; layers of other precisions are refused. Only numpy is needed
+It implements the f16 and int8 contracts (a blob is all f16 or all int8); f32 layers are refused. Only numpy is needed
 (reference/requirements-ci.txt pins it).
 """
 
@@ -311,6 +311,174 @@ class F16Engine:
         return np.ascontiguousarray(self.vals[t]).astype(self.b.tensors[t]["np"]).tobytes()
 
 
+# ---------------------------------------------------------------- int8 (numerics.md section 4)
+
+SIGMOID_TABLE = None  # filled from the contract's formula on first use; see sigmoid_table()
+
+
+def sigmoid_table():
+    """T[i] = round_half_away(sigmoid(i / 24) * 32768), clamped to 32767 (numerics.md 4.4)."""
+    global SIGMOID_TABLE
+    if SIGMOID_TABLE is None:
+        i = np.arange(256, dtype=np.float64)
+        v = 32768.0 / (1.0 + np.exp(-i / 24.0))
+        SIGMOID_TABLE = np.minimum(np.floor(v + 0.5), 32767).astype(np.int64)
+    return SIGMOID_TABLE
+
+
+def requant(acc, m, shift):
+    """(acc * M + 2^(30 - shift)) >> (31 - shift), exact (Python integers via object arrays when
+    needed: int64 suffices since |acc| < 2^31 and M < 2^31)."""
+    acc = np.asarray(acc, dtype=np.int64)
+    m = np.asarray(m, dtype=np.int64)
+    shift = np.asarray(shift, dtype=np.int64)
+    r = 31 - shift
+    return (acc * m + (np.int64(1) << (r - 1))) >> r
+
+
+def lookup(a, step, n):
+    t = sigmoid_table()
+    u = a.astype(np.int64) * step
+    i = u >> n
+    big = i >= 255
+    ic = np.minimum(i, 254)
+    frac = (u >> (n - 9)) & 511
+    t0, t1 = t[ic], t[ic + 1]
+    v = t0 + (((t1 - t0) * frac + 256) >> 9)
+    return np.where(big, t[255], v)
+
+
+def sigmoid_q(q, n):
+    q = q.astype(np.int64)
+    s = lookup(np.abs(q), 24, n)
+    return np.where(q >= 0, s, 32768 - s)
+
+
+def tanh_q(q, n):
+    q = q.astype(np.int64)
+    t = 2 * lookup(np.abs(q), 48, n) - 32768
+    return np.where(q >= 0, t, -t)
+
+
+def conv_sums_int(x, zp, w, stride, pad, out_hw, transposed):
+    """sum over all K x K taps and ci of x' * w (x' = zp where a tap reads no input pixel), int64,
+    shape [Ho, Wo, Cout]. Integer sums are exact, so a matmul per tap is fine."""
+    h, wd, cin = x.shape
+    k, cout = w.shape[0], w.shape[3]
+    ho, wo = out_hw
+    x = x.astype(np.int64)
+    w = w.astype(np.int64)
+    acc = np.zeros((ho, wo, cout), dtype=np.int64)
+    oy = np.arange(ho)
+    ox = np.arange(wo)
+    for ky in range(k):
+        if transposed:
+            ty = oy + pad - ky
+            iy = np.where((ty >= 0) & (ty % stride == 0), ty // stride, -1)
+        else:
+            iy = oy * stride + ky - pad
+        vy = (iy >= 0) & (iy < h)
+        for kx in range(k):
+            if transposed:
+                tx = ox + pad - kx
+                ix = np.where((tx >= 0) & (tx % stride == 0), tx // stride, -1)
+            else:
+                ix = ox * stride + kx - pad
+            vx = (ix >= 0) & (ix < wd)
+            patch = np.full((ho, wo, cin), zp, dtype=np.int64)
+            yy, xx = np.meshgrid(np.where(vy)[0], np.where(vx)[0], indexing="ij")
+            patch[yy, xx, :] = x[iy[yy], ix[xx], :]
+            acc += patch @ w[ky, kx]
+    return acc
+
+
+class Int8Engine:
+    def __init__(self, blob):
+        self.b = blob
+        for i, l in enumerate(blob.layers):
+            if l["precision"] != "int8":
+                raise ValueError(f"layer {i} ({l['name']}): mixed precisions are not simulated")
+        self.vals = {}
+        self.cell_saturations = 0
+        self.reset()
+
+    def reset(self):
+        for s in self.b.states:
+            self.vals[s] = np.zeros(self.b.shape(s), dtype=np.int64)
+
+    def q(self, t):
+        tt = self.b.tensors[t]
+        return tt["scale"], tt["zero_point"]
+
+    def step(self, rgb8):
+        b = self.b
+        s_in, zp_in = self.q(b.input)
+        inv = F32(1.0) / (F32(255.0) * s_in)
+        r = rgb8.astype(F32) * inv + F32(0.5)
+        self.vals[b.input] = np.clip(zp_in + np.floor(r).astype(np.int64), -128, 127)
+        for l in b.layers:
+            op = l["op"]
+            x = self.vals[l["inputs"][0]]
+            _, zp_x = self.q(l["inputs"][0])
+            if op == "concat":
+                self.vals[l["outputs"][0]] = np.concatenate([x, self.vals[l["inputs"][1]]], axis=2)
+                continue
+            if op == "activation":
+                raise ValueError("no standalone activation at int8")
+            w = b.tensors[l["weight"]]["data"]
+            tab = b.tensors[l["bias"]]["data"].reshape(b.tensors[l["bias"]]["dims"][0], -1).astype(np.int64)
+            if op in ("conv", "conv_transpose"):
+                y = l["outputs"][0]
+                _, zp_y = self.q(y)
+                acc = tab[:, 0] + conv_sums_int(x, zp_x, w, l["stride"], l["pad"], b.shape(y)[:2], op == "conv_transpose")
+                neg = (acc < 0) & (l["act"] == "leaky_relu")
+                v = zp_y + np.where(neg, requant(acc, tab[:, 3], tab[:, 4]), requant(acc, tab[:, 1], tab[:, 2]))
+                lo = max(zp_y, -128) if l["act"] == "relu" else -128
+                self.vals[y] = np.clip(v, lo, 127)
+            elif op == "disparity_head":
+                y = l["outputs"][0]
+                acc = tab[0, 0] + conv_sums_int(x, zp_x, w, 1, l["kernel"] // 2, b.shape(y)[:2], False)
+                g = np.clip(requant(acc, tab[0, 1], tab[0, 2]), -32768, 32767)
+                self.vals[y] = sigmoid_q(g, 12)
+            elif op == "pose_head":
+                cin = x.shape[2]
+                px = x.reshape(-1, cin)
+                acc = tab[:, 0] + px @ w[0, 0].astype(np.int64)
+                total = acc.sum(axis=0)
+                self.vals[l["outputs"][0]] = np.clip(requant(total, tab[:6, 1], tab[:6, 2]), -32768, 32767).reshape(1, 1, 6)
+            elif op == "conv_lstm":
+                hs, cs, gs = l["inputs"][1:4]
+                _, zp_h = self.q(hs)
+                hprev = self.vals[hs]
+                c = hprev.shape[2]
+                cx = x.shape[2]
+                rows = tab[:4 * c]
+                last = tab[4 * c]
+                out_hw = b.shape(gs)[:2]
+                sx = conv_sums_int(x, zp_x, w[:, :, :cx, :], 1, l["kernel"] // 2, out_hw, False)
+                sh = conv_sums_int(hprev, zp_h, w[:, :, cx:, :], 1, l["kernel"] // 2, out_hw, False)
+                gx = np.clip(requant(rows[:, 0] + sx, rows[:, 1], rows[:, 2]), -32768, 32767)
+                gh = np.clip(requant(rows[:, 3] + sh, rows[:, 4], rows[:, 5]), -32768, 32767)
+                g = np.clip(gx + gh, -32768, 32767)
+                self.vals[gs] = g
+                k = int(last[2])
+                gi, gj, gf, go = (g[:, :, n * c:(n + 1) * c] for n in range(4))
+                i, j, f, o = sigmoid_q(gi, 12), tanh_q(gj, 12), sigmoid_q(gf, 12), sigmoid_q(go, 12)
+                cprev = self.vals[cs]
+                rs = lambda v, n: (v + (1 << (n - 1))) >> n  # noqa: E731
+                cn = rs(f * cprev, 15) + rs(i * j, 30 - k)
+                csat = np.clip(cn, -32768, 32767)
+                self.cell_saturations += int(np.count_nonzero(csat != cn))
+                self.vals[cs] = csat
+                p = o * tanh_q(csat, k)
+                self.vals[hs] = np.clip(zp_h + requant(p, last[0], last[1]), -128, 127)
+            else:
+                raise ValueError(op)
+
+    def tensor_bytes(self, t):
+        return np.ascontiguousarray(self.vals[t]).astype(self.b.tensors[t]["np"]).tobytes()
+
+
 def main(argv):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("blob")
@@ -325,7 +493,7 @@ def main(argv):
     if raw.size == 0 or raw.size % frame_len:
         raise SystemExit(f"{args.frames}: {raw.size} bytes is not a whole number of {blob.height}x{blob.width} RGB8 frames")
     resets = {int(v) for v in args.reset_at.split(",") if v}
-    engine = F16Engine(blob)
+    engine = Int8Engine(blob) if blob.layers and blob.layers[0]["precision"] == "int8" else F16Engine(blob)
     with open(args.out, "wb") as out:
         for t in range(raw.size // frame_len):
             if t in resets:

@@ -438,5 +438,5 @@ pub(crate) fn fusable(act: Activation) -> bool {
 
 /// Checks a precision is one this build runs.
 pub(crate) fn supported(p: Precision) -> bool {
-    matches!(p, Precision::F32 | Precision::F16)
+    matches!(p, Precision::F32 | Precision::F16 | Precision::I8)
 }

@@ -6,6 +6,7 @@
 use crate::arena::split_many;
 use crate::blob::Model;
 use crate::error::ExecError;
+use crate::kernels::int8::{self, QSource};
 use crate::kernels::{activation, concat, conv, f16, heads, lstm, FloatElem, ShapeError};
 use crate::layer::{LayerDesc, Op, Precision};
 use crate::tensor::{DType, Region, TensorDesc, TensorView};
@@ -14,6 +15,7 @@ use crate::tensor::{DType, Region, TensorDesc, TensorView};
 pub struct Executor<'m, 'a> {
     model: Model<'m>,
     arena: &'a mut [u8],
+    cell_saturations: u64,
 }
 
 impl From<ShapeError> for ExecError {
@@ -50,7 +52,7 @@ impl<'m, 'a> Executor<'m, 'a> {
             return Err(ExecError::ArenaMisaligned);
         }
         let arena = &mut arena[..needed];
-        let mut exec = Executor { model: *model, arena };
+        let mut exec = Executor { model: *model, arena, cell_saturations: 0 };
         exec.reset_state();
         Ok(exec)
     }
@@ -183,6 +185,16 @@ impl<'m, 'a> Executor<'m, 'a> {
                     *o = f16::from_f32(v as f32 / 255.0);
                 }
             }
+            DType::I8 => {
+                // docs/numerics.md 4.1: q = sat8(zp + floor(v * (1 / (255 * scale)) + 0.5)), in f32.
+                let inv = 1.0f32 / (255.0f32 * t.scale);
+                let zp = t.zero_point as i64;
+                let input: &mut [i8] = cast_mut(bytes)?;
+                for (o, &v) in input[y * 3 * w..(y + 1) * 3 * w].iter_mut().zip(rgb8) {
+                    let r = v as f32 * inv + 0.5; // >= 0, so truncation is floor
+                    *o = int8::sat8(zp + r as i64);
+                }
+            }
             _ => return Err(ExecError::BadInput { why: "input dtype without an RGB8 conversion" }),
         }
         Ok(())
@@ -204,6 +216,12 @@ impl<'m, 'a> Executor<'m, 'a> {
         Ok(out)
     }
 
+    /// Cell-state elements the int8 ConvLSTM cells saturated to int16 since the executor was made
+    /// (docs/numerics.md 4.6); 0 for float models.
+    pub fn cell_saturations(&self) -> u64 {
+        self.cell_saturations
+    }
+
     /// Runs one time step: reads the input tensor and the state, writes every activation, the outputs
     /// and the new state.
     pub fn run(&mut self) -> Result<(), ExecError> {
@@ -212,7 +230,7 @@ impl<'m, 'a> Executor<'m, 'a> {
             match l.precision {
                 Precision::F32 => self.run_float::<f32>(&l)?,
                 Precision::F16 => self.run_float::<f16>(&l)?,
-                Precision::I8 => return Err(ExecError::Unsupported { layer: i, why: "int8 layers do not run in this build" }),
+                Precision::I8 => self.run_int8(i, &l)?,
             }
         }
         Ok(())
@@ -291,6 +309,77 @@ impl<'m, 'a> Executor<'m, 'a> {
                     cast_mut::<T>(gb)?,
                 )?;
             }
+        }
+        Ok(())
+    }
+
+    /// Runs one int8 layer (docs/numerics.md section 4); the validator guarantees the dtypes.
+    fn run_int8(&mut self, index: usize, l: &LayerDesc) -> Result<(), ExecError> {
+        let x = self.desc(l.inputs[0])?;
+        let (h, w, cin) = x.hwc();
+        let model = self.model;
+        let table = |t: u16| -> Result<&'m [i32], ExecError> {
+            let d = model.tensor(t as usize).map_err(|_| ExecError::NoSuchTensor(t as usize))?;
+            cast(model.weight_bytes(&d).ok_or(ExecError::Internal("parameter table"))?)
+        };
+        let weights = |t: u16| -> Result<&'m [i8], ExecError> {
+            let d = model.tensor(t as usize).map_err(|_| ExecError::NoSuchTensor(t as usize))?;
+            cast(model.weight_bytes(&d).ok_or(ExecError::Internal("weights"))?)
+        };
+        match l.op {
+            Op::Conv | Op::ConvTranspose | Op::DisparityHead | Op::PoseHead => {
+                let y = self.desc(l.outputs[0])?;
+                let (ho, wo, cout) = y.hwc();
+                let (wt, params) = (weights(l.weight)?, table(l.bias)?);
+                let ranges = [self.range(&x)?, self.range(&y)?];
+                let [xb, yb] = split_many(self.arena, ranges)?;
+                let src = QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point };
+                let g = conv::ConvGeometry {
+                    in_hw: (h, w),
+                    out_hw: (ho, wo),
+                    kernel: l.kernel as usize,
+                    stride: l.stride as usize,
+                    pad: l.pad as usize,
+                    cout,
+                    act: l.act,
+                };
+                match l.op {
+                    Op::Conv | Op::ConvTranspose => {
+                        int8::conv2d_i8(src, &g, l.op == Op::ConvTranspose, wt, params, y.zero_point, cast_mut::<i8>(yb)?)?
+                    }
+                    Op::DisparityHead => int8::disparity_head_i8(src, (h, w), g.kernel, wt, params, cast_mut::<i16>(yb)?)?,
+                    _ => int8::pose_head_i8(src, h * w, wt, params, cast_mut::<i16>(yb)?)?,
+                }
+            }
+            Op::Concat => {
+                let b = self.desc(l.inputs[1])?;
+                let y = self.desc(l.outputs[0])?;
+                let ranges = [self.range(&x)?, self.range(&b)?, self.range(&y)?];
+                let [ab, bb, yb] = split_many(self.arena, ranges)?;
+                concat::concat(cast::<i8>(ab)?, cin, cast::<i8>(bb)?, b.dims[2] as usize, h * w, cast_mut::<i8>(yb)?)?;
+            }
+            Op::ConvLstm => {
+                let hs = self.desc(l.inputs[1])?;
+                let cs = self.desc(l.inputs[2])?;
+                let gates = self.desc(l.inputs[3])?;
+                let (wt, params) = (weights(l.weight)?, table(l.bias)?);
+                let ranges = [self.range(&x)?, self.range(&hs)?, self.range(&cs)?, self.range(&gates)?];
+                let [xb, hb, cb, gb] = split_many(self.arena, ranges)?;
+                let stats = int8::conv_lstm_i8(
+                    QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point },
+                    cast_mut::<i8>(hb)?,
+                    hs.zero_point,
+                    cast_mut::<i16>(cb)?,
+                    hs.dims[2] as usize,
+                    (h, w),
+                    l.kernel as usize,
+                    wt,
+                    params,
+                    cast_mut::<i16>(gb)?,
+                )?;
+                self.cell_saturations += stats.cell_saturations as u64;
+            }
+            Op::Activation => return Err(ExecError::Unsupported { layer: index, why: "no standalone activation at int8" }),
         }
         Ok(())
     }

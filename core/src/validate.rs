@@ -56,8 +56,20 @@ fn check_tensor(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
     if matches!(t.dtype, DType::F32 | DType::F16) && (t.scale.to_bits() != 1.0f32.to_bits() || t.zero_point != 0) {
         return Err(bad("float tensor with quantization parameters"));
     }
-    if t.region != Region::Weights && !matches!(t.dtype, DType::F32 | DType::F16) {
-        return Err(bad("arena tensor of a dtype this build does not run"));
+    match (t.region, t.dtype) {
+        (_, DType::F32 | DType::F16) => {}
+        (Region::Weights, DType::I8 | DType::I32) => {
+            if t.scale.to_bits() != 1.0f32.to_bits() || t.zero_point != 0 {
+                return Err(bad("int8 weights and parameter tables have scale 1.0 and zero point 0"));
+            }
+        }
+        (Region::Persistent | Region::Scratch, DType::I8 | DType::I16) => {
+            let zp_ok = if t.dtype == DType::I8 { (-128..=127).contains(&t.zero_point) } else { (-32768..=32767).contains(&t.zero_point) };
+            if !(t.scale.is_finite() && t.scale > 0.0 && zp_ok) {
+                return Err(bad("quantized tensor needs a finite positive scale and a zero point in range"));
+            }
+        }
+        _ => return Err(bad("a dtype this region cannot hold")),
     }
     Ok(())
 }
@@ -168,7 +180,8 @@ fn check_layer(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
             continue;
         }
         let d = slot(m, index, ta)?;
-        if d.region == Region::Weights || d.dtype != act_dtype {
+        let dtype_ok = d.dtype == act_dtype || (l.precision == Precision::I8 && d.dtype == DType::I16);
+        if d.region == Region::Weights || !dtype_ok {
             return Err(bad("activations must be arena tensors of the layer's precision"));
         }
         if used[a + 1..].contains(&ta) {
@@ -191,11 +204,15 @@ fn check_layer(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
         if wt.region != Region::Weights || bs.region != Region::Weights {
             return Err(bad("weights must live in the weight section"));
         }
-        if wt.dtype != act_dtype || bs.dtype != DType::F32 {
-            return Err(bad("weights must have the layer's dtype and biases f32"));
+        let bias_dtype = if l.precision == Precision::I8 { DType::I32 } else { DType::F32 };
+        if wt.dtype != act_dtype || bs.dtype != bias_dtype {
+            return Err(bad("weights must have the layer's dtype and biases f32 (int8: an i32 parameter table)"));
         }
         if wt.dims != [k as u16, k as u16, cin_w as u16, cout_w as u16] || cin_w > u16::MAX as usize {
             return Err(bad("weight shape disagrees with the layer"));
+        }
+        if l.precision == Precision::I8 {
+            return check_int8_params(m, index, &l, &bs, cout_w);
         }
         if bs.dims != [cout_w as u16, 1, 1, 1] {
             return Err(bad("bias shape disagrees with the layer"));
@@ -249,9 +266,16 @@ fn check_layer(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
             if l.act != Activation::None {
                 return Err(bad("concat has no activation"));
             }
+            let same = |a: &TensorDesc, b: &TensorDesc| a.dtype == b.dtype && a.scale.to_bits() == b.scale.to_bits() && a.zero_point == b.zero_point;
+            if !same(&x, &b) || !same(&x, &out) {
+                return Err(bad("concat inputs and output must share dtype, scale and zero point"));
+            }
             Ok(())
         }
         Op::Activation => {
+            if l.precision == Precision::I8 {
+                return Err(bad("no standalone activation at int8 (fuse it into the layer before)"));
+            }
             if out.dims != x.dims {
                 return Err(bad("activation output shape differs from its input"));
             }
@@ -408,6 +432,85 @@ fn check_aliasing(m: &Model<'_>) -> Result<(), BlobError> {
                 if !(la < db || lb < da) {
                     return Err(BlobError::Aliasing { a, b });
                 }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The i32 at element `i` of a weight-region tensor (0 when out of range; callers check lengths first).
+fn table_at(bytes: &[u8], i: usize) -> i32 {
+    bytes.get(4 * i..4 * i + 4).map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]])).unwrap_or(0)
+}
+
+/// The int8 rules of one layer (docs/blob-format.md, "int8 layers"; docs/numerics.md section 4):
+/// the dtype and quantization of every slot, the parameter table's dims, every multiplier, and the
+/// cell state's exponent.
+fn check_int8_params(m: &Model<'_>, index: usize, l: &LayerDesc, table: &TensorDesc, cout: usize) -> Result<(), BlobError> {
+    use crate::kernels::int8::Multiplier;
+    let bad = |why| BlobError::BadLayer { index, why };
+    let t = |slot_t: u16| slot(m, index, slot_t);
+    let (x, y) = (t(l.inputs[0])?, t(l.outputs[0])?);
+    let bytes = m.weight_bytes(table).ok_or(bad("parameter table outside the weights"))?;
+    let (rows, cols) = match l.op {
+        Op::Conv | Op::ConvTranspose => (cout, 5),
+        Op::DisparityHead => (1, 3),
+        Op::PoseHead => (6, 3),
+        Op::ConvLstm => (cout + 1, 6),
+        Op::Concat | Op::Activation => return Err(bad("no parameter table for this op")),
+    };
+    if table.dims != [rows as u16, cols as u16, 1, 1] || rows > u16::MAX as usize {
+        return Err(bad("int8 parameter table has the wrong dims"));
+    }
+    let mult = |r: usize, c: usize| Multiplier::from_pair(table_at(bytes, r * cols + c), table_at(bytes, r * cols + c + 1));
+    let pairs: &[usize] = match l.op {
+        Op::Conv | Op::ConvTranspose => &[1, 3],
+        Op::DisparityHead | Op::PoseHead => &[1],
+        _ => &[1, 4],
+    };
+    for r in 0..if l.op == Op::ConvLstm { cout } else { rows } {
+        if pairs.iter().any(|&c| !mult(r, c).is_valid()) {
+            return Err(bad("int8 multiplier outside [2^30, 2^31) or shift outside [-31, 30]"));
+        }
+    }
+    if x.dtype != DType::I8 {
+        return Err(bad("int8 layers read int8 activations"));
+    }
+    match l.op {
+        Op::Conv | Op::ConvTranspose => {
+            if y.dtype != DType::I8 {
+                return Err(bad("int8 convs write int8 activations"));
+            }
+        }
+        Op::DisparityHead => {
+            let meta = m.meta();
+            let scale = meta.disp_a / 32768.0;
+            let zp = -(meta.disp_b / scale);
+            if y.dtype != DType::I16 || y.scale.to_bits() != scale.to_bits() || !((y.zero_point as f32) - zp).abs().le(&1.0) {
+                return Err(bad("int8 disparity is int16 at scale disp_a / 32768 with zero point -disp_b / scale"));
+            }
+        }
+        Op::PoseHead => {
+            if y.dtype != DType::I16 || y.zero_point != 0 {
+                return Err(bad("int8 pose is int16 with zero point 0"));
+            }
+        }
+        _ => {
+            let (hs, cs, gates) = (t(l.inputs[1])?, t(l.inputs[2])?, t(l.inputs[3])?);
+            let last = cout;
+            if !mult(last, 0).is_valid() {
+                return Err(bad("int8 ConvLSTM output multiplier invalid"));
+            }
+            let k = table_at(bytes, last * cols + 2);
+            if !(9..=14).contains(&k) || (3..6).any(|c| table_at(bytes, last * cols + c) != 0) {
+                return Err(bad("int8 ConvLSTM cell exponent outside [9, 14] or reserved entries not zero"));
+            }
+            let pow2 = |e: i32| f32::from_bits(((127 - e) as u32) << 23);
+            if hs.dtype != DType::I8 || cs.dtype != DType::I16 || cs.zero_point != 0 || cs.scale.to_bits() != pow2(k).to_bits() {
+                return Err(bad("int8 ConvLSTM: h int8, c int16 at 2^-k with zero point 0"));
+            }
+            if gates.dtype != DType::I16 || gates.zero_point != 0 || gates.scale.to_bits() != pow2(12).to_bits() {
+                return Err(bad("int8 ConvLSTM gates are int16 Q3.12"));
             }
         }
     }

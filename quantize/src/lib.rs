@@ -5,6 +5,7 @@
 //! [`plan::plan`] (arena offsets) -> [`write::write_f32`] (bytes, verified by parsing them back).
 
 pub mod inspect;
+pub mod int8;
 pub mod ir;
 pub mod micro;
 pub mod onnx_import;
@@ -37,9 +38,16 @@ pub fn convert(onnx: &Path, precision: TargetPrecision, intrinsics: Option<[f32;
         }
         TargetPrecision::F16 => Ok(write_f16(&graph)?),
         TargetPrecision::Int8 => {
-            anyhow::bail!("precision int8 is not implemented in this build; use --precision f32 or f16")
+            anyhow::bail!("precision int8 needs calibration data: use convert_int8 (the CLI's --calib DIR)")
         }
     }
+}
+
+/// Converts an ONNX file to an int8 blob calibrated over `sequences` (RGB8 frames at the model's
+/// input size, the state carried through each sequence and reset before it).
+pub fn convert_int8(onnx: &Path, intrinsics: Option<[f32; 4]>, sequences: &[int8::Sequence]) -> anyhow::Result<Vec<u8>> {
+    let graph = onnx_import::import(onnx, intrinsics)?;
+    int8::write_int8_blob(&graph, sequences)
 }
 
 /// The f16 blob of an IR graph: every layer f16, arena tensors and weights f16, biases f32.

@@ -29,6 +29,10 @@ enum Command {
         /// file's dsn.intrinsics metadata).
         #[arg(long)]
         intrinsics: Option<String>,
+        /// Calibration data for int8: a folder of `*.rgb` sequences (raw RGB8 frames at the model's
+        /// input size, one sequence per file).
+        #[arg(long)]
+        calib: Option<PathBuf>,
     },
     /// Print a blob's layers, shapes, parameter counts, MACs and arena sizes.
     Inspect {
@@ -39,9 +43,18 @@ enum Command {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Convert { model, out, precision, intrinsics } => {
+        Command::Convert { model, out, precision, intrinsics, calib } => {
             let intrinsics = intrinsics.map(|s| onnx_import::parse_intrinsics(&s)).transpose().map_err(anyhow::Error::msg)?;
-            let bytes = convert(&model, precision, intrinsics)?;
+            let bytes = match (precision, calib) {
+                (TargetPrecision::Int8, Some(dir)) => {
+                    let graph = onnx_import::import(&model, intrinsics)?;
+                    let [h, w, _] = graph.tensors[graph.input].shape;
+                    let seqs = dsn_quantize::int8::read_calibration(&dir, h, w)?;
+                    dsn_quantize::int8::write_int8_blob(&graph, &seqs)?
+                }
+                (TargetPrecision::Int8, None) => anyhow::bail!("--precision int8 needs --calib DIR"),
+                (_, _) => convert(&model, precision, intrinsics)?,
+            };
             write_atomically(&out, &bytes).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", out.display()))?;
             let blob = AlignedBlob::from_bytes(&bytes);
             let m = dsn_core::Model::parse(blob.bytes()).map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -78,6 +78,11 @@ pub fn micro_blob_f16() -> Vec<u8> {
     crate::write_f16(&micro_graph()).expect("the micro graph is valid by construction")
 }
 
+/// The micro graph as int8 blob bytes, calibrated over `sequences` of 8 x 8 RGB8 frames.
+pub fn micro_blob_int8(sequences: &[crate::int8::Sequence]) -> anyhow::Result<Vec<u8>> {
+    crate::int8::write_int8_blob(&micro_graph(), sequences)
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

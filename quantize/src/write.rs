@@ -46,6 +46,13 @@ pub enum WriteError {
     Invalid(dsn_core::BlobError),
 }
 
+/// The elements of one weight-region tensor.
+enum Payload<'a> {
+    F(&'a [f32]),
+    I8(&'a [i8]),
+    I32(&'a [i32]),
+}
+
 struct Strings(Vec<u8>);
 
 impl Strings {
@@ -87,10 +94,38 @@ pub fn float_elem_bytes(p: Precision) -> usize {
 /// `plan` (planned with [`float_elem_bytes`]), and parses it back to prove it valid. f16 blobs store
 /// arena tensors and weights as f16 (rounded to nearest, ties to even) and biases as f32.
 pub fn write_float(g: &Graph, plan: &Plan, precision: Precision) -> Result<Vec<u8>, WriteError> {
+    if precision == Precision::I8 {
+        return Err(WriteError::TooLarge("int8 is not a float precision"));
+    }
+    write_impl(g, plan, precision, None)
+}
+
+/// What an int8 blob stores beyond the graph: per IR tensor its `(dtype, scale, zero_point)`, per
+/// layer its int8 weight `[K, K, Cin, Cout]` and i32 parameter table with the table's dims
+/// (docs/numerics.md 4.7).
+#[derive(Clone, Debug)]
+pub struct Int8Parts {
+    /// Per IR tensor: dtype (i8 or i16), scale, zero point.
+    pub tensors: Vec<(DType, f32, i32)>,
+    /// Per layer (None for layers without weights): weight, parameter table, table dims.
+    pub layers: Vec<Option<Int8Layer>>,
+}
+
+/// One int8 layer's weight-region data: the int8 weight `[K, K, Cin, Cout]`, the i32 parameter
+/// table, and the table's dims.
+pub type Int8Layer = (Vec<i8>, Vec<i32>, [usize; 4]);
+
+/// Writes the int8 blob for `g` laid out by `plan` (planned with the dtypes of `parts`), and
+/// parses it back to prove it valid.
+pub fn write_int8(g: &Graph, plan: &Plan, parts: &Int8Parts) -> Result<Vec<u8>, WriteError> {
+    write_impl(g, plan, Precision::I8, Some(parts))
+}
+
+fn write_impl(g: &Graph, plan: &Plan, precision: Precision, int8: Option<&Int8Parts>) -> Result<Vec<u8>, WriteError> {
     let (dtype, esize) = match precision {
         Precision::F32 => (DType::F32, 4),
         Precision::F16 => (DType::F16, 2),
-        Precision::I8 => return Err(WriteError::TooLarge("int8 is not a float precision")),
+        Precision::I8 => (DType::I8, 1),
     };
     let mut strings = Strings(Vec::new());
     let mut tensors: Vec<TensorDesc> = Vec::new();
@@ -105,27 +140,48 @@ pub fn write_float(g: &Graph, plan: &Plan, precision: Precision) -> Result<Vec<u
         let (name_offset, name_len) = strings.add(&it.name)?;
         let [h, w, c] = it.shape;
         index_of[t] = u16::try_from(tensors.len()).map_err(|_| WriteError::TooLarge("tensor count"))?;
+        let (tdtype, scale, zero_point) = match int8 {
+            Some(p) => p.tensors[t],
+            None => (dtype, 1.0, 0),
+        };
+        let tsize = if int8.is_some() { tdtype.size() } else { esize };
         tensors.push(TensorDesc {
             region,
-            dtype,
+            dtype: tdtype,
             dims: dims4([h, w, c, 1])?,
             offset: u32_of(plan.offsets[t], "arena offset")?,
-            len: u32_of(h * w * c * esize, "tensor length")?,
-            scale: 1.0,
-            zero_point: 0,
+            len: u32_of(h * w * c * tsize, "tensor length")?,
+            scale,
+            zero_point,
             name_offset,
             name_len,
         });
     }
-    let mut add_weight = |tensors: &mut Vec<TensorDesc>, strings: &mut Strings, name: &str, dims: [usize; 4], data: &[f32], wdtype: DType| -> Result<u16, WriteError> {
+    let mut add_weight = |tensors: &mut Vec<TensorDesc>, strings: &mut Strings, name: &str, dims: [usize; 4], data: &Payload<'_>, wdtype: DType| -> Result<u16, WriteError> {
         let offset = weights.len();
-        for &v in data {
-            if wdtype == DType::F16 {
-                weights.extend_from_slice(&half::f16::from_f32(v).to_le_bytes());
-            } else {
-                weights.extend_from_slice(&v.to_le_bytes());
+        let count = match data {
+            Payload::F(v) => {
+                for &v in v.iter() {
+                    if wdtype == DType::F16 {
+                        weights.extend_from_slice(&half::f16::from_f32(v).to_le_bytes());
+                    } else {
+                        weights.extend_from_slice(&v.to_le_bytes());
+                    }
+                }
+                v.len()
             }
-        }
+            Payload::I8(v) => {
+                weights.extend(v.iter().map(|&q| q as u8));
+                v.len()
+            }
+            Payload::I32(v) => {
+                for q in v.iter() {
+                    weights.extend_from_slice(&q.to_le_bytes());
+                }
+                v.len()
+            }
+        };
+        let data_len = count;
         weights.resize(align_up(weights.len()), 0);
         let (name_offset, name_len) = strings.add(name)?;
         tensors.push(TensorDesc {
@@ -133,7 +189,7 @@ pub fn write_float(g: &Graph, plan: &Plan, precision: Precision) -> Result<Vec<u
             dtype: wdtype,
             dims: dims4(dims)?,
             offset: u32_of(offset, "weight offset")?,
-            len: u32_of(data.len() * wdtype.size(), "weight length")?,
+            len: u32_of(data_len * wdtype.size(), "weight length")?,
             scale: 1.0,
             zero_point: 0,
             name_offset,
@@ -142,13 +198,18 @@ pub fn write_float(g: &Graph, plan: &Plan, precision: Precision) -> Result<Vec<u
         u16::try_from(tensors.len() - 1).map_err(|_| WriteError::TooLarge("tensor count"))
     };
     let mut layers: Vec<LayerDesc> = Vec::new();
-    for l in &g.layers {
-        let (weight, bias) = match &l.weights {
-            Some(w) => (
-                add_weight(&mut tensors, &mut strings, &format!("{}.weight", l.name), [w.kernel, w.kernel, w.cin, w.cout], &w.weight, dtype)?,
-                add_weight(&mut tensors, &mut strings, &format!("{}.bias", l.name), [w.cout, 1, 1, 1], &w.bias, DType::F32)?,
+    for (li, l) in g.layers.iter().enumerate() {
+        let quant = int8.and_then(|p| p.layers[li].as_ref());
+        let (weight, bias) = match (&l.weights, quant) {
+            (Some(w), Some((qw, table, tdims))) => (
+                add_weight(&mut tensors, &mut strings, &format!("{}.weight", l.name), [w.kernel, w.kernel, w.cin, w.cout], &Payload::I8(qw), DType::I8)?,
+                add_weight(&mut tensors, &mut strings, &format!("{}.params", l.name), *tdims, &Payload::I32(table), DType::I32)?,
             ),
-            None => (NO_TENSOR, NO_TENSOR),
+            (Some(w), _) => (
+                add_weight(&mut tensors, &mut strings, &format!("{}.weight", l.name), [w.kernel, w.kernel, w.cin, w.cout], &Payload::F(&w.weight), dtype)?,
+                add_weight(&mut tensors, &mut strings, &format!("{}.bias", l.name), [w.cout, 1, 1, 1], &Payload::F(&w.bias), DType::F32)?,
+            ),
+            (None, _) => (NO_TENSOR, NO_TENSOR),
         };
         let mut inputs = [NO_TENSOR; 4];
         for (s, &t) in inputs.iter_mut().zip(&l.inputs) {

@@ -5,8 +5,9 @@
 //! (reference/requirements-ci.txt). Where that interpreter has no numpy the suite says so and passes,
 //! unless `DSN_REQUIRE_NUMPY=1` (CI sets it), which makes a missing numpy a failure.
 //!
-//! Default run: the f16 micro model over 30 frames (reset at 17) and f16 tiny over 30 frames (reset
-//! at 20). Edge over 30 frames is `--ignored` (about a minute of numpy).
+//! Default run: the f16 and int8 micro models over 30 frames (reset at 17), f16 tiny over 30 frames
+//! (reset at 20) and int8 tiny over 10 frames (reset at 6); `--ignored` adds edge at f16 and int8 and
+//! tiny at int8, 30 frames each. Edge over 30 frames is `--ignored` (about a minute of numpy).
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -171,15 +172,46 @@ fn f16_tiny_matches_numpy() {
     compare("f16 tiny", &blob, &frames_for(&blob, 2, 30), &[20]);
 }
 
-/// Edge over 30 frames (a reset at frame 20): about 1.5 s of numpy and 2 s of engine per frame on
-/// one core, so it is not part of the default run: `cargo test -p dsn-tests --test bit_exact --
-/// --ignored`.
+/// Calibration sequences for int8: three seeded 6-frame sequences at the model's input size.
+fn calibration(h: usize, w: usize) -> Vec<Vec<Vec<u8>>> {
+    (0..3).map(|k| frames(100 + k, h, w, 6).chunks_exact(h * w * 3).map(|f| f.to_vec()).collect()).collect()
+}
+
+#[test]
+fn int8_micro_matches_numpy() {
+    if !numpy_available() {
+        return;
+    }
+    let blob = dsn_quantize::micro::micro_blob_int8(&calibration(8, 8)).expect("int8 micro");
+    compare("int8 micro", &blob, &frames_for(&blob, 3, 30), &[17]);
+}
+
+#[test]
+fn int8_tiny_matches_numpy() {
+    if !numpy_available() {
+        return;
+    }
+    let f32_blob = convert(&onnx("tiny"), TargetPrecision::F32, None).unwrap();
+    let (h, w) = dims(&f32_blob);
+    let blob = dsn_quantize::convert_int8(&onnx("tiny"), None, &calibration(h, w)).expect("int8 tiny");
+    compare("int8 tiny", &blob, &frames_for(&blob, 4, 10), &[6]);
+}
+
+/// The full check beyond the default run: edge over 30 frames at f16 and int8, and tiny over
+/// 30 frames at int8 (a reset at frame 20 each). A few minutes of numpy and engine on one core, so
+/// it is not part of the default run: `cargo test -p dsn-tests --test bit_exact -- --ignored`.
 #[test]
 #[ignore]
-fn f16_edge_30_frames_matches_numpy() {
+fn edge_f16_int8_and_tiny_int8_30_frames_match_numpy() {
     if !numpy_available() {
         return;
     }
     let blob = convert(&onnx("edge"), TargetPrecision::F16, None).expect("convert edge to f16");
     compare("f16 edge", &blob, &frames_for(&blob, 11, 30), &[20]);
+    for preset in ["edge", "tiny"] {
+        let f32_blob = convert(&onnx(preset), TargetPrecision::F32, None).unwrap();
+        let (h, w) = dims(&f32_blob);
+        let blob = dsn_quantize::convert_int8(&onnx(preset), None, &calibration(h, w)).expect("int8");
+        compare(&format!("int8 {preset}"), &blob, &frames_for(&blob, 12, 30), &[20]);
+    }
 }

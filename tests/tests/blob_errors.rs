@@ -204,9 +204,17 @@ fn layers_and_meta_out_of_range() {
             let r = layer_rec(t, 2);
             t[r + 1] = 9
         })),
-        ("int8 layer in an f32 build", Box::new(|t: &mut Vec<u8>| {
+        ("precision code 3 (none such)", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            t[r + 1] = 3
+        })),
+        ("int8 layer over f32 tensors", Box::new(|t: &mut Vec<u8>| {
             let r = layer_rec(t, 2);
             t[r + 1] = 1
+        })),
+        ("f16 layer over f32 tensors", Box::new(|t: &mut Vec<u8>| {
+            let r = layer_rec(t, 2);
+            t[r + 1] = 2
         })),
         ("input index out of range", Box::new(|t: &mut Vec<u8>| {
             let r = layer_rec(t, 2);

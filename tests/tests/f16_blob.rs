@@ -76,7 +76,7 @@ fn f16_rules_are_enforced() {
     };
     // An f16 layer declared f32: its tensors are f16.
     assert!(matches!(edited(&|t| { let r = layer_rec(t, 0); t[r + 1] = 0 }), Err(BlobError::BadLayer { index: 0, .. })));
-    // int8 is not accepted by this build.
+    // An f16 layer declared int8: its tensors are f16, not int8.
     assert!(matches!(edited(&|t| { let r = layer_rec(t, 1); t[r + 1] = 1 }), Err(BlobError::BadLayer { index: 1, .. })));
     // An f16 arena tensor with quantization parameters.
     let act = first_tensor(&b, 2, 3);
@@ -92,10 +92,19 @@ fn f16_rules_are_enforced() {
     let bias = first_tensor(&b, 0, 0);
     assert!(edited(&|t| { let r = tensor_rec(t, bias); t[r + 1] = 3 }).is_err());
     // An f16 weight relabelled i8 (length then disagrees) and an f16 activation relabelled i16 (same
-    // length, a dtype this build does not run in the arena).
+    // length, a valid int16 tensor, but not the dtype of the f16 layers that touch it).
     let weight = first_tensor(&b, 0, 3);
     assert!(edited(&|t| { let r = tensor_rec(t, weight); t[r + 1] = 1 }).is_err());
-    assert!(matches!(edited(&|t| { let r = tensor_rec(t, act); t[r + 1] = 2 }), Err(BlobError::BadTensor { .. })));
+    assert!(matches!(edited(&|t| { let r = tensor_rec(t, act); t[r + 1] = 2 }), Err(BlobError::BadLayer { .. })));
+    // An i16 arena tensor with a zero or non-finite scale is a bad tensor.
+    for scale in [0.0f32, f32::NAN, -1.0] {
+        let e = edited(&|t| {
+            let r = tensor_rec(t, act);
+            t[r + 1] = 2;
+            t[r + 20..r + 24].copy_from_slice(&scale.to_le_bytes())
+        });
+        assert!(matches!(e, Err(BlobError::BadTensor { .. })), "scale {scale}: {e:?}");
+    }
     // Random damage to the tensor and layer tables never panics.
     let mut rng = Rng::new(11);
     let (t0, l0) = (tensor_rec(&b, 0), layer_rec(&b, 0));
