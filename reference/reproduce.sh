@@ -24,28 +24,35 @@ if [ "$step" = ablation ] || [ "$step" = all ]; then
   done
 fi
 if [ "$step" = edge ] || [ "$step" = all ]; then
-  train --preset edge --variant dsn --out "$RUNS/edge-dsn" --steps 100000 --minutes 48
+  # 96x128, then a fine-tune at the export size 192x256 (lr 5e-4, a fresh optimiser). The step counts
+  # are what 22 (edge) and 24 / 22 (fine-tunes) minutes of step time gave on the machine of the results.
+  train --preset edge --variant dsn --out "$RUNS/edge-dsn" --steps 433
+  train --preset edge --variant dsn --out "$RUNS/edge-dsn-full" --init "$RUNS/edge-dsn/weights.pt" --res full --lr 5e-4 --val-every 40 --steps 232
+  train --preset tiny --variant dsn --out "$RUNS/tiny-dsn-full" --init "$RUNS/tiny-dsn/weights.pt" --res full --lr 5e-4 --val-every 40 --steps 336
 fi
 if [ "$step" = eval ] || [ "$step" = all ]; then
-  "$PY" reference/evaluate.py --data "$DATA" --threads "$THREADS" --baseline \
-    --run "tiny:dsn:$RUNS/tiny-dsn:DenseSLAMNet" --run "tiny:single:$RUNS/tiny-single:CNN-SINGLE" \
-    --run "tiny:stack:$RUNS/tiny-stack:CNN-STACK" \
-    --json docs/training/ablation_tiny.json --plot docs/training/sc_inv_by_depth_tiny.png
-  "$PY" reference/evaluate.py --data "$DATA" --threads "$THREADS" --res half \
-    --run "tiny:dsn:$RUNS/tiny-dsn:DenseSLAMNet" --run "tiny:single:$RUNS/tiny-single:CNN-SINGLE" \
-    --run "tiny:stack:$RUNS/tiny-stack:CNN-STACK" --json docs/training/ablation_tiny_96x128.json
-  "$PY" reference/evaluate.py --data "$DATA" --threads "$THREADS" \
-    --run "edge:dsn:$RUNS/edge-dsn:edge" --json docs/training/edge.json --plot docs/training/sc_inv_by_depth_edge.png
-  "$PY" reference/plot_curves.py -o docs/training/curves_tiny_ablation.png --title "tiny preset, 96x128" \
+  ab=(--run "tiny:dsn:$RUNS/tiny-dsn:DenseSLAMNet" --run "tiny:single:$RUNS/tiny-single:CNN-SINGLE" --run "tiny:stack:$RUNS/tiny-stack:CNN-STACK")
+  "$PY" reference/evaluate.py --data "$DATA" --threads "$THREADS" --res half --baseline "${ab[@]}" \
+    --json docs/training/ablation_tiny_96x128.json --plot docs/training/sc_inv_by_depth_ablation_96x128.png
+  "$PY" reference/evaluate.py --data "$DATA" --threads "$THREADS" "${ab[@]}" --json docs/training/ablation_tiny_192x256.json
+  "$PY" reference/plot_curves.py -o docs/training/curves_tiny_ablation.png --title "tiny preset, 96x128, 500 steps each" \
     --run "DenseSLAMNet=$RUNS/tiny-dsn" --run "CNN-SINGLE=$RUNS/tiny-single" --run "CNN-STACK=$RUNS/tiny-stack"
-  "$PY" reference/plot_curves.py -o docs/training/curves_edge.png --title "edge preset, 96x128" \
-    --run "edge=$RUNS/edge-dsn"
+  "$PY" reference/plot_curves.py -o docs/training/curves_edge.png \
+    --title "edge preset: 433 steps at 96x128, then 232 steps fine-tuned at 192x256 (validation at each stage's resolution)" \
+    --run "edge 96x128=$RUNS/edge-dsn" --run "edge 192x256 fine-tune=$RUNS/edge-dsn-full"
+  "$PY" reference/plot_curves.py -o docs/training/curves_tiny.png \
+    --title "tiny preset: 500 steps at 96x128, then 336 steps fine-tuned at 192x256 (validation at each stage's resolution)" \
+    --run "tiny 96x128=$RUNS/tiny-dsn" --run "tiny 192x256 fine-tune=$RUNS/tiny-dsn-full"
 fi
 if [ "$step" = export ] || [ "$step" = all ]; then
+  # The shipped models: the 192x256 fine-tunes, scored through their ONNX files (onnxruntime).
   for p in tiny edge; do
-    "$PY" reference/export.py --preset "$p" --checkpoint "$RUNS/$p-dsn/weights.pt" -o "tests/data/$p.onnx"
+    "$PY" reference/export.py --preset "$p" --checkpoint "$RUNS/$p-dsn-full/weights.pt" -o "tests/data/$p.onnx"
     cargo run --release -q -p dsn-quantize -- convert "tests/data/$p.onnx" -o "tests/data/$p.dsn"
   done
-  "$PY" reference/evaluate.py --data "$DATA" --threads "$THREADS" \
-    --run "onnx:tests/data/tiny.onnx:tiny.onnx" --run "onnx:tests/data/edge.onnx:edge.onnx" --json docs/training/onnx.json
+  "$PY" reference/evaluate.py --data "$DATA" --threads "$THREADS" --baseline --run "onnx:tests/data/tiny.onnx:tiny.onnx" \
+    --json docs/training/tiny.json --plot docs/training/sc_inv_by_depth_tiny.png
+  "$PY" reference/evaluate.py --data "$DATA" --threads "$THREADS" --run "onnx:tests/data/edge.onnx:edge.onnx" \
+    --json docs/training/edge.json --plot docs/training/sc_inv_by_depth_edge.png
+  cargo test -p dsn-tests -p dsn-quantize
 fi

@@ -24,7 +24,9 @@ convs, one frame in); ``stack`` CNN-STACK (no cells, 30 input channels: the curr
 nine before it). Frames are trained at half resolution by default (``--res half``, 96x128: the net is
 fully convolutional and is exported and evaluated at 192x256).
 
-Runs are resumable: ``--out RUN`` holds ckpt.pt (model, optimiser, step, RNG), weights.pt (the model's
+``--init WEIGHTS`` starts a new run from trained weights (a fresh optimiser), e.g. to fine-tune a
+half-resolution model at ``--res full``. SIGTERM stops a run cleanly after the current step, with a
+checkpoint. Runs are resumable: ``--out RUN`` holds ckpt.pt (model, optimiser, step, RNG), weights.pt (the model's
 state_dict, what export.py --checkpoint reads) and log.csv; starting again with the same ``--out``
 continues from the checkpoint.
 
@@ -38,6 +40,7 @@ import argparse
 import csv
 import math
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -191,6 +194,7 @@ def main():
     ap.add_argument("--ckpt-every-s", type=float, default=120.0)
     ap.add_argument("--val-every", type=int, default=50)
     ap.add_argument("--print-every", type=int, default=5)
+    ap.add_argument("--init", type=Path, help="start from these weights (a weights.pt), e.g. to fine-tune at full resolution")
     args = ap.parse_args()
 
     torch.set_num_threads(args.threads)
@@ -217,6 +221,9 @@ def main():
     p = min(max((med - M.DISP_B) / M.DISP_A, 1e-3), 1 - 1e-3)
     with torch.no_grad():
         net.disp.bias.fill_(math.log(p / (1 - p)))
+    if args.init:
+        net.load_state_dict(torch.load(args.init, map_location="cpu"))
+        print(f"initialised from {args.init}", flush=True)
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, 0.999))
     rng = np.random.default_rng(args.seed)
     step = 0
@@ -245,11 +252,13 @@ def main():
                      "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "args": vars(args)}, ckpt_path)
         save_atomic(net.state_dict(), args.out / "weights.pt")
 
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     net.train()
     last_ckpt = time.time()
     acc = {k: 0.0 for k in ("loss", *WEIGHTS)}
     n_acc = 0
-    while step < args.steps and (args.minutes <= 0 or elapsed < args.minutes * 60):
+    while step < args.steps and (args.minutes <= 0 or elapsed < args.minutes * 60) and not stop:
         t0 = time.time()
         lr = args.lr * 0.9 ** (step // args.decay_every)
         for g in opt.param_groups:
