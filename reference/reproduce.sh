@@ -28,6 +28,9 @@ if [ "$step" = edge ] || [ "$step" = all ]; then
   # are what 22 (edge) and 24 / 22 (fine-tunes) minutes of step time gave on the machine of the results.
   train --preset edge --variant dsn --out "$RUNS/edge-dsn" --steps 433
   train --preset edge --variant dsn --out "$RUNS/edge-dsn-full" --init "$RUNS/edge-dsn/weights.pt" --res full --lr 5e-4 --val-every 40 --steps 232
+  # The last fine-tune checkpoint had a global scale error (validation abs-rel 0.20); 30 steps at 2e-4
+  # settle it (validation 0.087). The shipped edge model is the settled one, chosen on validation only.
+  train --preset edge --variant dsn --out "$RUNS/edge-dsn-settle" --init "$RUNS/edge-dsn-full/weights.pt" --res full --lr 2e-4 --val-every 30 --steps 30
   train --preset tiny --variant dsn --out "$RUNS/tiny-dsn-full" --init "$RUNS/tiny-dsn/weights.pt" --res full --lr 5e-4 --val-every 40 --steps 336
 fi
 if [ "$step" = eval ] || [ "$step" = all ]; then
@@ -38,16 +41,17 @@ if [ "$step" = eval ] || [ "$step" = all ]; then
   "$PY" reference/plot_curves.py -o docs/training/curves_tiny_ablation.png --title "tiny preset, 96x128, 500 steps each" \
     --run "DenseSLAMNet=$RUNS/tiny-dsn" --run "CNN-SINGLE=$RUNS/tiny-single" --run "CNN-STACK=$RUNS/tiny-stack"
   "$PY" reference/plot_curves.py -o docs/training/curves_edge.png \
-    --title "edge preset: 433 steps at 96x128, then 232 steps fine-tuned at 192x256 (validation at each stage's resolution)" \
-    --run "edge 96x128=$RUNS/edge-dsn" --run "edge 192x256 fine-tune=$RUNS/edge-dsn-full"
+    --title "edge preset: 433 steps at 96x128, 232 fine-tuned at 192x256, 30 to settle (validation at each stage's resolution)" \
+    --run "edge 96x128=$RUNS/edge-dsn" --run "edge 192x256 fine-tune=$RUNS/edge-dsn-full" --run "edge settle=$RUNS/edge-dsn-settle"
   "$PY" reference/plot_curves.py -o docs/training/curves_tiny.png \
     --title "tiny preset: 500 steps at 96x128, then 336 steps fine-tuned at 192x256 (validation at each stage's resolution)" \
     --run "tiny 96x128=$RUNS/tiny-dsn" --run "tiny 192x256 fine-tune=$RUNS/tiny-dsn-full"
 fi
 if [ "$step" = export ] || [ "$step" = all ]; then
   # The shipped models: the 192x256 fine-tunes, scored through their ONNX files (onnxruntime).
+  "$PY" reference/export.py --preset tiny --checkpoint "$RUNS/tiny-dsn-full/weights.pt" -o tests/data/tiny.onnx
+  "$PY" reference/export.py --preset edge --checkpoint "$RUNS/edge-dsn-settle/weights.pt" -o tests/data/edge.onnx
   for p in tiny edge; do
-    "$PY" reference/export.py --preset "$p" --checkpoint "$RUNS/$p-dsn-full/weights.pt" -o "tests/data/$p.onnx"
     cargo run --release -q -p dsn-quantize -- convert "tests/data/$p.onnx" -o "tests/data/$p.dsn"
   done
   "$PY" reference/evaluate.py --data "$DATA" --threads "$THREADS" --baseline --run "onnx:tests/data/tiny.onnx:tiny.onnx" \
