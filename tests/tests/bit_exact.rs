@@ -2,8 +2,7 @@
 //! byte for byte on every output and every state tensor of every frame.
 //!
 //! The simulator runs as a subprocess: `$DSN_PYTHON` if set, else `python3`, which must import numpy
-//! (reference/requirements-ci.txt). Where that interpreter has no numpy the suite says so and passes,
-//! unless `DSN_REQUIRE_NUMPY=1` (CI sets it), which makes a missing numpy a failure.
+//! (reference/requirements-ci.txt); without numpy the suite fails.
 //!
 //! Default run: the f16 and int8 micro models over 30 frames (reset at 17), f16 tiny over 30 frames
 //! (reset at 20) and int8 tiny over 10 frames (reset at 6); `--ignored` adds edge at f16 and int8 and
@@ -25,16 +24,15 @@ fn simulator() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../reference/dsn_sim_numpy.py")
 }
 
-/// Whether the interpreter can run the simulator; panics under `DSN_REQUIRE_NUMPY=1` when it cannot.
+/// Whether the interpreter can run the simulator. A missing numpy fails the suite: the check it
+/// makes cannot be replaced by anything else.
 fn numpy_available() -> bool {
     let ok = Command::new(python()).args(["-c", "import numpy"]).output().map(|o| o.status.success()).unwrap_or(false);
-    if !ok {
-        let msg = format!("`{} -c 'import numpy'` failed: install reference/requirements-ci.txt or set DSN_PYTHON", python());
-        if std::env::var("DSN_REQUIRE_NUMPY").is_ok_and(|v| v == "1") {
-            panic!("{msg}");
-        }
-        eprintln!("bit_exact: skipped, {msg}");
-    }
+    assert!(
+        ok,
+        "`{} -c 'import numpy'` failed: run `python3 -m pip install -r reference/requirements-ci.txt` or set DSN_PYTHON",
+        python()
+    );
     ok
 }
 
