@@ -48,8 +48,68 @@ fn blob_index(g: &Graph) -> Vec<usize> {
     index
 }
 
-/// Runs the f32 model over `sequences` and records every tensor's range.
-pub fn calibrate(g: &Graph, sequences: &[Sequence]) -> Result<Ranges> {
+/// How an int8 tensor's real range is chosen from what calibration saw.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Estimator {
+    /// The smallest and largest value seen (nothing clipped).
+    MinMax,
+    /// Clip each tail at this percentile of all values seen (e.g. 99.99 clips the lowest and the
+    /// highest 0.01 %). In (50, 100].
+    Percentile(f64),
+    /// The clip range that minimises the mean squared quantization error (rounding plus clipping)
+    /// over the histogram of values seen.
+    Mse,
+}
+
+impl std::str::FromStr for Estimator {
+    type Err = String;
+    /// `minmax`, `mse`, `percentile` (99.99) or `percentile:P` with P in (50, 100].
+    fn from_str(s: &str) -> Result<Estimator, String> {
+        match s {
+            "minmax" => Ok(Estimator::MinMax),
+            "mse" => Ok(Estimator::Mse),
+            "percentile" => Ok(Estimator::Percentile(99.99)),
+            _ => {
+                let p = s.strip_prefix("percentile:").and_then(|p| p.parse::<f64>().ok());
+                match p {
+                    Some(p) if p > 50.0 && p <= 100.0 => Ok(Estimator::Percentile(p)),
+                    _ => Err(format!("unknown range estimator {s:?}: use minmax, mse, percentile or percentile:P with 50 < P <= 100")),
+                }
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for Estimator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Estimator::MinMax => write!(f, "minmax"),
+            Estimator::Percentile(p) => write!(f, "percentile:{p}"),
+            Estimator::Mse => write!(f, "mse"),
+        }
+    }
+}
+
+/// What calibration measured: per IR tensor the smallest and largest value seen (`seen`) and the
+/// range the estimator chose (`chosen`, inside `seen`; equal to it for min/max and for the input,
+/// the cell states and the heads, which are never clipped).
+#[derive(Clone, Debug)]
+pub struct Calibration {
+    /// The estimator used.
+    pub estimator: Estimator,
+    /// Per IR tensor: `(min, max)` over every frame of every sequence.
+    pub seen: Ranges,
+    /// Per IR tensor: the range int8 parameters are derived from.
+    pub chosen: Ranges,
+    /// Frames run.
+    pub frames: usize,
+}
+
+/// Bins of the calibration histograms.
+const BINS: usize = 2048;
+
+/// Checks calibration data against the graph's input size.
+fn check_sequences(g: &Graph, sequences: &[Sequence]) -> Result<()> {
     let [h, w, _] = g.tensors[g.input].shape;
     if sequences.is_empty() || sequences.iter().any(|s| s.is_empty()) {
         bail!("calibration data is empty: give at least one sequence of at least one frame");
@@ -59,14 +119,16 @@ pub fn calibrate(g: &Graph, sequences: &[Sequence]) -> Result<Ranges> {
             bail!("calibration sequence {i}, frame {f}: {} bytes, the model needs {h} x {w} x 3 = {}", s[f].len(), h * w * 3);
         }
     }
-    let plan = flat_plan(g, &|t| g.tensors[t].shape.iter().product::<usize>() * 4);
-    let bytes = crate::write::write_float(g, &plan, dsn_core::Precision::F32)?;
-    let blob = AlignedBlob::from_bytes(&bytes);
+    Ok(())
+}
+
+/// Runs a blob over `sequences` (state reset before each), calling `visit(exec)` after every frame.
+fn run_blob(bytes: &[u8], sequences: &[Sequence], progress: &mut crate::progress::Progress, mut visit: impl FnMut(&Executor<'_, '_>) -> Result<()>) -> Result<()> {
+    let blob = AlignedBlob::from_bytes(bytes);
     let model = Model::parse(blob.bytes()).map_err(|e| anyhow!("calibration blob: {e}"))?;
+    let w = model.meta().input_width as usize;
     let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(model.arena_len())];
     let mut exec = Executor::new(&model, dsn_core::as_bytes_mut(&mut arena)).map_err(|e| anyhow!("{e}"))?;
-    let index = blob_index(g);
-    let mut ranges = vec![(f32::INFINITY, f32::NEG_INFINITY); g.tensors.len()];
     for seq in sequences {
         exec.reset_state();
         for frame in seq {
@@ -74,17 +136,149 @@ pub fn calibrate(g: &Graph, sequences: &[Sequence]) -> Result<Ranges> {
                 exec.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
             }
             exec.run().map_err(|e| anyhow!("{e}"))?;
-            for (t, r) in ranges.iter_mut().enumerate() {
+            visit(&exec)?;
+            progress.inc();
+        }
+    }
+    Ok(())
+}
+
+/// The f32 blob of `g` with every tensor readable after a step (no aliasing).
+fn flat_f32_blob(g: &Graph) -> Result<Vec<u8>> {
+    let plan = flat_plan(g, &|t| g.tensors[t].shape.iter().product::<usize>() * 4);
+    Ok(crate::write::write_float(g, &plan, dsn_core::Precision::F32)?)
+}
+
+/// Runs the f32 model over `sequences` and records every tensor's range (min/max).
+pub fn calibrate(g: &Graph, sequences: &[Sequence]) -> Result<Ranges> {
+    Ok(calibrate_with(g, sequences, Estimator::MinMax, false)?.chosen)
+}
+
+/// Tensors whose range an estimator may clip: int8 activations other than the input.
+fn clippable(g: &Graph, t: usize) -> bool {
+    let lstm_internal = g.layers.iter().any(|l| l.op == Op::ConvLstm && (l.inputs[2] == t || l.inputs.get(3) == Some(&t) || l.outputs.get(1) == Some(&t)));
+    t != g.input && t != g.disparity && t != g.pose && !lstm_internal
+}
+
+/// Runs the f32 model over `sequences` (the state carried through each, reset before it) and
+/// chooses every tensor's range with `estimator`. A histogram estimator runs the sequences twice
+/// (the first pass finds the histogram bounds). `progress` draws a bar on a terminal's stderr.
+pub fn calibrate_with(g: &Graph, sequences: &[Sequence], estimator: Estimator, progress: bool) -> Result<Calibration> {
+    check_sequences(g, sequences)?;
+    let bytes = flat_f32_blob(g)?;
+    let index = blob_index(g);
+    let n = g.tensors.len();
+    let frames: usize = sequences.iter().map(|s| s.len()).sum();
+    let passes = if estimator == Estimator::MinMax { 1 } else { 2 };
+    let mut bar = crate::progress::Progress::new("calibrating", frames * passes, progress);
+    let mut seen = vec![(f32::INFINITY, f32::NEG_INFINITY); n];
+    run_blob(&bytes, sequences, &mut bar, |exec| {
+        for (t, r) in seen.iter_mut().enumerate() {
+            let v = exec.tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
+            for i in 0..v.len() {
+                let x = v.get(i).unwrap_or(0.0);
+                if !x.is_finite() {
+                    bail!("calibration: tensor {} is not finite ({x}) on the float model", g.tensors[t].name);
+                }
+                r.0 = r.0.min(x);
+                r.1 = r.1.max(x);
+            }
+        }
+        Ok(())
+    })?;
+    let mut chosen = seen.clone();
+    if estimator != Estimator::MinMax {
+        let mut hist = vec![vec![0u64; BINS]; n];
+        run_blob(&bytes, sequences, &mut bar, |exec| {
+            for (t, h) in hist.iter_mut().enumerate() {
+                let (lo, hi) = seen[t];
                 let v = exec.tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
+                let k = if hi > lo { BINS as f64 / (hi - lo) as f64 } else { 0.0 };
                 for i in 0..v.len() {
                     let x = v.get(i).unwrap_or(0.0);
-                    r.0 = r.0.min(x);
-                    r.1 = r.1.max(x);
+                    let b = (((x - lo) as f64) * k) as usize;
+                    h[b.min(BINS - 1)] += 1;
                 }
+            }
+            Ok(())
+        })?;
+        for t in 0..n {
+            if clippable(g, t) {
+                chosen[t] = match estimator {
+                    Estimator::Percentile(p) => percentile_range(&hist[t], seen[t], p),
+                    Estimator::Mse => mse_range(&hist[t], seen[t]),
+                    Estimator::MinMax => seen[t],
+                };
             }
         }
     }
-    Ok(Ranges(ranges))
+    bar.finish();
+    Ok(Calibration { estimator, seen: Ranges(seen), chosen: Ranges(chosen), frames })
+}
+
+/// The real value at the lower edge of histogram bin `b` over `[lo, hi]`.
+fn bin_edge(b: usize, (lo, hi): (f32, f32)) -> f32 {
+    lo + (hi - lo) * b as f32 / BINS as f32
+}
+
+/// The range that leaves out `100 - p` percent of the values on each side.
+pub fn percentile_range(hist: &[u64], seen: (f32, f32), p: f64) -> (f32, f32) {
+    let total: u64 = hist.iter().sum();
+    if total == 0 || seen.1 <= seen.0 {
+        return seen;
+    }
+    let tail = ((100.0 - p) / 100.0 * total as f64).floor() as u64;
+    let (mut lo_bin, mut acc) = (0, 0u64);
+    while lo_bin < BINS - 1 && acc + hist[lo_bin] <= tail {
+        acc += hist[lo_bin];
+        lo_bin += 1;
+    }
+    let (mut hi_bin, mut acc) = (BINS - 1, 0u64);
+    while hi_bin > lo_bin && acc + hist[hi_bin] <= tail {
+        acc += hist[hi_bin];
+        hi_bin -= 1;
+    }
+    (bin_edge(lo_bin, seen).max(seen.0), bin_edge(hi_bin + 1, seen).min(seen.1))
+}
+
+/// Mean squared error of quantizing the histogram's values (at bin centres) with the int8
+/// parameters of `[lo, hi]`.
+fn quant_mse(hist: &[u64], seen: (f32, f32), lo: f32, hi: f32) -> f64 {
+    let (s, zp) = int8_params(lo, hi);
+    let (s, zp) = (s as f64, zp as f64);
+    let width = (seen.1 - seen.0) as f64 / BINS as f64;
+    let mut err = 0.0;
+    for (b, &c) in hist.iter().enumerate() {
+        if c == 0 {
+            continue;
+        }
+        let x = seen.0 as f64 + (b as f64 + 0.5) * width;
+        let q = ((x / s).round() + zp).clamp(-128.0, 127.0);
+        let d = x - (q - zp) * s;
+        err += c as f64 * d * d;
+    }
+    err
+}
+
+/// The clip range, on a grid of shrink factors of each side of the seen range, with the least
+/// quantization MSE over the histogram.
+pub fn mse_range(hist: &[u64], seen: (f32, f32)) -> (f32, f32) {
+    if seen.1 <= seen.0 {
+        return seen;
+    }
+    let factors: Vec<f32> = (0..=24).map(|i| 1.0 - 0.03 * i as f32).collect();
+    let (lo0, hi0) = (seen.0.min(0.0), seen.1.max(0.0));
+    let mut best = (quant_mse(hist, seen, seen.0, seen.1), seen);
+    for &a in &factors {
+        for &b in &factors {
+            let (lo, hi) = (lo0 * a, hi0 * b);
+            let e = quant_mse(hist, seen, lo, hi);
+            if e < best.0 {
+                best = (e, (lo.max(seen.0), hi.min(seen.1)));
+            }
+        }
+    }
+    best.1
 }
 
 /// `(scale, zero_point)` of an int8 tensor with real range `[lo, hi]` (extended to contain 0).
@@ -289,35 +483,183 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Int8Parts> {
     Ok(Int8Parts { tensors: tq, layers })
 }
 
-/// The int8 blob of `g`, calibrated over `sequences`.
+/// The int8 blob of `g`, calibrated over `sequences` with min/max ranges.
 pub fn write_int8_blob(g: &Graph, sequences: &[Sequence]) -> Result<Vec<u8>> {
     let ranges = calibrate(g, sequences)?;
     let parts = quantize(g, &ranges)?;
-    let plan = crate::plan::plan_sized(g, &|t| g.tensors[t].shape.iter().product::<usize>() * parts.tensors[t].0.size());
-    crate::write::write_int8(g, &plan, &parts).map_err(|e: WriteError| anyhow!("{e}"))
+    write_parts(g, &parts, false)
 }
 
-/// Reads calibration sequences from `dir`: every `*.rgb` file (in name order) is one sequence of raw
-/// RGB8 frames `[H, W, 3]`, concatenated. Missing, empty or wrongly sized data is an error that names
-/// the file.
-pub fn read_calibration(dir: &std::path::Path, h: usize, w: usize) -> Result<Vec<Sequence>> {
-    let entries = std::fs::read_dir(dir).map_err(|e| anyhow!("calibration folder {}: {e}", dir.display()))?;
-    let mut files: Vec<std::path::PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "rgb"))
-        .collect();
-    files.sort();
-    if files.is_empty() {
-        bail!("calibration folder {} holds no *.rgb sequences", dir.display());
-    }
-    let frame = h * w * 3;
-    let mut out = vec![];
-    for f in files {
-        let bytes = std::fs::read(&f).map_err(|e| anyhow!("{}: {e}", f.display()))?;
-        if bytes.is_empty() || bytes.len() % frame != 0 {
-            bail!("{}: {} bytes is not a whole number of {h} x {w} RGB8 frames ({frame} bytes each)", f.display(), bytes.len());
+/// The int8 blob of quantized `parts`: planned with liveness sharing, or `flat` (no tensor shares
+/// bytes, so every tensor can be read after a step, as the report needs).
+pub fn write_parts(g: &Graph, parts: &Int8Parts, flat: bool) -> Result<Vec<u8>> {
+    let size = |t: usize| g.tensors[t].shape.iter().product::<usize>() * parts.tensors[t].0.size();
+    let plan = if flat { flat_plan(g, &size) } else { crate::plan::plan_sized(g, &size) };
+    crate::write::write_int8(g, &plan, parts).map_err(|e: WriteError| anyhow!("{e}"))
+}
+
+/// One row of the quantization report: a layer's output tensor.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct TensorReport {
+    /// The layer that writes the tensor.
+    pub layer: String,
+    /// Its op name.
+    pub op: String,
+    /// The tensor.
+    pub tensor: String,
+    /// Stored type: `i8` or `i16`.
+    pub dtype: String,
+    /// The smallest and largest float value calibration saw.
+    pub seen: (f32, f32),
+    /// The range the estimator chose (the int8 grid covers it).
+    pub chosen: (f32, f32),
+    /// Real units per integer step.
+    pub scale: f32,
+    /// The integer that stands for 0.0.
+    pub zero_point: i32,
+    /// The smallest and largest per-channel weight scale of the layer (`max |w| / 127`), when it has
+    /// weights.
+    pub weight_scale: Option<(f32, f32)>,
+    /// Signal-to-quantization-noise ratio of the int8 tensor against float over the report frames,
+    /// dB: `10 log10(sum f^2 / sum (q - f)^2)`, errors accumulated through the network (each engine
+    /// runs on its own outputs and state). Infinite when equal.
+    pub sqnr_db: f64,
+}
+
+/// The quantization report: how ranges were chosen and what each layer's output lost.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Report {
+    /// The estimator, as `--estimator` spells it.
+    pub estimator: String,
+    /// Frames calibration ran.
+    pub calibration_frames: usize,
+    /// Frames the SQNR was measured on.
+    pub report_frames: usize,
+    /// One row per layer output.
+    pub tensors: Vec<TensorReport>,
+}
+
+impl Report {
+    /// The report as an aligned text table.
+    pub fn table(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(s, "estimator {}, calibration over {} frames, SQNR over {} frames", self.estimator, self.calibration_frames, self.report_frames);
+        let _ = writeln!(
+            s,
+            "{:<22} {:<14} {:<4} {:>21} {:>21} {:>10} {:>5} {:>19} {:>8}",
+            "layer", "op", "type", "seen", "chosen", "scale", "zp", "weight scale", "SQNR dB"
+        );
+        for r in &self.tensors {
+            let ws = r.weight_scale.map(|(a, b)| format!("{a:.2e}..{b:.2e}")).unwrap_or_else(|| "-".into());
+            let _ = writeln!(
+                s,
+                "{:<22} {:<14} {:<4} {:>10.4},{:<10.4} {:>10.4},{:<10.4} {:>10.3e} {:>5} {:>19} {:>8.2}",
+                r.layer, r.op, r.dtype, r.seen.0, r.seen.1, r.chosen.0, r.chosen.1, r.scale, r.zero_point, ws, r.sqnr_db
+            );
         }
-        out.push(bytes.chunks_exact(frame).map(|c| c.to_vec()).collect());
+        s
     }
-    Ok(out)
+}
+
+/// An int8 conversion's blob and its report.
+pub struct Int8Output {
+    /// The blob (liveness-planned, as it ships).
+    pub blob: Vec<u8>,
+    /// The per-layer report.
+    pub report: Report,
+}
+
+/// Calibrates `g` over `sequences` with `estimator`, quantizes it, and measures every layer
+/// output's SQNR against float over the first `report_frames` frames (0: all) of the sequences.
+pub fn convert_int8_with(g: &Graph, sequences: &[Sequence], estimator: Estimator, report_frames: usize, progress: bool) -> Result<Int8Output> {
+    let cal = calibrate_with(g, sequences, estimator, progress)?;
+    let parts = quantize(g, &cal.chosen)?;
+    let blob = write_parts(g, &parts, false)?;
+    // SQNR: float and int8 engines side by side on the same frames.
+    let limit = if report_frames == 0 { usize::MAX } else { report_frames };
+    let mut subset: Vec<Sequence> = vec![];
+    let mut left = limit;
+    for s in sequences {
+        if left == 0 {
+            break;
+        }
+        let take = s.len().min(left);
+        subset.push(s[..take].to_vec());
+        left -= take;
+    }
+    let frames: usize = subset.iter().map(|s| s.len()).sum();
+    let index = blob_index(g);
+    let n = g.tensors.len();
+    let mut bar = crate::progress::Progress::new("measuring SQNR", frames, progress);
+    let (fb, qb) = (AlignedBlob::from_bytes(&flat_f32_blob(g)?), AlignedBlob::from_bytes(&write_parts(g, &parts, true)?));
+    let fm = Model::parse(fb.bytes()).map_err(|e| anyhow!("report blob: {e}"))?;
+    let qm = Model::parse(qb.bytes()).map_err(|e| anyhow!("report blob: {e}"))?;
+    let mut fa = vec![dsn_core::Block64::default(); dsn_core::blocks_for(fm.arena_len())];
+    let mut qa = vec![dsn_core::Block64::default(); dsn_core::blocks_for(qm.arena_len())];
+    let mut fe = Executor::new(&fm, dsn_core::as_bytes_mut(&mut fa)).map_err(|e| anyhow!("{e}"))?;
+    let mut qe = Executor::new(&qm, dsn_core::as_bytes_mut(&mut qa)).map_err(|e| anyhow!("{e}"))?;
+    let w = fm.meta().input_width as usize;
+    let (mut sig, mut noise) = (vec![0f64; n], vec![0f64; n]);
+    for seq in &subset {
+        fe.reset_state();
+        qe.reset_state();
+        for frame in seq {
+            for (y, row) in frame.chunks_exact(3 * w).enumerate() {
+                fe.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
+                qe.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
+            }
+            fe.run().map_err(|e| anyhow!("{e}"))?;
+            qe.run().map_err(|e| anyhow!("{e}"))?;
+            for t in 0..n {
+                let f = fe.tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
+                let q = qe.tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
+                for i in 0..f.len() {
+                    let (x, y) = (f.get(i).unwrap_or(0.0) as f64, q.get(i).unwrap_or(0.0) as f64);
+                    sig[t] += x * x;
+                    noise[t] += (y - x) * (y - x);
+                }
+            }
+            bar.inc();
+        }
+    }
+    bar.finish();
+    let mut tensors = vec![];
+    for l in &g.layers {
+        let weight_scale = l.weights.as_ref().map(|w| {
+            let (mut a, mut b) = (f32::INFINITY, 0f32);
+            for co in 0..w.cout {
+                let m = w.weight.iter().skip(co).step_by(w.cout).fold(0f32, |m, v| m.max(v.abs())) / 127.0;
+                a = a.min(m);
+                b = b.max(m);
+            }
+            (a, b)
+        });
+        for &t in &l.outputs {
+            let (dtype, scale, zero_point) = parts.tensors[t];
+            let sqnr_db = if noise[t] == 0.0 { f64::INFINITY } else { 10.0 * (sig[t] / noise[t]).log10() };
+            tensors.push(TensorReport {
+                layer: l.name.clone(),
+                op: format!("{:?}", l.op),
+                tensor: g.tensors[t].name.clone(),
+                dtype: if dtype == DType::I8 { "i8".into() } else { "i16".into() },
+                seen: cal.seen.0[t],
+                chosen: cal.chosen.0[t],
+                scale,
+                zero_point,
+                weight_scale,
+                sqnr_db,
+            });
+        }
+    }
+    let report = Report { estimator: estimator.to_string(), calibration_frames: cal.frames, report_frames: frames, tensors };
+    Ok(Int8Output { blob, report })
+}
+
+/// Reads calibration sequences from `dir` for a model of input size `h` x `w` (see [`crate::calib`]:
+/// TUM sequence folders or raw `*.rgb` files, cut at the runtime's resets). Missing, empty or wrongly
+/// sized data is an error that names the folder or file.
+pub fn read_calibration(dir: &std::path::Path, h: usize, w: usize) -> Result<Vec<Sequence>> {
+    let spec = crate::calib::InputSpec { height: h, width: w, intrinsics: None };
+    Ok(crate::calib::read_calibration_dir(dir, spec)?.0)
 }

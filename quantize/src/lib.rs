@@ -4,12 +4,15 @@
 //! Pipeline: [`onnx_import::import`] (ONNX through tract-onnx to the [`ir::Graph`]) ->
 //! [`plan::plan`] (arena offsets) -> [`write::write_f32`] (bytes, verified by parsing them back).
 
+pub mod calib;
 pub mod inspect;
 pub mod int8;
 pub mod ir;
 pub mod micro;
 pub mod onnx_import;
 pub mod plan;
+pub mod progress;
+pub mod verify;
 pub mod write;
 
 use std::path::Path;

@@ -29,10 +29,46 @@ enum Command {
         /// file's dsn.intrinsics metadata).
         #[arg(long)]
         intrinsics: Option<String>,
-        /// Calibration data for int8: a folder of `*.rgb` sequences (raw RGB8 frames at the model's
-        /// input size, one sequence per file).
+        /// Calibration data for int8: a folder of TUM sequence folders (as dsn-sim writes them), one
+        /// such folder, or raw `*.rgb` files (RGB8 frames at the model's input size).
         #[arg(long)]
         calib: Option<PathBuf>,
+        /// int8 range estimator: minmax, percentile (99.99), percentile:P, or mse.
+        #[arg(long, default_value = "minmax")]
+        estimator: dsn_quantize::int8::Estimator,
+        /// int8: write the per-layer report (ranges, scales, SQNR against float) as JSON here.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// int8: frames the SQNR is measured on (0: every calibration frame).
+        #[arg(long, default_value_t = 60)]
+        report_frames: usize,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Compare a blob with the float ONNX model it came from on sequences with ground truth (depth
+    /// and pose metrics side by side, and the per-frame error of the blob against float).
+    Verify {
+        /// The blob.
+        blob: PathBuf,
+        /// The float model.
+        #[arg(long)]
+        onnx: PathBuf,
+        /// A dsn-sim sequence folder, or a folder of them.
+        #[arg(long)]
+        data: PathBuf,
+        /// Frames per paper-protocol window.
+        #[arg(long, default_value_t = 10)]
+        window: usize,
+        /// Print every frame's difference, not only each sequence's summary.
+        #[arg(long)]
+        per_frame: bool,
+        /// Also write the result as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
     },
     /// Print a blob's layers, shapes, parameter counts, MACs and arena sizes.
     Inspect {
@@ -43,14 +79,25 @@ enum Command {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Convert { model, out, precision, intrinsics, calib } => {
+        Command::Convert { model, out, precision, intrinsics, calib, estimator, report, report_frames, quiet } => {
             let intrinsics = intrinsics.map(|s| onnx_import::parse_intrinsics(&s)).transpose().map_err(anyhow::Error::msg)?;
             let bytes = match (precision, calib) {
                 (TargetPrecision::Int8, Some(dir)) => {
                     let graph = onnx_import::import(&model, intrinsics)?;
                     let [h, w, _] = graph.tensors[graph.input].shape;
-                    let seqs = dsn_quantize::int8::read_calibration(&dir, h, w)?;
-                    dsn_quantize::int8::write_int8_blob(&graph, &seqs)?
+                    let spec = dsn_quantize::calib::InputSpec { height: h, width: w, intrinsics: Some(graph.intrinsics) };
+                    let (seqs, summary) = dsn_quantize::calib::read_calibration_dir(&dir, spec)?;
+                    eprintln!(
+                        "calibration: {} sequences, {} frames, {} runs between state resets",
+                        summary.sequences, summary.frames, summary.runs
+                    );
+                    let q = dsn_quantize::int8::convert_int8_with(&graph, &seqs, estimator, report_frames, !quiet)?;
+                    print!("{}", q.report.table());
+                    if let Some(path) = report {
+                        let json = serde_json::to_vec_pretty(&q.report)?;
+                        write_atomically(&path, &json).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+                    }
+                    q.blob
                 }
                 (TargetPrecision::Int8, None) => anyhow::bail!("--precision int8 needs --calib DIR"),
                 (_, _) => convert(&model, precision, intrinsics)?,
@@ -67,6 +114,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 m.persistent_len(),
                 m.scratch_len()
             );
+        }
+        Command::Verify { blob, onnx, data, window, per_frame, json, quiet } => {
+            let v = dsn_quantize::verify::verify(&blob, &onnx, &data, window, !quiet)?;
+            print!("{}", v.table(per_frame));
+            if let Some(path) = json {
+                let bytes = serde_json::to_vec_pretty(&v)?;
+                write_atomically(&path, &bytes).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+            }
         }
         Command::Inspect { blob } => {
             let b = AlignedBlob::read(&blob).map_err(|e| anyhow::anyhow!("cannot read {}: {e}", blob.display()))?;
