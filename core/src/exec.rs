@@ -7,15 +7,20 @@ use crate::arena::split_many;
 use crate::blob::Model;
 use crate::error::ExecError;
 use crate::kernels::int8::{self, QSource};
+use crate::kernels::tier::{Int8Kernels, Tier, TierUnavailable};
 use crate::kernels::{activation, concat, conv, f16, heads, lstm, FloatElem, ShapeError};
 use crate::layer::{LayerDesc, Op, Precision};
 use crate::tensor::{DType, Region, TensorDesc, TensorView};
 
 /// Runs a model. Holds the model (a cheap copy) and borrows the arena for its lifetime.
+///
+/// int8 layers run on the kernel tier chosen at [`Executor::new`] ([`Tier::best`]: the fastest this
+/// CPU runs); [`Executor::set_tier`] forces another. Every tier returns the same bits.
 pub struct Executor<'m, 'a> {
     model: Model<'m>,
     arena: &'a mut [u8],
     cell_saturations: u64,
+    int8: Int8Kernels,
 }
 
 impl From<ShapeError> for ExecError {
@@ -52,7 +57,7 @@ impl<'m, 'a> Executor<'m, 'a> {
             return Err(ExecError::ArenaMisaligned);
         }
         let arena = &mut arena[..needed];
-        let mut exec = Executor { model: *model, arena, cell_saturations: 0 };
+        let mut exec = Executor { model: *model, arena, cell_saturations: 0, int8: Int8Kernels::best() };
         exec.reset_state();
         Ok(exec)
     }
@@ -60,6 +65,18 @@ impl<'m, 'a> Executor<'m, 'a> {
     /// The model this executor runs.
     pub fn model(&self) -> &Model<'m> {
         &self.model
+    }
+
+    /// The kernel tier int8 layers run on.
+    pub fn tier(&self) -> Tier {
+        self.int8.tier()
+    }
+
+    /// Makes int8 layers run on `tier` from the next [`Self::run`] on. A tier this CPU cannot run is
+    /// refused with [`TierUnavailable`] and the current tier is kept. Outputs do not depend on the tier.
+    pub fn set_tier(&mut self, tier: Tier) -> Result<(), TierUnavailable> {
+        self.int8 = Int8Kernels::for_tier(tier)?;
+        Ok(())
     }
 
     /// Byte range `(start, len)` of an arena tensor inside the arena.
@@ -345,10 +362,10 @@ impl<'m, 'a> Executor<'m, 'a> {
                 };
                 match l.op {
                     Op::Conv | Op::ConvTranspose => {
-                        int8::conv2d_i8(src, &g, l.op == Op::ConvTranspose, wt, params, y.zero_point, cast_mut::<i8>(yb)?)?
+                        (self.int8.conv2d)(src, &g, l.op == Op::ConvTranspose, wt, params, y.zero_point, cast_mut::<i8>(yb)?)?
                     }
-                    Op::DisparityHead => int8::disparity_head_i8(src, (h, w), g.kernel, wt, params, cast_mut::<i16>(yb)?)?,
-                    _ => int8::pose_head_i8(src, h * w, wt, params, cast_mut::<i16>(yb)?)?,
+                    Op::DisparityHead => (self.int8.disparity_head)(src, (h, w), g.kernel, wt, params, cast_mut::<i16>(yb)?)?,
+                    _ => (self.int8.pose_head)(src, h * w, wt, params, cast_mut::<i16>(yb)?)?,
                 }
             }
             Op::Concat => {
@@ -365,7 +382,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let (wt, params) = (weights(l.weight)?, table(l.bias)?);
                 let ranges = [self.range(&x)?, self.range(&hs)?, self.range(&cs)?, self.range(&gates)?];
                 let [xb, hb, cb, gb] = split_many(self.arena, ranges)?;
-                let stats = int8::conv_lstm_i8(
+                let stats = (self.int8.conv_lstm)(
                     QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point },
                     cast_mut::<i8>(hb)?,
                     hs.zero_point,

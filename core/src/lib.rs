@@ -6,11 +6,15 @@
 //! - [`Executor`] runs one time step over a caller-provided arena: a persistent region holds the
 //!   ConvLSTM state across frames (reset, snapshot and restore are explicit), a scratch region the
 //!   activations.
-//! - [`kernels`] holds the reference kernels (f32 in this build).
+//! - [`kernels`] holds the scalar reference kernels (f32, f16, int8) and, per ISA, optimized int8
+//!   kernels that return the same bits, chosen once by CPU feature ([`Tier`], [`Int8Kernels`]).
+//!
+//! `unsafe` is denied crate-wide and allowed only in the SIMD modules (`kernels::x86`), where every
+//! block states why it is sound.
 //!
 //! Layouts are `[H, W, C]`; units: disparity in 1/mm, rotations in radians, translations in mm.
 #![no_std]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 #![warn(missing_docs)]
 
 #[cfg(target_endian = "big")]
@@ -30,5 +34,6 @@ pub use arena::{as_bytes, as_bytes_mut, blocks_for, AlignedBytes, Block64};
 pub use blob::{Header, Intrinsics, Meta, Model};
 pub use error::{BlobError, ExecError};
 pub use exec::Executor;
+pub use kernels::tier::{Int8Kernels, Tier, TierUnavailable};
 pub use layer::{Activation, LayerDesc, Op, Precision, NO_TENSOR};
 pub use tensor::{DType, Region, TensorDesc, TensorView};

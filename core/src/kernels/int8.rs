@@ -164,7 +164,10 @@ pub struct QSource<'a> {
     pub zero_point: i32,
 }
 
-fn check(srcs: &[QSource<'_>], g: &ConvGeometry, weights: &[i8], out_len: usize) -> Result<usize, ShapeError> {
+/// The shape checks every int8 conv engine runs first: each source is `[H, W, channels]`, stride and
+/// kernel nonzero, at most two sources, `weights` `[K, K, Cin, Cout]`, `out_len` `Ho * Wo * Cout`.
+/// Returns Cin (the sum of the sources' channels).
+pub(crate) fn check(srcs: &[QSource<'_>], g: &ConvGeometry, weights: &[i8], out_len: usize) -> Result<usize, ShapeError> {
     let (h, w) = g.in_hw;
     let cin: usize = srcs.iter().map(|s| s.channels).sum();
     for s in srcs {
@@ -293,15 +296,36 @@ pub fn conv_lstm_i8(
     let n = gates.len();
     let hsrc = QSource { data: &*h, channels, zero_point: zp_h };
     conv_sums_i8(&[x, hsrc], &g, false, weights, n, |i, co, sums| {
-        let row = &params[co * LSTM_PARAMS..(co + 1) * LSTM_PARAMS];
-        let gx = sat16(requant(row[0] as i64 + sums[0], Multiplier::from_pair(row[1], row[2])));
-        let gh = sat16(requant(row[3] as i64 + sums[1], Multiplier::from_pair(row[4], row[5])));
-        gates[i] = sat16(gx as i64 + gh as i64);
+        gates[i] = lstm_gate(&params[co * LSTM_PARAMS..(co + 1) * LSTM_PARAMS], sums[0], sums[1]);
     })?;
-    let last = &params[4 * channels * LSTM_PARAMS..];
+    lstm_finish(gates, h, zp_h, c, channels, params)
+}
+
+/// One Q3.12 gate of the int8 ConvLSTM (docs/numerics.md 4.6) from the two sums of its gate conv
+/// (without biases): `sat16(sat16(requant(bias_x + sum_x, M_x)) + sat16(requant(bias_h + sum_h, M_h)))`,
+/// `row` the channel's `[bias_x, M_x, shift_x, bias_h, M_h, shift_h]`.
+#[inline]
+pub fn lstm_gate(row: &[i32], sum_x: i64, sum_h: i64) -> i16 {
+    let gx = sat16(requant(row[0] as i64 + sum_x, Multiplier::from_pair(row[1], row[2])));
+    let gh = sat16(requant(row[3] as i64 + sum_h, Multiplier::from_pair(row[4], row[5])));
+    sat16(gx as i64 + gh as i64)
+}
+
+/// The part of [`conv_lstm_i8`] after the gate conv: reads the cell exponent `k` and the output
+/// multiplier from the table's last row (`k` outside [9, 14] is a [`ShapeError`]) and runs
+/// [`lstm_update_i8`]. `params` is the whole `[4C + 1, 6]` table.
+pub fn lstm_finish(gates: &[i16], h: &mut [i8], zp_h: i32, c: &mut [i16], channels: usize, params: &[i32]) -> Result<LstmStats, ShapeError> {
+    let last = params.get(4 * channels * LSTM_PARAMS..).filter(|r| r.len() >= 3).ok_or(ShapeError)?;
     let k = last[2];
     ensure((9..=14).contains(&k))?;
     lstm_update_i8(gates, h, zp_h, c, channels, k as u32, Multiplier::from_pair(last[0], last[1]))
+}
+
+/// One output of the int8 disparity head from its conv sum (without bias): `params` is
+/// `[bias, M, shift]`; `sigmoid_q(sat16(requant(bias + sum, M)), 12)`, Q0.15.
+#[inline]
+pub fn disparity_output(params: &[i32], sum: i64) -> i16 {
+    sigmoid_q(sat16(requant(params[0] as i64 + sum, Multiplier::from_pair(params[1], params[2]))), 12)
 }
 
 /// The elementwise half of the int8 cell: gates `[P, 4C]` Q3.12 (order i, j, f, o), `c` `[P, C]`
@@ -337,9 +361,8 @@ pub fn disparity_head_i8(x: QSource<'_>, hw: (usize, usize), kernel: usize, weig
     ensure(params.len() == 3)?;
     let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 1, act: Activation::None };
     let n = out.len();
-    let mul = Multiplier::from_pair(params[1], params[2]);
     conv_sums_i8(&[x], &g, false, weights, n, |i, _, sums| {
-        out[i] = sigmoid_q(sat16(requant(params[0] as i64 + sums[0], mul)), 12);
+        out[i] = disparity_output(params, sums[0]);
     })
 }
 

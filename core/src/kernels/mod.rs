@@ -7,6 +7,10 @@
 //! The float kernels are generic over [`FloatElem`], the storage type of a float precision: f32 (the
 //! reference) or [`half::f16`]. Both accumulate in f32 in the same order; docs/numerics.md states the
 //! f16 contract. The int8 kernels live in [`int8`].
+//!
+//! Optimized int8 kernels live in per-ISA folders (`x86/` for AVX2 and AVX-512 VNNI) and are reached
+//! through a [`tier::Int8Kernels`] table chosen once by CPU feature ([`tier::Tier`]); they return the
+//! references' bits (docs/kernels.md).
 
 pub mod activation;
 pub mod concat;
@@ -15,6 +19,9 @@ pub mod heads;
 pub mod int8;
 pub mod lstm;
 pub mod math;
+pub mod tier;
+#[cfg(target_arch = "x86_64")]
+pub mod x86;
 
 pub use half::f16;
 

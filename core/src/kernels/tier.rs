@@ -1,0 +1,189 @@
+//! Kernel tiers: which implementation of the int8 kernels runs, chosen once by CPU feature.
+//!
+//! A tier is a table of plain function pointers ([`Int8Kernels`]). The scalar table holds the
+//! references of [`super::int8`]; the other tiers overlay optimized twins that return the same bits
+//! (docs/kernels.md). [`Tier::best`] picks the fastest tier the CPU runs; a caller can force any tier
+//! the CPU supports ([`Int8Kernels::for_tier`], [`crate::Executor::set_tier`]); asking for one it does
+//! not support is a [`TierUnavailable`] error, never undefined behaviour.
+//!
+//! Names (for a `DSN_TIER` environment variable on the std side): `scalar`, `avx2`, `avx512vnni`.
+
+use core::fmt;
+
+use super::conv::ConvGeometry;
+use super::int8::{self, LstmStats, QSource};
+use super::ShapeError;
+
+/// A kernel tier. Every tier exists on every target (so names parse everywhere); only
+/// [`Tier::available`] ones can be selected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Tier {
+    /// The scalar reference kernels (every target).
+    Scalar,
+    /// x86-64 AVX2: 16-bit multiply-adds (`vpmaddwd`) on sign-extended int8.
+    Avx2,
+    /// x86-64 AVX-512 (F, BW, VL, VBMI) with VNNI: `vpdpbusd` on offset activations.
+    Avx512Vnni,
+}
+
+impl Tier {
+    /// Every tier, slowest first.
+    pub const ALL: [Tier; 3] = [Tier::Scalar, Tier::Avx2, Tier::Avx512Vnni];
+
+    /// The tier's name: `scalar`, `avx2` or `avx512vnni`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Tier::Scalar => "scalar",
+            Tier::Avx2 => "avx2",
+            Tier::Avx512Vnni => "avx512vnni",
+        }
+    }
+
+    /// The tier of a name from [`Tier::name`] (ASCII case-insensitive, surrounding whitespace
+    /// ignored); `None` for any other string.
+    pub fn from_name(name: &str) -> Option<Tier> {
+        let n = name.trim();
+        Tier::ALL.into_iter().find(|t| t.name().eq_ignore_ascii_case(n))
+    }
+
+    /// Whether this CPU (and its operating system, for the wider registers' state) runs the tier.
+    /// Detected with `cpuid` and `xgetbv` on x86-64; only [`Tier::Scalar`] elsewhere.
+    pub fn available(self) -> bool {
+        match self {
+            Tier::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Tier::Avx2 => super::x86::cpu().avx2,
+            #[cfg(target_arch = "x86_64")]
+            Tier::Avx512Vnni => super::x86::cpu().avx512vnni,
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// The fastest available tier.
+    pub fn best() -> Tier {
+        Tier::ALL.into_iter().rev().find(|t| t.available()).unwrap_or(Tier::Scalar)
+    }
+}
+
+impl fmt::Display for Tier {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A tier was requested that this CPU cannot run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TierUnavailable(pub Tier);
+
+impl fmt::Display for TierUnavailable {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "kernel tier {} is not available on this CPU", self.0)
+    }
+}
+
+/// int8 conv or transposed conv with fused activation: the signature of [`int8::conv2d_i8`].
+pub type Conv2dI8 = fn(QSource<'_>, &ConvGeometry, bool, &[i8], &[i32], i32, &mut [i8]) -> Result<(), ShapeError>;
+/// int8 ConvLSTM step: the signature of [`int8::conv_lstm_i8`].
+pub type ConvLstmI8 =
+    fn(QSource<'_>, &mut [i8], i32, &mut [i16], usize, (usize, usize), usize, &[i8], &[i32], &mut [i16]) -> Result<LstmStats, ShapeError>;
+/// int8 disparity head: the signature of [`int8::disparity_head_i8`].
+pub type DisparityHeadI8 = fn(QSource<'_>, (usize, usize), usize, &[i8], &[i32], &mut [i16]) -> Result<(), ShapeError>;
+/// int8 pose head: the signature of [`int8::pose_head_i8`].
+pub type PoseHeadI8 = fn(QSource<'_>, usize, &[i8], &[i32], &mut [i16]) -> Result<(), ShapeError>;
+
+/// The int8 kernels of one tier. Every entry has the contract (arguments, shape checks, outputs,
+/// bits) of the scalar reference it replaces, named in its type's doc.
+#[derive(Clone, Copy)]
+pub struct Int8Kernels {
+    tier: Tier,
+    /// Conv and transposed conv ([`int8::conv2d_i8`]).
+    pub conv2d: Conv2dI8,
+    /// ConvLSTM step ([`int8::conv_lstm_i8`]).
+    pub conv_lstm: ConvLstmI8,
+    /// Disparity head ([`int8::disparity_head_i8`]).
+    pub disparity_head: DisparityHeadI8,
+    /// Pose head ([`int8::pose_head_i8`]).
+    pub pose_head: PoseHeadI8,
+}
+
+impl fmt::Debug for Int8Kernels {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Int8Kernels").field("tier", &self.tier).finish_non_exhaustive()
+    }
+}
+
+impl Int8Kernels {
+    /// The scalar references.
+    pub const SCALAR: Int8Kernels = Int8Kernels {
+        tier: Tier::Scalar,
+        conv2d: int8::conv2d_i8,
+        conv_lstm: int8::conv_lstm_i8,
+        disparity_head: int8::disparity_head_i8,
+        pose_head: int8::pose_head_i8,
+    };
+
+    /// The table of `tier`, or [`TierUnavailable`] when this CPU cannot run it.
+    pub fn for_tier(tier: Tier) -> Result<Int8Kernels, TierUnavailable> {
+        if !tier.available() {
+            return Err(TierUnavailable(tier));
+        }
+        Ok(match tier {
+            Tier::Scalar => Self::SCALAR,
+            #[cfg(target_arch = "x86_64")]
+            Tier::Avx2 => Int8Kernels {
+                tier,
+                conv2d: super::x86::int8::conv2d_avx2,
+                conv_lstm: super::x86::int8::conv_lstm_avx2,
+                disparity_head: super::x86::int8::disparity_head_avx2,
+                ..Self::SCALAR
+            },
+            #[cfg(target_arch = "x86_64")]
+            Tier::Avx512Vnni => Int8Kernels {
+                tier,
+                conv2d: super::x86::int8::conv2d_avx512vnni,
+                conv_lstm: super::x86::int8::conv_lstm_avx512vnni,
+                disparity_head: super::x86::int8::disparity_head_avx512vnni,
+                ..Self::SCALAR
+            },
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => return Err(TierUnavailable(tier)),
+        })
+    }
+
+    /// The table of [`Tier::best`].
+    pub fn best() -> Int8Kernels {
+        Self::for_tier(Tier::best()).unwrap_or(Self::SCALAR)
+    }
+
+    /// The tier this table belongs to.
+    pub fn tier(&self) -> Tier {
+        self.tier
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        for t in Tier::ALL {
+            assert_eq!(Tier::from_name(t.name()), Some(t));
+        }
+        assert_eq!(Tier::from_name(" AVX512VNNI "), Some(Tier::Avx512Vnni));
+        assert_eq!(Tier::from_name("amx"), None);
+        assert!(Tier::Scalar.available());
+        assert!(Tier::best().available());
+    }
+
+    #[test]
+    fn unavailable_is_an_error() {
+        for t in Tier::ALL {
+            match Int8Kernels::for_tier(t) {
+                Ok(k) => assert!(t.available() && k.tier() == t),
+                Err(e) => assert!(!t.available() && e == TierUnavailable(t)),
+            }
+        }
+    }
+}

@@ -1,0 +1,754 @@
+//! int8 convolutions for AVX2 and AVX-512 VNNI, bit-identical to [`crate::kernels::int8`].
+//!
+//! docs/kernels.md describes the method; in short:
+//!
+//! - Integer sums are exact, so an engine returns the reference's bits when it computes the same
+//!   per-source sums `sum_{taps, ci} x' * w` and then runs the reference's own requantization code
+//!   ([`int8::conv_output`], [`int8::lstm_gate`], [`int8::disparity_output`]) on them. Only the sums
+//!   are computed here.
+//! - For each output row, the input pixels that row reads are copied into a small buffer on the
+//!   stack, already padded (the zero point where a tap falls outside the input), encoded for the ISA
+//!   (VNNI: `x + 128` as u8; AVX2: `x` as i16) and with the channels padded to a whole dot-product
+//!   group. The inner loops then have no bounds tests and no tails in x.
+//! - VNNI: `vpdpbusd` multiplies u8 by i8 and adds groups of 4 into i32. Activations are the u8
+//!   operand (`x + 128`, broadcast 4 channels at a time); weights are interleaved in registers from
+//!   the blob's `[K, K, Cin, Cout]` into groups of 4 channels per output lane. The offset adds
+//!   `128 * sum w` over the taps the tile reads; that constant per output channel is subtracted.
+//! - AVX2: `vpmaddwd` on sign-extended 16-bit values (`vpmaddubsw` saturates, so it is not used).
+//! - Transposed convs are tiled by output parity class, so a tile only runs the taps that read input;
+//!   the skipped taps contribute `zp_x * sum w`, another per-channel constant.
+//! - Overflow: the sums are computed modulo 2^32 (`vpdpbusd`, `vpmaddwd` and `vpaddd` wrap) and equal
+//!   the exact sum whenever that fits an i32. It does when `128 * 127 * K * K * Cin_source < 2^31`
+//!   (every `|x'| <= 128`, `|w| <= 128`); layers beyond that run the scalar reference.
+//!
+//! Limits (beyond them the scalar reference runs): a source's channels and the taps of one output
+//! row must fit the stack buffer ([`BUF_BYTES`]); the per-class constants must fit [`MAX_EXTRA`].
+#![allow(unsafe_code)]
+
+use core::arch::x86_64::*;
+
+use super::cpu;
+use crate::kernels::conv::ConvGeometry;
+use crate::kernels::int8::{self, LstmStats, QSource, CONV_PARAMS, LSTM_PARAMS};
+use crate::kernels::{ensure, ShapeError};
+use crate::layer::Activation;
+
+/// Bytes of the stack buffer that holds the encoded input window of one output row strip.
+pub const BUF_BYTES: usize = 32 * 1024;
+/// Entries of the per-class, per-channel constant table (sources x classes x Cout).
+pub const MAX_EXTRA: usize = 8192;
+/// Output channels of one tile's sums.
+const CO_BLOCK: usize = 64;
+/// Most output pixels in one tile.
+const MAX_NP: usize = 16;
+/// Most taps (7 x 7).
+const MAX_TAPS: usize = 49;
+
+type Sums = [[i32; CO_BLOCK]; MAX_NP];
+
+#[repr(C, align(64))]
+struct Buf([u8; BUF_BYTES]);
+
+/// One tile of work for a micro-kernel: `np` output pixels by `nco` output channels over one
+/// source. Every offset is validated by [`validate`] before a micro-kernel touches memory.
+struct Tile<'a, E> {
+    /// The encoded input window.
+    buf: &'a [E],
+    /// Per tap: (weight row of this source's channel 0 at that tap, buffer offset of pixel 0).
+    taps: &'a [(usize, usize)],
+    /// Added to every tap's buffer offset (the tile's first pixel within the strip).
+    pix0: usize,
+    /// Buffer elements from one pixel of the tile to the next.
+    pstep: usize,
+    /// Channel groups per buffer pixel (`groups * GROUP >= cin`).
+    groups: usize,
+    /// Channels of this source.
+    cin: usize,
+    /// The whole weight tensor `[K, K, Cin_total, Cout]`.
+    w: &'a [i8],
+    cout: usize,
+    co0: usize,
+    nco: usize,
+    np: usize,
+}
+
+/// Checks every memory access a micro-kernel makes for `t`: buffer reads `[off, off + groups *
+/// group)` for each tap and pixel, weight rows `wr .. wr + cin` bytes `co0 .. co0 + nco`.
+fn validate<E>(t: &Tile<'_, E>, group: usize, width: usize, max_np: usize) -> Result<(), ShapeError> {
+    ensure(t.np >= 1 && t.np <= max_np && t.np <= MAX_NP && t.nco >= 1 && t.nco <= width && width <= CO_BLOCK)?;
+    ensure(t.cin >= 1 && t.groups.saturating_mul(group) >= t.cin && t.co0.saturating_add(t.nco) <= t.cout)?;
+    let span = t.pix0.saturating_add((t.np - 1).saturating_mul(t.pstep)).saturating_add(t.groups.saturating_mul(group));
+    for &(wr, bo) in t.taps {
+        ensure(bo.saturating_add(span) <= t.buf.len())?;
+        ensure(wr.saturating_add(t.cin).saturating_mul(t.cout) <= t.w.len())?;
+    }
+    Ok(())
+}
+
+/// A micro-kernel family: the buffer encoding and the tile computation of one ISA.
+trait Micro: Copy {
+    /// Buffer element.
+    type E: bytemuck::Pod + Default;
+    /// Channels per dot-product group.
+    const GROUP: usize;
+    /// What the encoding adds to every activation (the sums include `OFFSET * sum w`).
+    const OFFSET: i64;
+    /// Encodes one activation.
+    fn enc(x: i8) -> Self::E;
+    /// (channels, pixels) of a tile when `remaining` output channels are left.
+    fn shape(remaining: usize) -> (usize, usize);
+    /// Writes `out[j][c]` (`j < np`, `c < nco`) = `sum over taps and ci of enc(x) * w` modulo 2^32.
+    fn tile(self, t: &Tile<'_, Self::E>, out: &mut Sums) -> Result<(), ShapeError>;
+}
+
+/// Proof that the CPU runs AVX-512 F, BW, VL, VBMI and VNNI (only [`Vnni::new`] makes one).
+#[derive(Clone, Copy)]
+struct Vnni(());
+
+impl Vnni {
+    fn new() -> Option<Vnni> {
+        cpu().avx512vnni.then_some(Vnni(()))
+    }
+}
+
+/// Proof that the CPU runs AVX2 (only [`Avx2::new`] makes one).
+#[derive(Clone, Copy)]
+struct Avx2(());
+
+impl Avx2 {
+    fn new() -> Option<Avx2> {
+        cpu().avx2.then_some(Avx2(()))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// AVX-512 VNNI
+
+const fn idx_nv2(half: usize) -> [u8; 64] {
+    let mut a = [0u8; 64];
+    let mut c = 0;
+    while c < 16 {
+        let cc = (c + 16 * half) as u8;
+        a[4 * c] = cc;
+        a[4 * c + 1] = 32 + cc;
+        a[4 * c + 2] = 64 + cc;
+        a[4 * c + 3] = 96 + cc;
+        c += 1;
+    }
+    a
+}
+
+const fn idx_nv1() -> [u8; 64] {
+    let mut a = [0u8; 64];
+    let mut c = 0;
+    while c < 16 {
+        let cc = c as u8;
+        a[4 * c] = cc;
+        a[4 * c + 1] = 16 + cc;
+        a[4 * c + 2] = 64 + cc;
+        a[4 * c + 3] = 80 + cc;
+        c += 1;
+    }
+    a
+}
+
+static IDX_NV2: [[u8; 64]; 2] = [idx_nv2(0), idx_nv2(1)];
+static IDX_NV1: [u8; 64] = idx_nv1();
+
+/// Loads rows `q < nrows` of 4 consecutive weight rows (`p + q * cout`, `nco` bytes each, masked)
+/// and interleaves them into `NV` vectors of dword lanes `(w[4g], w[4g+1], w[4g+2], w[4g+3])` per
+/// output channel. Lane order: NV 4: vector v lane 4L + d is channel 16L + 4v + d; NV 1, 2: vector
+/// v lane c is channel 16v + c.
+///
+/// # Safety
+/// The CPU runs the enabled features; bytes `[p + q * cout, + nco)` are readable for `q < nrows`.
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vbmi")]
+unsafe fn vnni_weights<const NV: usize>(p: *const i8, cout: usize, nrows: usize, mask: u64, idx: &[__m512i; 2]) -> [__m512i; NV] {
+    let mut out = [_mm512_setzero_si512(); NV];
+    // SAFETY (all loads below): masked loads read only the `nco` bytes the mask selects, which the
+    // caller guarantees readable for every row `q < nrows`; other rows are not loaded.
+    if NV == 4 {
+        let mut r = [_mm512_setzero_si512(); 4];
+        for (q, v) in r.iter_mut().enumerate().take(nrows) {
+            *v = unsafe { _mm512_maskz_loadu_epi8(mask, p.add(q * cout)) };
+        }
+        let lo01 = _mm512_unpacklo_epi8(r[0], r[1]);
+        let hi01 = _mm512_unpackhi_epi8(r[0], r[1]);
+        let lo23 = _mm512_unpacklo_epi8(r[2], r[3]);
+        let hi23 = _mm512_unpackhi_epi8(r[2], r[3]);
+        out[0] = _mm512_unpacklo_epi16(lo01, lo23);
+        out[1] = _mm512_unpackhi_epi16(lo01, lo23);
+        out[2] = _mm512_unpacklo_epi16(hi01, hi23);
+        out[3] = _mm512_unpackhi_epi16(hi01, hi23);
+    } else if NV == 2 {
+        let mut r = [_mm256_setzero_si256(); 4];
+        for (q, v) in r.iter_mut().enumerate().take(nrows) {
+            *v = unsafe { _mm256_maskz_loadu_epi8(mask as u32, p.add(q * cout)) };
+        }
+        let r01 = _mm512_inserti64x4::<1>(_mm512_zextsi256_si512(r[0]), r[1]);
+        let r23 = _mm512_inserti64x4::<1>(_mm512_zextsi256_si512(r[2]), r[3]);
+        out[0] = _mm512_permutex2var_epi8(r01, idx[0], r23);
+        out[1] = _mm512_permutex2var_epi8(r01, idx[1], r23);
+    } else {
+        let mut r = [_mm_setzero_si128(); 4];
+        for (q, v) in r.iter_mut().enumerate().take(nrows) {
+            *v = unsafe { _mm_maskz_loadu_epi8(mask as u16, p.add(q * cout)) };
+        }
+        let a = _mm256_inserti128_si256::<1>(_mm256_zextsi128_si256(r[0]), r[1]);
+        let b = _mm256_inserti128_si256::<1>(_mm256_zextsi128_si256(r[2]), r[3]);
+        out[0] = _mm512_permutex2var_epi8(_mm512_zextsi256_si512(a), idx[0], _mm512_zextsi256_si512(b));
+    }
+    out
+}
+
+/// The VNNI tile: `NV` vectors of 16 channels by `NP` pixels of accumulators.
+///
+/// # Safety
+/// The CPU runs the enabled features and `validate(t, 4, 16 * NV, NP)` returned `Ok`.
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vbmi,avx512vnni")]
+unsafe fn vnni_tile<const NV: usize, const NP: usize>(t: &Tile<'_, u8>, out: &mut Sums) {
+    let mut acc = [[_mm512_setzero_si512(); NV]; NP];
+    let mask: u64 = if t.nco >= 64 { !0 } else { (1u64 << t.nco) - 1 };
+    // SAFETY: the index tables are 64 bytes each; unaligned loads.
+    let idx = unsafe {
+        if NV == 2 {
+            [_mm512_loadu_si512(IDX_NV2[0].as_ptr().cast()), _mm512_loadu_si512(IDX_NV2[1].as_ptr().cast())]
+        } else {
+            let v = _mm512_loadu_si512(IDX_NV1.as_ptr().cast());
+            [v, v]
+        }
+    };
+    let (full, rem) = (t.cin / 4, t.cin % 4);
+    let (bp, wp, cout) = (t.buf.as_ptr(), t.w.as_ptr(), t.cout);
+    for &(wr, bo) in t.taps {
+        // SAFETY: `validate` checked `bo + pix0 + (np - 1) * pstep + 4 * groups <= buf.len()`, so every
+        // pixel pointer (pixels past `np` repeat pixel 0) and each 4-byte read below, at group
+        // `g < groups`, stays inside `buf`; weight rows `wr .. wr + cin` at `co0 .. co0 + nco` are
+        // inside `w`.
+        unsafe {
+            let px: [*const u8; NP] = core::array::from_fn(|j| bp.add(bo + t.pix0 + if j < t.np { j * t.pstep } else { 0 }));
+            let wrow = wp.add(wr * cout + t.co0);
+            macro_rules! step {
+                ($g:expr, $nrows:expr) => {{
+                    let g = $g;
+                    let wv = vnni_weights::<NV>(wrow.add(4 * g * cout), cout, $nrows, mask, &idx);
+                    for j in 0..NP {
+                        let b = _mm512_set1_epi32(px[j].add(4 * g).cast::<i32>().read_unaligned());
+                        for v in 0..NV {
+                            acc[j][v] = _mm512_dpbusd_epi32(acc[j][v], b, wv[v]);
+                        }
+                    }
+                }};
+            }
+            for g in 0..full {
+                step!(g, 4);
+            }
+            if rem > 0 {
+                step!(full, rem);
+            }
+        }
+    }
+    let mut tmp = [0i32; 16];
+    for (j, row) in acc.iter().enumerate().take(t.np) {
+        for (v, &a) in row.iter().enumerate() {
+            // SAFETY: `tmp` holds 16 i32 (64 bytes); unaligned store.
+            unsafe { _mm512_storeu_si512(tmp.as_mut_ptr().cast(), a) };
+            if NV == 4 {
+                for l in 0..4 {
+                    out[j][16 * l + 4 * v..16 * l + 4 * v + 4].copy_from_slice(&tmp[4 * l..4 * l + 4]);
+                }
+            } else {
+                out[j][16 * v..16 * v + 16].copy_from_slice(&tmp);
+            }
+        }
+    }
+}
+
+impl Micro for Vnni {
+    type E = u8;
+    const GROUP: usize = 4;
+    const OFFSET: i64 = 128;
+    #[inline]
+    fn enc(x: i8) -> u8 {
+        (x as u8) ^ 0x80
+    }
+    fn shape(remaining: usize) -> (usize, usize) {
+        if remaining > 32 {
+            (64, 6)
+        } else if remaining > 16 {
+            (32, 12)
+        } else {
+            (16, 16)
+        }
+    }
+    fn tile(self, t: &Tile<'_, u8>, out: &mut Sums) -> Result<(), ShapeError> {
+        let (width, np) = Self::shape(t.nco);
+        validate(t, 4, width, np)?;
+        // SAFETY: `self` proves the CPU features (made only by `Vnni::new` after detection) and
+        // `validate` just checked every access the tile makes.
+        unsafe {
+            match width {
+                64 => vnni_tile::<4, 6>(t, out),
+                32 => vnni_tile::<2, 12>(t, out),
+                _ => vnni_tile::<1, 16>(t, out),
+            }
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// AVX2
+
+/// The AVX2 tile: 2 vectors of 8 channels by 4 pixels. `FULL`: all 16 channels exist, so 8-byte
+/// weight loads stay inside each row; otherwise the rows are copied to a zero-padded array first.
+///
+/// # Safety
+/// The CPU runs AVX2 and `validate(t, 2, 16, 4)` returned `Ok`; with `FULL`, `co0 + 16 <= cout`.
+#[target_feature(enable = "avx2")]
+unsafe fn avx2_tile<const FULL: bool>(t: &Tile<'_, i16>, out: &mut Sums) {
+    const NP: usize = 4;
+    let mut acc = [[_mm256_setzero_si256(); 2]; NP];
+    let (full, rem) = (t.cin / 2, t.cin % 2);
+    let (bp, wp, cout) = (t.buf.as_ptr(), t.w.as_ptr(), t.cout);
+    let zero = _mm_setzero_si128();
+    for &(wr, bo) in t.taps {
+        // SAFETY: `validate` checked that every pixel pointer plus `2 * groups` elements stays inside
+        // `buf` (each read below takes elements `2g, 2g + 1` with `g < groups`) and that weight rows
+        // `wr .. wr + cin` at channels `co0 .. co0 + nco` are inside `w`. With `FULL`, the 8-byte
+        // loads at `co0 + 8v` end at `co0 + 16 <= cout`, inside the row.
+        unsafe {
+            let px: [*const i16; NP] = core::array::from_fn(|j| bp.add(bo + t.pix0 + if j < t.np { j * t.pstep } else { 0 }));
+            let wrow = wp.add(wr * cout + t.co0);
+            macro_rules! load_row {
+                ($p:expr) => {{
+                    let p: *const i8 = $p;
+                    if FULL {
+                        [_mm_loadl_epi64(p.cast()), _mm_loadl_epi64(p.add(8).cast())]
+                    } else {
+                        let mut r = [0i8; 16];
+                        core::ptr::copy_nonoverlapping(p, r.as_mut_ptr(), t.nco);
+                        [_mm_loadl_epi64(r.as_ptr().cast()), _mm_loadl_epi64(r.as_ptr().add(8).cast())]
+                    }
+                }};
+            }
+            macro_rules! step {
+                ($g:expr, $two:expr) => {{
+                    let g = $g;
+                    let r0 = load_row!(wrow.add(2 * g * cout));
+                    let r1 = if $two { load_row!(wrow.add((2 * g + 1) * cout)) } else { [zero, zero] };
+                    let wv = [_mm256_cvtepi8_epi16(_mm_unpacklo_epi8(r0[0], r1[0])), _mm256_cvtepi8_epi16(_mm_unpacklo_epi8(r0[1], r1[1]))];
+                    for j in 0..NP {
+                        let b = _mm256_set1_epi32(px[j].add(2 * g).cast::<i32>().read_unaligned());
+                        for v in 0..2 {
+                            acc[j][v] = _mm256_add_epi32(acc[j][v], _mm256_madd_epi16(b, wv[v]));
+                        }
+                    }
+                }};
+            }
+            for g in 0..full {
+                step!(g, true);
+            }
+            if rem > 0 {
+                step!(full, false);
+            }
+        }
+    }
+    let mut tmp = [0i32; 8];
+    for (j, row) in acc.iter().enumerate().take(t.np) {
+        for (v, &a) in row.iter().enumerate() {
+            // SAFETY: `tmp` holds 8 i32 (32 bytes); unaligned store.
+            unsafe { _mm256_storeu_si256(tmp.as_mut_ptr().cast(), a) };
+            out[j][8 * v..8 * v + 8].copy_from_slice(&tmp);
+        }
+    }
+}
+
+impl Micro for Avx2 {
+    type E = i16;
+    const GROUP: usize = 2;
+    const OFFSET: i64 = 0;
+    #[inline]
+    fn enc(x: i8) -> i16 {
+        x as i16
+    }
+    fn shape(_remaining: usize) -> (usize, usize) {
+        (16, 4)
+    }
+    fn tile(self, t: &Tile<'_, i16>, out: &mut Sums) -> Result<(), ShapeError> {
+        validate(t, 2, 16, 4)?;
+        // SAFETY: `self` proves AVX2 (made only by `Avx2::new` after detection); `validate` checked
+        // every access; `FULL` is chosen only when `co0 + 16 <= cout`.
+        unsafe {
+            if t.co0 + 16 <= t.cout {
+                avx2_tile::<true>(t, out)
+            } else {
+                avx2_tile::<false>(t, out)
+            }
+        }
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The driver, shared by both ISAs (safe code).
+
+/// Whether output index `o` (row or column) reads input at tap `kk` ("listed"), and at which input
+/// index: conv: always, `o * s + kk - p`; transposed: when `s` divides `o + p - kk`, `(o + p - kk) / s`.
+#[inline]
+fn tap_index(transposed: bool, o: usize, kk: usize, s: usize, p: usize) -> Option<isize> {
+    let (o, kk, s, p) = (o as isize, kk as isize, s as isize, p as isize);
+    if transposed {
+        let t = o + p - kk;
+        (t.rem_euclid(s) == 0).then_some(t.div_euclid(s))
+    } else {
+        Some(o * s + kk - p)
+    }
+}
+
+/// Computes the per-source sums of an int8 conv (`transposed` false) or gathered transposed conv
+/// over `srcs` (at most 2) and calls `emit(obase, co0, nco, sums_0, sums_1)` for every output pixel
+/// and block of channels, `obase = (oy * Wo + ox) * Cout`, `sums_s[c]` the exact sum of source `s`
+/// for channel `co0 + c` (as the reference defines it, without bias). Returns `Ok(false)`, having
+/// emitted nothing, when the layer is outside this engine's limits (the caller then runs the
+/// reference).
+#[allow(clippy::too_many_arguments)]
+fn conv_sums<M: Micro>(
+    m: M,
+    srcs: &[QSource<'_>],
+    g: &ConvGeometry,
+    transposed: bool,
+    weights: &[i8],
+    out_len: usize,
+    raw: &mut Buf,
+    ext: &mut [i32; MAX_EXTRA],
+    mut emit: impl FnMut(usize, usize, usize, &[i32; CO_BLOCK], &[i32; CO_BLOCK]),
+) -> Result<bool, ShapeError> {
+    let cin_total = int8::check(srcs, g, weights, out_len)?;
+    let (h, w) = g.in_hw;
+    let (ho, wo) = g.out_hw;
+    let (k, s, p, cout) = (g.kernel, g.stride, g.pad, g.cout);
+    let nsrc = srcs.len();
+    if nsrc == 0 || out_len == 0 || k > 7 || srcs.iter().any(|x| x.channels == 0 || !(-128..=127).contains(&x.zero_point)) {
+        return Ok(false);
+    }
+    // Exact i32 sums: |x'| <= 128 and |w| <= 128 (the contract's weights are within 127; any i8 is
+    // covered), so the reference's sum of a source is below 128 * 128 * K * K * Cin_source.
+    if srcs.iter().any(|x| 128u64 * 128 * (k * k) as u64 * x.channels as u64 >= 1 << 31) {
+        return Ok(false);
+    }
+    let ncls = if transposed { s } else { 1 };
+    if nsrc * ncls * ncls * cout > MAX_EXTRA {
+        return Ok(false);
+    }
+    let Ok(buf) = bytemuck::try_cast_slice_mut::<u8, M::E>(&mut raw.0) else { return Ok(false) };
+    let cap = buf.len();
+    let cpad: [usize; 2] = core::array::from_fn(|i| srcs.get(i).map_or(0, |x| x.channels.div_ceil(M::GROUP) * M::GROUP));
+    let cpad_sum = cpad[0] + cpad[1];
+    // Pixel step in the buffer's columns and the span of columns one pixel's taps read.
+    let cstep = if transposed { 1 } else { s };
+    let span = if transposed { (k - 1) / s + 1 } else { k };
+    let rows_max = if transposed { (k - 1) / s + 1 } else { k };
+    if rows_max * span * cpad_sum > cap {
+        return Ok(false);
+    }
+
+    // Per source, class (cy, cx) and channel: OFFSET * -(sum w over the listed taps) + zp * (sum w
+    // over the others), the part of the reference's sum the tiles do not compute.
+    ext[..nsrc * ncls * ncls * cout].fill(0);
+    let mut ci_off = 0;
+    for (si, x) in srcs.iter().enumerate() {
+        for cy in 0..ncls {
+            for cx in 0..ncls {
+                let e = &mut ext[((si * ncls + cy) * ncls + cx) * cout..][..cout];
+                for ky in 0..k {
+                    for kx in 0..k {
+                        let listed = tap_index(transposed, cy, ky, s, p).is_some() && tap_index(transposed, cx, kx, s, p).is_some();
+                        let coef = if listed { -(M::OFFSET as i32) } else { x.zero_point };
+                        if coef == 0 {
+                            continue;
+                        }
+                        let row0 = (ky * k + kx) * cin_total + ci_off;
+                        for r in weights[row0 * cout..(row0 + x.channels) * cout].chunks_exact(cout) {
+                            for (a, &wv) in e.iter_mut().zip(r) {
+                                *a = a.wrapping_add(coef.wrapping_mul(wv as i32));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        ci_off += x.channels;
+    }
+
+    let mut sums: [Sums; 2] = [[[0; CO_BLOCK]; MAX_NP]; 2];
+    let mut taps = [[(0usize, 0usize); MAX_TAPS]; 2];
+    let zeros = [0i32; CO_BLOCK];
+    for oy in 0..ho {
+        let cy = if transposed { oy % s } else { 0 };
+        // Listed kernel rows and the input row each reads (None: outside the input).
+        let mut kys = [(0usize, None::<usize>); 7];
+        let mut nky = 0;
+        for ky in 0..k {
+            if let Some(iy) = tap_index(transposed, oy, ky, s, p) {
+                kys[nky] = (ky, usize::try_from(iy).ok().filter(|&v| v < h));
+                nky += 1;
+            }
+        }
+        for cx in 0..ncls {
+            if cx >= wo {
+                break;
+            }
+            // Output columns of this class: ox = cx + dox * j.
+            let dox = if transposed { s } else { 1 };
+            let npx = (wo - cx).div_ceil(dox);
+            // Listed kernel columns and the input column of pixel j = 0 (pixel j adds j * cstep).
+            let mut kxs = [(0usize, 0isize); 7];
+            let mut nkx = 0;
+            for kx in 0..k {
+                if let Some(ix) = tap_index(transposed, cx, kx, s, p) {
+                    kxs[nkx] = (kx, ix);
+                    nkx += 1;
+                }
+            }
+            let (ix_min, ix_max) = if nkx == 0 { (0, 0) } else { kxs[..nkx].iter().fold((isize::MAX, isize::MIN), |(a, b), &(_, ix)| (a.min(ix), b.max(ix))) };
+            let kspan = (ix_max - ix_min) as usize + 1;
+            // Pixels per strip: nky * (kspan + (nj - 1) * cstep) * cpad_sum <= cap.
+            let per_col = nky.max(1) * cpad_sum;
+            let cols = cap / per_col;
+            if cols < kspan {
+                return Err(ShapeError); // excluded by the size check above
+            }
+            let nj_max = ((cols - kspan) / cstep + 1).min(npx);
+            let mut j0 = 0;
+            while j0 < npx {
+                let nj = nj_max.min(npx - j0);
+                let ncols = kspan + (nj - 1) * cstep;
+                let col0 = ix_min + (j0 * cstep) as isize; // input column of buffer column 0
+                // Fill the window of every source: [source][row][column][cpad].
+                let mut base = 0;
+                let mut ntaps = [0usize; 2];
+                let mut ci_off = 0;
+                for (si, x) in srcs.iter().enumerate() {
+                    let cp = cpad[si];
+                    let zp = M::enc(x.zero_point as i8); // in range: checked above
+                    for (r, &(ky, iy)) in kys[..nky].iter().enumerate() {
+                        for c in 0..ncols {
+                            let dst = &mut buf[base + (r * ncols + c) * cp..][..cp];
+                            let ix = usize::try_from(col0 + c as isize).ok().filter(|&v| v < w);
+                            match (iy, ix) {
+                                (Some(iy), Some(ix)) => {
+                                    let px = &x.data[(iy * w + ix) * x.channels..][..x.channels];
+                                    for (d, &v) in dst.iter_mut().zip(px) {
+                                        *d = M::enc(v);
+                                    }
+                                }
+                                _ => dst[..x.channels].fill(zp),
+                            }
+                            dst[x.channels..].fill(M::E::default());
+                        }
+                        for (t, &(kx, ix0)) in kxs[..nkx].iter().enumerate() {
+                            let col = (ix0 - ix_min) as usize;
+                            taps[si][r * nkx + t] = ((ky * k + kx) * cin_total + ci_off, base + (r * ncols + col) * cp);
+                        }
+                    }
+                    ntaps[si] = nky * nkx;
+                    base += nky * ncols * cp;
+                    ci_off += x.channels;
+                }
+                let mut co0 = 0;
+                while co0 < cout {
+                    let (width, np) = M::shape(cout - co0);
+                    let nco = width.min(cout - co0);
+                    let mut jt = 0;
+                    while jt < nj {
+                        let npt = np.min(nj - jt);
+                        for (si, x) in srcs.iter().enumerate() {
+                            let e = &ext[((si * ncls + cy) * ncls + cx) * cout + co0..][..nco];
+                            let sm = &mut sums[si];
+                            if ntaps[si] > 0 {
+                                let t = Tile {
+                                    buf,
+                                    taps: &taps[si][..ntaps[si]],
+                                    pix0: jt * cstep * cpad[si],
+                                    pstep: cstep * cpad[si],
+                                    groups: cpad[si] / M::GROUP,
+                                    cin: x.channels,
+                                    w: weights,
+                                    cout,
+                                    co0,
+                                    nco,
+                                    np: npt,
+                                };
+                                m.tile(&t, sm)?;
+                            } else {
+                                for row in sm.iter_mut().take(npt) {
+                                    row[..nco].fill(0);
+                                }
+                            }
+                            for row in sm.iter_mut().take(npt) {
+                                for (a, &b) in row[..nco].iter_mut().zip(e) {
+                                    *a = a.wrapping_add(b);
+                                }
+                            }
+                        }
+                        let [s0, s1] = &sums;
+                        for (jj, (r0, r1)) in s0.iter().zip(s1).take(npt).enumerate() {
+                            let ox = cx + (j0 + jt + jj) * dox;
+                            emit((oy * wo + ox) * cout, co0, nco, r0, if nsrc > 1 { r1 } else { &zeros });
+                        }
+                        jt += npt;
+                    }
+                    co0 += nco;
+                }
+                j0 += nj;
+            }
+        }
+    }
+    Ok(true)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn conv2d_with<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
+    ensure(params.len() == g.cout * CONV_PARAMS)?;
+    ensure(!matches!(g.act, Activation::Sigmoid | Activation::Tanh))?;
+    let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
+    let n = out.len();
+    let act = g.act;
+    let done = conv_sums(m, &[src], g, transposed, weights, n, &mut raw, &mut ext, |obase, co0, nco, s0, _| {
+        let o = &mut out[obase + co0..obase + co0 + nco];
+        for (c, (y, &sv)) in o.iter_mut().zip(s0).enumerate() {
+            let row = &params[(co0 + c) * CONV_PARAMS..(co0 + c + 1) * CONV_PARAMS];
+            *y = int8::conv_output(row[0] as i64 + sv as i64, row, act, zp_out);
+        }
+    })?;
+    if done {
+        Ok(())
+    } else {
+        int8::conv2d_i8(src, g, transposed, weights, params, zp_out, out)
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn conv_lstm_with<M: Micro>(
+    m: M,
+    x: QSource<'_>,
+    h: &mut [i8],
+    zp_h: i32,
+    c: &mut [i16],
+    channels: usize,
+    hw: (usize, usize),
+    kernel: usize,
+    weights: &[i8],
+    params: &[i32],
+    gates: &mut [i16],
+) -> Result<LstmStats, ShapeError> {
+    let pixels = hw.0 * hw.1;
+    ensure(channels > 0 && h.len() == pixels * channels && c.len() == h.len() && gates.len() == 4 * h.len())?;
+    ensure(params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
+    let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 4 * channels, act: Activation::None };
+    let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
+    let n = gates.len();
+    let hsrc = QSource { data: &*h, channels, zero_point: zp_h };
+    let done = conv_sums(m, &[x, hsrc], &g, false, weights, n, &mut raw, &mut ext, |obase, co0, nco, s0, s1| {
+        let o = &mut gates[obase + co0..obase + co0 + nco];
+        for (cc, ((y, &a), &b)) in o.iter_mut().zip(s0).zip(s1).enumerate() {
+            let co = co0 + cc;
+            *y = int8::lstm_gate(&params[co * LSTM_PARAMS..(co + 1) * LSTM_PARAMS], a as i64, b as i64);
+        }
+    })?;
+    if !done {
+        return int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates);
+    }
+    int8::lstm_finish(gates, h, zp_h, c, channels, params)
+}
+
+fn disparity_head_with<M: Micro>(m: M, x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
+    ensure(params.len() == 3)?;
+    let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 1, act: Activation::None };
+    let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
+    let n = out.len();
+    let done = conv_sums(m, &[x], &g, false, weights, n, &mut raw, &mut ext, |obase, _, _, s0, _| {
+        out[obase] = int8::disparity_output(params, s0[0] as i64);
+    })?;
+    if done {
+        Ok(())
+    } else {
+        int8::disparity_head_i8(x, hw, kernel, weights, params, out)
+    }
+}
+
+/// [`int8::conv2d_i8`] with AVX-512 VNNI (the reference where the CPU lacks it or the layer is
+/// outside this engine's limits). Same contract, same bits.
+pub fn conv2d_avx512vnni(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
+    match Vnni::new() {
+        Some(m) => conv2d_with(m, src, g, transposed, weights, params, zp_out, out),
+        None => int8::conv2d_i8(src, g, transposed, weights, params, zp_out, out),
+    }
+}
+
+/// [`int8::conv2d_i8`] with AVX2 (the reference where the CPU lacks it or the layer is outside
+/// this engine's limits). Same contract, same bits.
+pub fn conv2d_avx2(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
+    match Avx2::new() {
+        Some(m) => conv2d_with(m, src, g, transposed, weights, params, zp_out, out),
+        None => int8::conv2d_i8(src, g, transposed, weights, params, zp_out, out),
+    }
+}
+
+/// [`int8::conv_lstm_i8`] with the gate conv on AVX-512 VNNI. Same contract, same bits.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_lstm_avx512vnni(
+    x: QSource<'_>,
+    h: &mut [i8],
+    zp_h: i32,
+    c: &mut [i16],
+    channels: usize,
+    hw: (usize, usize),
+    kernel: usize,
+    weights: &[i8],
+    params: &[i32],
+    gates: &mut [i16],
+) -> Result<LstmStats, ShapeError> {
+    match Vnni::new() {
+        Some(m) => conv_lstm_with(m, x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
+        None => int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
+    }
+}
+
+/// [`int8::conv_lstm_i8`] with the gate conv on AVX2. Same contract, same bits.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_lstm_avx2(
+    x: QSource<'_>,
+    h: &mut [i8],
+    zp_h: i32,
+    c: &mut [i16],
+    channels: usize,
+    hw: (usize, usize),
+    kernel: usize,
+    weights: &[i8],
+    params: &[i32],
+    gates: &mut [i16],
+) -> Result<LstmStats, ShapeError> {
+    match Avx2::new() {
+        Some(m) => conv_lstm_with(m, x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
+        None => int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
+    }
+}
+
+/// [`int8::disparity_head_i8`] with the conv on AVX-512 VNNI. Same contract, same bits.
+pub fn disparity_head_avx512vnni(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
+    match Vnni::new() {
+        Some(m) => disparity_head_with(m, x, hw, kernel, weights, params, out),
+        None => int8::disparity_head_i8(x, hw, kernel, weights, params, out),
+    }
+}
+
+/// [`int8::disparity_head_i8`] with the conv on AVX2. Same contract, same bits.
+pub fn disparity_head_avx2(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
+    match Avx2::new() {
+        Some(m) => disparity_head_with(m, x, hw, kernel, weights, params, out),
+        None => int8::disparity_head_i8(x, hw, kernel, weights, params, out),
+    }
+}

@@ -1,0 +1,74 @@
+//! x86-64 kernels: CPU feature detection and the int8 twins of [`super::int8`] for AVX2 and
+//! AVX-512 VNNI ([`int8`]). Everything here returns the bits of the scalar references.
+//!
+//! Detection reads `cpuid` and, when the OS enables `xsave`, `xgetbv(0)` (XCR0), so a tier is only
+//! offered when both the CPU has the instructions and the OS saves the registers they use. The
+//! result is computed once and cached in an atomic (no locks; a race computes it twice, the same).
+#![allow(unsafe_code)]
+
+pub mod int8;
+
+use core::arch::x86_64::{CpuidResult, __cpuid, __cpuid_count};
+use core::sync::atomic::{AtomicU8, Ordering};
+
+/// What this CPU and OS can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CpuFeatures {
+    /// AVX2 with the OS saving the ymm state.
+    pub avx2: bool,
+    /// AVX-512 F, BW, VL, VBMI and VNNI with the OS saving the zmm and mask state.
+    pub avx512vnni: bool,
+}
+
+const KNOWN: u8 = 0x80;
+const AVX2: u8 = 1;
+const VNNI: u8 = 2;
+static CACHE: AtomicU8 = AtomicU8::new(0);
+
+/// XCR0, the state components the OS saves.
+///
+/// # Safety
+/// The OS has enabled `xgetbv` (cpuid leaf 1 reports OSXSAVE).
+#[target_feature(enable = "xsave")]
+unsafe fn xcr0() -> u64 {
+    // SAFETY: the caller guarantees OSXSAVE, so `xgetbv` with ECX = 0 is a valid instruction here.
+    unsafe { core::arch::x86_64::_xgetbv(0) }
+}
+
+fn detect() -> u8 {
+    let CpuidResult { eax: max_leaf, .. } = __cpuid(0);
+    if max_leaf < 7 {
+        return 0;
+    }
+    let l1 = __cpuid(1);
+    let l7 = __cpuid_count(7, 0);
+    let osxsave = l1.ecx & (1 << 27) != 0;
+    let avx = l1.ecx & (1 << 28) != 0;
+    if !osxsave || !avx {
+        return 0;
+    }
+    // SAFETY: cpuid leaf 1 reports OSXSAVE (checked just above), so the OS has enabled `xgetbv`
+    // and the `xsave` feature that `xcr0` is compiled with is present.
+    let xcr0 = unsafe { xcr0() };
+    let ymm_os = xcr0 & 0b110 == 0b110; // SSE and AVX state
+    let zmm_os = xcr0 & 0b1110_0110 == 0b1110_0110; // plus opmask, ZMM_Hi256, Hi16_ZMM
+    let bit = |r: u32, b: u32| r & (1 << b) != 0;
+    let avx2 = ymm_os && bit(l7.ebx, 5);
+    let avx512 = zmm_os
+        && bit(l7.ebx, 16) // avx512f
+        && bit(l7.ebx, 30) // avx512bw
+        && bit(l7.ebx, 31) // avx512vl
+        && bit(l7.ecx, 1) // avx512vbmi
+        && bit(l7.ecx, 11); // avx512vnni
+    (if avx2 { AVX2 } else { 0 }) | (if avx2 && avx512 { VNNI } else { 0 })
+}
+
+/// The CPU's features (detected on the first call, then cached).
+pub fn cpu() -> CpuFeatures {
+    let mut v = CACHE.load(Ordering::Relaxed);
+    if v & KNOWN == 0 {
+        v = detect() | KNOWN;
+        CACHE.store(v, Ordering::Relaxed);
+    }
+    CpuFeatures { avx2: v & AVX2 != 0, avx512vnni: v & VNNI != 0 }
+}

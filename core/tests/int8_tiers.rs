@@ -1,0 +1,311 @@
+//! Every int8 kernel tier this host runs returns the scalar reference's bits, on random shapes and
+//! values (seeded) chosen to hit every tail: channels not multiples of 2, 4, 16 or 64, width 1,
+//! stride 2, kernels 1, 3, 5, 7, transposed convs with every padding and crop, two-source ConvLSTM
+//! gate convs, zero points -128 and 127, weights +-127 and -128, strips of wide rows, and layers past
+//! the fast engines' limits (which must fall back to the reference).
+//!
+//! A tier the CPU should have is not skipped: `/proc/cpuinfo`'s flags (when the file exists) and
+//! `DSN_EXPECT_TIERS` (a comma-separated list of tier names) name tiers that must be available, and
+//! the test fails if one is not. The tiers that ran are printed (`-- --nocapture`).
+
+use dsn_core::kernels::conv::ConvGeometry;
+use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS, LSTM_PARAMS};
+use dsn_core::{Activation, Int8Kernels, Tier};
+
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+    fn range(&mut self, lo: i64, hi: i64) -> i64 {
+        lo + (self.next() % (hi - lo + 1) as u64) as i64
+    }
+    fn pick<T: Copy>(&mut self, v: &[T]) -> T {
+        v[self.below(v.len())]
+    }
+    /// int8 activations: uniform, or (one case in four) mostly the extremes.
+    fn acts(&mut self, n: usize) -> Vec<i8> {
+        let extreme = self.below(4) == 0;
+        (0..n).map(|_| if extreme && self.below(2) == 0 { self.pick(&[-128i8, 127]) } else { self.next() as i8 }).collect()
+    }
+    /// Weights in [-127, 127]; one case in four mostly +-127; `allow_min` adds some -128.
+    fn weights(&mut self, n: usize, allow_min: bool) -> Vec<i8> {
+        let extreme = self.below(4) == 0;
+        (0..n)
+            .map(|_| {
+                if allow_min && self.below(8) == 0 {
+                    -128
+                } else if extreme && self.below(2) == 0 {
+                    self.pick(&[-127i8, 127])
+                } else {
+                    self.range(-127, 127) as i8
+                }
+            })
+            .collect()
+    }
+    fn zero_point(&mut self) -> i32 {
+        match self.below(4) {
+            0 => -128,
+            1 => 127,
+            _ => self.range(-128, 127) as i32,
+        }
+    }
+    /// A multiplier near `target` (times a factor in [0.25, 4]).
+    fn mult(&mut self, target: f64) -> Multiplier {
+        let f = 2f64.powf(self.range(-200, 200) as f64 / 100.0);
+        Multiplier::from_real(target * f).unwrap_or(Multiplier { m: 1 << 30, shift: 0 })
+    }
+}
+
+fn cpuinfo_flags() -> Vec<String> {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("flags")).map(|l| l.split_whitespace().map(str::to_owned).collect()))
+        .unwrap_or_default()
+}
+
+/// The tiers this host must run: from `/proc/cpuinfo` and `DSN_EXPECT_TIERS`.
+fn expected_tiers() -> Vec<Tier> {
+    let flags = cpuinfo_flags();
+    let has = |f: &str| flags.iter().any(|x| x == f);
+    let mut out = vec![Tier::Scalar];
+    if has("avx2") {
+        out.push(Tier::Avx2);
+    }
+    if ["avx512f", "avx512bw", "avx512vl", "avx512vbmi", "avx512_vnni"].iter().all(|f| has(f)) {
+        out.push(Tier::Avx512Vnni);
+    }
+    if let Ok(list) = std::env::var("DSN_EXPECT_TIERS") {
+        for name in list.split(',').filter(|s| !s.trim().is_empty()) {
+            out.push(Tier::from_name(name).unwrap_or_else(|| panic!("DSN_EXPECT_TIERS: unknown tier {name:?}")));
+        }
+    }
+    out
+}
+
+/// The fast tiers to compare (every available one but the reference), after checking that every
+/// expected tier is available.
+fn tiers() -> Vec<Int8Kernels> {
+    for t in expected_tiers() {
+        assert!(t.available(), "tier {t} is expected on this host (cpuinfo / DSN_EXPECT_TIERS) but not detected");
+    }
+    let ran: Vec<Tier> = Tier::ALL.into_iter().filter(|t| t.available()).collect();
+    println!("tiers available and compared with scalar: {:?}", ran.iter().map(|t| t.name()).collect::<Vec<_>>());
+    ran.into_iter().filter(|&t| t != Tier::Scalar).map(|t| Int8Kernels::for_tier(t).unwrap()).collect()
+}
+
+fn conv_params(rng: &mut Rng, cout: usize, target: f64) -> Vec<i32> {
+    let mut p = Vec::with_capacity(cout * CONV_PARAMS);
+    for _ in 0..cout {
+        let pos = rng.mult(target);
+        let neg = rng.mult(target * 0.1);
+        p.extend_from_slice(&[rng.range(-200_000, 200_000) as i32, pos.m, pos.shift, neg.m, neg.shift]);
+    }
+    p
+}
+
+struct ConvCase {
+    h: usize,
+    w: usize,
+    cin: usize,
+    cout: usize,
+    k: usize,
+    s: usize,
+    p: usize,
+    transposed: bool,
+    out_hw: (usize, usize),
+}
+
+fn random_conv(rng: &mut Rng) -> ConvCase {
+    let transposed = rng.below(4) == 0;
+    let h = rng.range(1, 12) as usize;
+    let w = rng.pick(&[1usize, 1, 2, 3, 5, 7, 8, 9, 13, 17, 24]);
+    let cin = rng.pick(&[1usize, 2, 3, 4, 5, 7, 8, 15, 16, 17, 31, 33, 63, 64, 65, 70]);
+    let cout = rng.pick(&[1usize, 2, 3, 5, 8, 15, 16, 17, 24, 31, 32, 33, 47, 48, 63, 64, 65, 80, 127, 130]);
+    if transposed {
+        let (k, s) = (3, 2);
+        let p = rng.below(3);
+        let max = |n: usize| ((n - 1) * s + k + (s - 1) - 2 * p).max(1);
+        let out_hw = (rng.range(1, max(h) as i64) as usize, rng.range(1, max(w) as i64) as usize);
+        ConvCase { h, w, cin, cout, k, s, p, transposed, out_hw }
+    } else {
+        let k = rng.pick(&[1usize, 3, 3, 5, 7]);
+        let s = rng.pick(&[1usize, 2]);
+        let p = k / 2;
+        let out = |n: usize| (n + 2 * p - k) / s + 1;
+        let (h, w) = (h.max(k.saturating_sub(2 * p)), w.max(k.saturating_sub(2 * p)));
+        ConvCase { h, w, cin, cout, k, s, p, transposed, out_hw: (out(h), out(w)) }
+    }
+}
+
+fn run_conv_case(rng: &mut Rng, c: &ConvCase, tiers: &[Int8Kernels], label: &str) {
+    let x = rng.acts(c.h * c.w * c.cin);
+    let allow_min = rng.below(10) == 0;
+    let wt = rng.weights(c.k * c.k * c.cin * c.cout, allow_min);
+    let target = 40.0 / (74.0 * 73.0 * ((c.k * c.k * c.cin) as f64).sqrt());
+    let params = conv_params(rng, c.cout, target);
+    let zp_x = rng.zero_point();
+    let zp_y = rng.zero_point();
+    let act = rng.pick(&[Activation::None, Activation::Relu, Activation::LeakyRelu(0.1)]);
+    let g = ConvGeometry { in_hw: (c.h, c.w), out_hw: c.out_hw, kernel: c.k, stride: c.s, pad: c.p, cout: c.cout, act };
+    let src = QSource { data: &x, channels: c.cin, zero_point: zp_x };
+    let n = c.out_hw.0 * c.out_hw.1 * c.cout;
+    let mut want = vec![0i8; n];
+    (Int8Kernels::SCALAR.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut want).unwrap();
+    for t in tiers {
+        let mut got = vec![0x55u8 as i8; n];
+        (t.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
+        if got != want {
+            let i = got.iter().zip(&want).position(|(a, b)| a != b).unwrap();
+            panic!(
+                "{label}: tier {} differs from scalar at element {i} (pixel {}, channel {}): {} vs {}; {}x{}x{} -> {:?}x{} k{} s{} p{} transposed {} zp {zp_x}/{zp_y} {act:?}",
+                t.tier(),
+                i / c.cout,
+                i % c.cout,
+                got[i],
+                want[i],
+                c.h,
+                c.w,
+                c.cin,
+                c.out_hw,
+                c.cout,
+                c.k,
+                c.s,
+                c.p,
+                c.transposed
+            );
+        }
+    }
+}
+
+#[test]
+fn conv_tiers_match_scalar() {
+    let tiers = tiers();
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    for case in 0..600 {
+        let c = random_conv(&mut rng);
+        run_conv_case(&mut rng, &c, &tiers, &format!("case {case}"));
+    }
+}
+
+#[test]
+fn conv_tiers_match_scalar_on_wide_rows_and_past_limits() {
+    let tiers = tiers();
+    let mut rng = Rng(12345);
+    let cases = [
+        // Rows wider than one stack buffer: several strips per output row.
+        ConvCase { h: 3, w: 300, cin: 64, cout: 20, k: 3, s: 1, p: 1, transposed: false, out_hw: (3, 300) },
+        ConvCase { h: 4, w: 260, cin: 67, cout: 70, k: 3, s: 2, p: 1, transposed: false, out_hw: (2, 130) },
+        ConvCase { h: 3, w: 200, cin: 130, cout: 16, k: 3, s: 2, p: 1, transposed: true, out_hw: (6, 400) },
+        ConvCase { h: 2, w: 190, cin: 30, cout: 9, k: 7, s: 2, p: 3, transposed: false, out_hw: (1, 95) },
+        // The input window of one output pixel does not fit the buffer: the reference runs.
+        ConvCase { h: 3, w: 3, cin: 1200, cout: 5, k: 7, s: 1, p: 3, transposed: false, out_hw: (3, 3) },
+        // 128 * 128 * K * K * Cin reaches 2^31: the reference runs.
+        ConvCase { h: 2, w: 2, cin: 2700, cout: 3, k: 7, s: 1, p: 3, transposed: false, out_hw: (2, 2) },
+        // Representative layers.
+        ConvCase { h: 12, w: 16, cin: 128, cout: 128, k: 3, s: 1, p: 1, transposed: false, out_hw: (12, 16) },
+        ConvCase { h: 6, w: 8, cin: 256, cout: 128, k: 3, s: 2, p: 1, transposed: true, out_hw: (12, 16) },
+        ConvCase { h: 24, w: 32, cin: 3, cout: 16, k: 7, s: 2, p: 3, transposed: false, out_hw: (12, 16) },
+    ];
+    for (i, c) in cases.iter().enumerate() {
+        run_conv_case(&mut rng, c, &tiers, &format!("fixed case {i}"));
+    }
+}
+
+#[test]
+fn lstm_tiers_match_scalar() {
+    let tiers = tiers();
+    let mut rng = Rng(0xD1B5_4A32_D192_ED03);
+    for case in 0..200 {
+        let (h, w) = (rng.range(1, 9) as usize, rng.pick(&[1usize, 2, 3, 6, 8, 11]));
+        let cx = rng.pick(&[1usize, 3, 4, 5, 8, 16, 17, 33, 64]);
+        let ch = rng.pick(&[1usize, 2, 3, 4, 5, 8, 9, 16, 17, 32]);
+        let k = rng.pick(&[1usize, 3, 3, 5]);
+        let x = rng.acts(h * w * cx);
+        let h0 = rng.acts(h * w * ch);
+        let c0: Vec<i16> = (0..h * w * ch).map(|_| rng.next() as i16 >> rng.below(8)).collect();
+        let wt = rng.weights(k * k * (cx + ch) * 4 * ch, false);
+        let (zp_x, zp_h) = (rng.zero_point(), rng.zero_point());
+        let tx = 8000.0 / (74.0 * 73.0 * ((k * k * cx) as f64).sqrt());
+        let th = 8000.0 / (74.0 * 73.0 * ((k * k * ch) as f64).sqrt());
+        let mut params = Vec::new();
+        for _ in 0..4 * ch {
+            let (mx, mh) = (rng.mult(tx), rng.mult(th));
+            params.extend_from_slice(&[rng.range(-100_000, 100_000) as i32, mx.m, mx.shift, rng.range(-100_000, 100_000) as i32, mh.m, mh.shift]);
+        }
+        let kexp = rng.range(9, 14) as i32;
+        let mo = Multiplier::from_real(2f64.powi(-30) / (1.0 / 100.0)).unwrap();
+        params.extend_from_slice(&[mo.m, mo.shift, kexp, 0, 0, 0]);
+        assert_eq!(params.len(), (4 * ch + 1) * LSTM_PARAMS);
+        let src = QSource { data: &x, channels: cx, zero_point: zp_x };
+        let run = |kern: &Int8Kernels| {
+            let (mut hh, mut cc, mut gg) = (h0.clone(), c0.clone(), vec![0x5555i16; 4 * h * w * ch]);
+            let stats = (kern.conv_lstm)(src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
+            (hh, cc, gg, stats)
+        };
+        let want = run(&Int8Kernels::SCALAR);
+        for t in &tiers {
+            let got = run(t);
+            assert!(got == want, "case {case}: tier {} differs from scalar: {h}x{w} x {cx} + h {ch}, k {k}, zp {zp_x}/{zp_h}", t.tier());
+        }
+    }
+}
+
+#[test]
+fn disparity_tiers_match_scalar() {
+    let tiers = tiers();
+    let mut rng = Rng(77);
+    for case in 0..150 {
+        let (h, w) = (rng.range(1, 10) as usize, rng.pick(&[1usize, 2, 5, 16, 17, 40]));
+        let cin = rng.pick(&[1usize, 3, 4, 8, 16, 19, 32]);
+        let k = rng.pick(&[1usize, 3, 5, 7]);
+        let x = rng.acts(h * w * cin);
+        let wt = rng.weights(k * k * cin, false);
+        let m = rng.mult(20000.0 / (74.0 * 73.0 * ((k * k * cin) as f64).sqrt()));
+        let params = [rng.range(-100_000, 100_000) as i32, m.m, m.shift];
+        let src = QSource { data: &x, channels: cin, zero_point: rng.zero_point() };
+        let mut want = vec![0i16; h * w];
+        (Int8Kernels::SCALAR.disparity_head)(src, (h, w), k, &wt, &params, &mut want).unwrap();
+        for t in &tiers {
+            let mut got = vec![0x5555i16; h * w];
+            (t.disparity_head)(src, (h, w), k, &wt, &params, &mut got).unwrap();
+            assert_eq!(got, want, "case {case}: tier {} {h}x{w}x{cin} k{k}", t.tier());
+        }
+    }
+}
+
+#[test]
+fn tiers_check_shapes_like_scalar() {
+    let tiers = tiers();
+    let g = ConvGeometry { in_hw: (2, 2), out_hw: (2, 2), kernel: 3, stride: 1, pad: 1, cout: 1, act: Activation::None };
+    let x = [0i8; 4];
+    let src = |d| QSource { data: d, channels: 1, zero_point: 0 };
+    for t in tiers.iter().chain([&Int8Kernels::SCALAR]) {
+        let mut out = [0i8; 4];
+        assert!((t.conv2d)(src(&x[..3]), &g, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
+        assert!((t.conv2d)(src(&x), &g, false, &[0; 9], &[0; 4], 0, &mut out).is_err());
+        assert!((t.conv2d)(src(&x), &g, false, &[0; 8], &[0; 5], 0, &mut out).is_err());
+        assert!((t.conv2d)(src(&x), &g, false, &[0; 9], &[0; 5], 0, &mut out[..3]).is_err());
+        let sig = ConvGeometry { act: Activation::Sigmoid, ..g };
+        assert!((t.conv2d)(src(&x), &sig, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
+        let zero_stride = ConvGeometry { stride: 0, ..g };
+        assert!((t.conv2d)(src(&x), &zero_stride, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
+        // A zero point outside int8 is not in the contract, but must give the reference's bits.
+        let mut want = [0i8; 4];
+        let wild = QSource { data: &x, channels: 1, zero_point: 300 };
+        (Int8Kernels::SCALAR.conv2d)(wild, &g, false, &[1; 9], &[0, 1 << 30, -10, 0, 0], 0, &mut want).unwrap();
+        (t.conv2d)(wild, &g, false, &[1; 9], &[0, 1 << 30, -10, 0, 0], 0, &mut out).unwrap();
+        assert_eq!(out, want);
+        let (mut hh, mut cc, mut gg) = ([0i8; 4], [0i16; 4], [0i16; 16]);
+        assert!((t.conv_lstm)(src(&x), &mut hh, 0, &mut cc, 1, (2, 2), 3, &[0; 18 * 4], &[0; 30], &mut gg).is_err());
+        assert!((t.disparity_head)(src(&x), (2, 2), 3, &[0; 9], &[0; 2], &mut [0; 4]).is_err());
+        assert!((t.disparity_head)(src(&x), (2, 2), 3, &[0; 9], &[0; 3], &mut [0; 3]).is_err());
+    }
+}
