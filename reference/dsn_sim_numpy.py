@@ -421,7 +421,14 @@ class Int8Engine:
             x = self.vals[l["inputs"][0]]
             _, zp_x = self.q(l["inputs"][0])
             if op == "concat":
-                self.vals[l["outputs"][0]] = np.concatenate([x, self.vals[l["inputs"][1]]], axis=2)
+                # Each input requantized onto the output's grid (numerics.md 4.1).
+                y = l["outputs"][0]
+                _, zp_y = self.q(y)
+                _, zp_c = self.q(l["inputs"][1])
+                tab = b.tensors[l["bias"]]["data"].reshape(2, 2).astype(np.int64)
+                ya = zp_y + requant(x - zp_x, tab[0, 0], tab[0, 1])
+                yc = zp_y + requant(self.vals[l["inputs"][1]] - zp_c, tab[1, 0], tab[1, 1])
+                self.vals[y] = np.clip(np.concatenate([ya, yc], axis=2), -128, 127)
                 continue
             if op == "activation":
                 raise ValueError("no standalone activation at int8")

@@ -371,9 +371,17 @@ impl<'m, 'a> Executor<'m, 'a> {
             Op::Concat => {
                 let b = self.desc(l.inputs[1])?;
                 let y = self.desc(l.outputs[0])?;
+                let params = table(l.bias)?;
                 let ranges = [self.range(&x)?, self.range(&b)?, self.range(&y)?];
                 let [ab, bb, yb] = split_many(self.arena, ranges)?;
-                concat::concat(cast::<i8>(ab)?, cin, cast::<i8>(bb)?, b.dims[2] as usize, h * w, cast_mut::<i8>(yb)?)?;
+                int8::concat_i8(
+                    QSource { data: cast::<i8>(ab)?, channels: cin, zero_point: x.zero_point },
+                    QSource { data: cast::<i8>(bb)?, channels: b.dims[2] as usize, zero_point: b.zero_point },
+                    h * w,
+                    params,
+                    y.zero_point,
+                    cast_mut::<i8>(yb)?,
+                )?;
             }
             Op::ConvLstm => {
                 let hs = self.desc(l.inputs[1])?;

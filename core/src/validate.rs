@@ -168,7 +168,9 @@ fn check_layer(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
             return Err(bad("output slots disagree with the op"));
         }
     }
-    if weighted == (l.weight == NO_TENSOR) || weighted == (l.bias == NO_TENSOR) {
+    // An int8 concat has a requantization table in the bias slot and no weight.
+    let table_only = l.op == Op::Concat && l.precision == Precision::I8;
+    if weighted == (l.weight == NO_TENSOR) || (weighted || table_only) == (l.bias == NO_TENSOR) {
         return Err(bad("weight slots disagree with the op"));
     }
     // Every activation tensor of the layer is an arena tensor of the layer's dtype (f32 layers: f32,
@@ -266,9 +268,12 @@ fn check_layer(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
             if l.act != Activation::None {
                 return Err(bad("concat has no activation"));
             }
-            let same = |a: &TensorDesc, b: &TensorDesc| a.dtype == b.dtype && a.scale.to_bits() == b.scale.to_bits() && a.zero_point == b.zero_point;
-            if !same(&x, &b) || !same(&x, &out) {
-                return Err(bad("concat inputs and output must share dtype, scale and zero point"));
+            if table_only {
+                let bs = slot(m, index, l.bias)?;
+                if bs.region != Region::Weights || bs.dtype != DType::I32 {
+                    return Err(bad("an int8 concat's table is an i32 weight tensor"));
+                }
+                return check_int8_params(m, index, &l, &bs, cout);
             }
             Ok(())
         }
@@ -457,7 +462,8 @@ fn check_int8_params(m: &Model<'_>, index: usize, l: &LayerDesc, table: &TensorD
         Op::DisparityHead => (1, 3),
         Op::PoseHead => (6, 3),
         Op::ConvLstm => (cout + 1, 6),
-        Op::Concat | Op::Activation => return Err(bad("no parameter table for this op")),
+        Op::Concat => (2, 2),
+        Op::Activation => return Err(bad("no parameter table for this op")),
     };
     if table.dims != [rows as u16, cols as u16, 1, 1] || rows > u16::MAX as usize {
         return Err(bad("int8 parameter table has the wrong dims"));
@@ -466,6 +472,7 @@ fn check_int8_params(m: &Model<'_>, index: usize, l: &LayerDesc, table: &TensorD
     let pairs: &[usize] = match l.op {
         Op::Conv | Op::ConvTranspose => &[1, 3],
         Op::DisparityHead | Op::PoseHead => &[1],
+        Op::Concat => &[0],
         _ => &[1, 4],
     };
     for r in 0..if l.op == Op::ConvLstm { cout } else { rows } {
@@ -480,6 +487,11 @@ fn check_int8_params(m: &Model<'_>, index: usize, l: &LayerDesc, table: &TensorD
         Op::Conv | Op::ConvTranspose => {
             if y.dtype != DType::I8 {
                 return Err(bad("int8 convs write int8 activations"));
+            }
+        }
+        Op::Concat => {
+            if y.dtype != DType::I8 || t(l.inputs[1])?.dtype != DType::I8 {
+                return Err(bad("an int8 concat reads and writes int8"));
             }
         }
         Op::DisparityHead => {

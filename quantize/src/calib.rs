@@ -232,7 +232,12 @@ fn split_at_resets(frames: Vec<(u32, Vec<u8>)>, spec: InputSpec) -> Result<Vec<S
     let mut policy = StatePolicy::new(PolicyConfig::default()).map_err(|e| anyhow!("{e:?}"))?;
     let mut runs: Vec<Sequence> = vec![];
     for (i, (n, f)) in frames.into_iter().enumerate() {
-        let thumb = Thumbnail::from_rgb(&f, spec.width, spec.height).map_err(|e| anyhow!("frame {i}: {e:?}")).context("scene-cut thumbnail")?;
+        // Inputs smaller than the thumbnail grid get no scene-cut detection (gaps still reset).
+        let thumb = if spec.width >= 32 && spec.height >= 24 {
+            Thumbnail::from_rgb(&f, spec.width, spec.height).map_err(|e| anyhow!("frame {i}: {e:?}")).context("scene-cut thumbnail")?
+        } else {
+            Thumbnail::default()
+        };
         let seq = Some(n);
         if policy.decide(seq, &thumb).is_some() || runs.is_empty() {
             runs.push(vec![]);

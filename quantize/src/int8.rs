@@ -1,5 +1,5 @@
-//! int8 conversion (docs/numerics.md section 4): min/max calibration over whole sequences with the
-//! ConvLSTM state carried frame to frame, concat groups sharing one range, per-channel symmetric
+//! int8 conversion (docs/numerics.md section 4): calibration over whole sequences with the
+//! ConvLSTM state carried frame to frame, range estimators, requantizing concats, per-channel symmetric
 //! weights, folded biases, requantization multipliers, the cell-state exponent, and the proof that no
 //! int32 reduction overflows. Nothing is written unless every layer passes.
 
@@ -289,14 +289,6 @@ pub fn int8_params(lo: f32, hi: f32) -> (f32, i32) {
     (scale, zp)
 }
 
-fn find(parent: &mut [usize], mut t: usize) -> usize {
-    while parent[t] != t {
-        parent[t] = parent[parent[t]];
-        t = parent[t];
-    }
-    t
-}
-
 fn mult(m: f64, layer: &str, what: &str) -> Result<Multiplier> {
     Multiplier::from_real(m).ok_or_else(|| anyhow!("layer {layer}: {what} multiplier {m:e} is outside the contract's range [2^-32, 2^30)"))
 }
@@ -353,30 +345,16 @@ fn overflow_check(layer: &str, bias: i64, abs_w: i64, times: i64) -> Result<()> 
 /// The int8 parameters of every tensor and layer of `g` from calibrated `ranges`.
 pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Int8Parts> {
     let n = g.tensors.len();
-    // Concat groups share one range.
-    let mut parent: Vec<usize> = (0..n).collect();
-    for l in &g.layers {
-        if l.op == Op::Concat {
-            for &t in l.inputs.iter().chain(&l.outputs) {
-                let (a, b) = (find(&mut parent, t), find(&mut parent, l.outputs[0]));
-                parent[a] = b;
-            }
-        }
-    }
-    let mut group = vec![(f32::INFINITY, f32::NEG_INFINITY); n];
-    for t in 0..n {
-        let r = find(&mut parent, t);
-        let (lo, hi) = ranges.0[t];
-        group[r] = (group[r].0.min(lo), group[r].1.max(hi));
-    }
+    // Every tensor takes its own range; a concat requantizes its inputs onto its output's grid
+    // (docs/numerics.md 4.1), so the recurrent state and the image keep their own fine scales.
     let (a, b) = g.disp_ab;
     let mut tq: Vec<(DType, f32, i32)> = vec![(DType::I8, 1.0, 0); n];
     for t in 0..n {
-        let (lo, hi) = group[find(&mut parent, t)];
+        let (lo, hi) = ranges.0[t];
         if !lo.is_finite() || !hi.is_finite() {
             bail!("tensor {}: no finite calibrated range", g.tensors[t].name);
         }
-        let (s, zp) = int8_params(lo, hi);
+        let (s, zp) = if t == g.input { (1.0 / 255.0, -128) } else { int8_params(lo, hi) };
         tq[t] = (DType::I8, s, zp);
     }
     let mut pose_scale = 1.0f32;
@@ -393,6 +371,16 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Int8Parts> {
     let mut layers = vec![];
     for l in &g.layers {
         let name = &l.name;
+        if l.op == Op::Concat {
+            let (_, s_y, _) = tq[l.outputs[0]];
+            let mut table = vec![];
+            for &t in &l.inputs {
+                let m = mult(tq[t].1 as f64 / s_y as f64, name, "concat")?;
+                table.extend([m.m, m.shift]);
+            }
+            layers.push(Some((vec![], table, [l.inputs.len(), 2, 1, 1])));
+            continue;
+        }
         let Some(w) = &l.weights else {
             if l.op == Op::Activation {
                 bail!("layer {name}: a standalone {} activation is outside the int8 contract (fuse it into the layer before)", l.act.name());

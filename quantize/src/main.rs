@@ -49,8 +49,9 @@ enum Command {
     /// Compare a blob with the float ONNX model it came from on sequences with ground truth (depth
     /// and pose metrics side by side, and the per-frame error of the blob against float).
     Verify {
-        /// The blob.
-        blob: PathBuf,
+        /// The blobs (e.g. an int8 and an f16 blob of the same model), run side by side.
+        #[arg(required = true)]
+        blobs: Vec<PathBuf>,
         /// The float model.
         #[arg(long)]
         onnx: PathBuf,
@@ -60,6 +61,12 @@ enum Command {
         /// Frames per paper-protocol window.
         #[arg(long, default_value_t = 10)]
         window: usize,
+        /// What stands for float: tract running the ONNX, or dsn's f32 path on it.
+        #[arg(long, value_enum, default_value = "tract")]
+        float: dsn_quantize::verify::FloatEngine,
+        /// Only the paper protocol (no sequence protocol, pose metrics or per-frame differences).
+        #[arg(long)]
+        paper_only: bool,
         /// Print every frame's difference, not only each sequence's summary.
         #[arg(long)]
         per_frame: bool,
@@ -115,8 +122,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 m.scratch_len()
             );
         }
-        Command::Verify { blob, onnx, data, window, per_frame, json, quiet } => {
-            let v = dsn_quantize::verify::verify(&blob, &onnx, &data, window, !quiet)?;
+        Command::Verify { blobs, onnx, data, window, float, paper_only, per_frame, json, quiet } => {
+            let opts = dsn_quantize::verify::VerifyOptions { window, sequence: !paper_only, float, progress: !quiet };
+            let v = dsn_quantize::verify::verify(&blobs, &onnx, &data, opts)?;
             print!("{}", v.table(per_frame));
             if let Some(path) = json {
                 let bytes = serde_json::to_vec_pretty(&v)?;

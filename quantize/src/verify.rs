@@ -93,6 +93,47 @@ impl FloatModel {
     }
 }
 
+/// An engine that runs the model one frame at a time, carrying its own state.
+trait Engine {
+    fn reset(&mut self) -> Result<()>;
+    fn step(&mut self, rgb: &[u8]) -> Result<Step>;
+}
+
+impl Engine for FloatModel {
+    fn reset(&mut self) -> Result<()> {
+        FloatModel::reset(self)
+    }
+    fn step(&mut self, rgb: &[u8]) -> Result<Step> {
+        FloatModel::step(self, rgb)
+    }
+}
+
+/// The dsn core running a blob.
+struct BlobEngine<'m, 'a> {
+    exec: Executor<'m, 'a>,
+    width: usize,
+}
+
+impl Engine for BlobEngine<'_, '_> {
+    fn reset(&mut self) -> Result<()> {
+        self.exec.reset_state();
+        Ok(())
+    }
+    fn step(&mut self, rgb: &[u8]) -> Result<Step> {
+        blob_step(&mut self.exec, self.width, rgb)
+    }
+}
+
+/// Which engine stands for float.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FloatEngine {
+    /// tract running the ONNX graph (independent of dsn).
+    Tract,
+    /// dsn's f32 reference path on the ONNX converted in memory (faster; checked against tract by
+    /// the float reference suite).
+    Dsn,
+}
+
 /// Runs the dsn executor on RGB8 frames.
 fn blob_step(exec: &mut Executor<'_, '_>, w: usize, rgb: &[u8]) -> Result<Step> {
     for (y, row) in rgb.chunks_exact(3 * w).enumerate() {
@@ -114,6 +155,8 @@ fn depth_of(disp: &[f32]) -> Vec<f32> {
 pub struct FrameDiff {
     /// Mean over pixels of `|depth_blob - depth_float| / depth_float`.
     pub depth_mean_rel: f64,
+    /// Mean over pixels of `(depth_blob - depth_float) / depth_float`: the bias of the blob's depth.
+    pub depth_bias_rel: f64,
     /// `max |disp_blob - disp_float| / max |disp_float|`.
     pub disparity_normwise: f64,
     /// Largest rotation difference, radians.
@@ -123,15 +166,18 @@ pub struct FrameDiff {
 }
 
 fn diff(blob: &Step, float: &Step) -> FrameDiff {
-    let (mut rel, mut dmax, mut fmax) = (0f64, 0f64, 0f64);
+    let (mut rel, mut bias, mut dmax, mut fmax) = (0f64, 0f64, 0f64, 0f64);
     for (&b, &f) in blob.0.iter().zip(&float.0) {
-        rel += ((1.0 / b as f64) - (1.0 / f as f64)).abs() * f as f64;
+        let r = ((1.0 / b as f64) - (1.0 / f as f64)) * f as f64;
+        rel += r.abs();
+        bias += r;
         dmax = dmax.max((b - f).abs() as f64);
         fmax = fmax.max(f.abs() as f64);
     }
     let (p, q) = (&blob.1, &float.1);
     FrameDiff {
         depth_mean_rel: rel / blob.0.len().max(1) as f64,
+        depth_bias_rel: bias / blob.0.len().max(1) as f64,
         disparity_normwise: if fmax > 0.0 { dmax / fmax } else { 0.0 },
         rotation_rad: (0..3).map(|k| (p[k] - q[k]).abs() as f64).fold(0.0, f64::max),
         translation_mm: (3..6).map(|k| (p[k] - q[k]).abs() as f64).fold(0.0, f64::max),
@@ -168,20 +214,44 @@ pub struct SequenceDiff {
     pub frames: Vec<FrameDiff>,
 }
 
+/// One blob's result.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BlobResult {
+    /// The blob's path.
+    pub path: String,
+    /// Its metrics.
+    pub metrics: EngineMetrics,
+    /// `(blob - float) / float` of the paper protocol's abs-rel.
+    pub paper_abs_rel_change: f64,
+    /// `(blob - float) / float` of the paper protocol's sc-inv.
+    pub paper_sc_inv_change: f64,
+    /// Per-frame differences against float (empty when only the paper protocol ran).
+    pub sequences: Vec<SequenceDiff>,
+}
+
 /// The verify result.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Verify {
+    /// What stood for float.
+    pub float_engine: String,
     /// The float model's metrics.
     pub float: EngineMetrics,
-    /// The blob's metrics.
-    pub blob: EngineMetrics,
-    /// Relative change of each depth metric, `(blob - float) / float`, for abs-rel and sc-inv of
-    /// the paper protocol.
-    pub paper_abs_rel_change: f64,
-    /// See `paper_abs_rel_change`.
-    pub paper_sc_inv_change: f64,
-    /// Per-frame differences.
-    pub sequences: Vec<SequenceDiff>,
+    /// Each blob's.
+    pub blobs: Vec<BlobResult>,
+}
+
+/// What [`verify`] runs.
+#[derive(Clone, Copy, Debug)]
+pub struct VerifyOptions {
+    /// Frames per paper-protocol window (10 in the paper).
+    pub window: usize,
+    /// Also run the sequence protocol (every frame, state carried; pose metrics and per-frame
+    /// differences). Without it only the paper protocol runs.
+    pub sequence: bool,
+    /// What stands for float.
+    pub float: FloatEngine,
+    /// Draw a progress bar on a terminal.
+    pub progress: bool,
 }
 
 #[derive(Default)]
@@ -195,9 +265,9 @@ struct Acc {
 }
 
 impl Acc {
-    fn finish(&self) -> Result<EngineMetrics> {
+    fn finish(&self, sequence: bool) -> Result<EngineMetrics> {
         let p: DepthMetrics = self.paper.mean().ok_or_else(|| anyhow!("no paper-protocol frames (sequences shorter than the window?)"))?;
-        let s: DepthMetrics = self.seq.mean().ok_or_else(|| anyhow!("no frames"))?;
+        let s: DepthMetrics = if sequence { self.seq.mean().ok_or_else(|| anyhow!("no frames"))? } else { DepthMetrics::default() };
         let n = self.n.max(1) as f64;
         Ok(EngineMetrics {
             paper_abs_rel: p.abs_rel,
@@ -233,19 +303,46 @@ fn pose_scores(acc: &mut Acc, steps: &[Step], gt: &[Pose]) -> Result<()> {
     Ok(())
 }
 
-/// Runs `blob` and the float `onnx` over every sequence under `data`, `window` frames per paper
-/// window. `progress` draws a bar on a terminal.
-pub fn verify(blob: &Path, onnx: &Path, data: &Path, window: usize, progress: bool) -> Result<Verify> {
-    if window == 0 {
+/// Runs every blob of `blobs` and the float `onnx` over every sequence under `data`.
+pub fn verify(blobs: &[PathBuf], onnx: &Path, data: &Path, opts: VerifyOptions) -> Result<Verify> {
+    if opts.window == 0 {
         bail!("the window must be at least one frame");
     }
-    let b = AlignedBlob::read(blob).map_err(|e| anyhow!("cannot read {}: {e}", blob.display()))?;
-    let model = Model::parse(b.bytes()).map_err(|e| anyhow!("{}: {e}", blob.display()))?;
-    let meta = *model.meta();
+    if blobs.is_empty() {
+        bail!("no blob to verify");
+    }
+    let mut files = vec![];
+    for p in blobs {
+        files.push(AlignedBlob::read(p).map_err(|e| anyhow!("cannot read {}: {e}", p.display()))?);
+    }
+    let float_blob = match opts.float {
+        FloatEngine::Dsn => Some(AlignedBlob::from_bytes(&crate::convert(onnx, crate::TargetPrecision::F32, None)?)),
+        FloatEngine::Tract => None,
+    };
+    let mut models = vec![];
+    for (p, f) in blobs.iter().zip(&files).chain(float_blob.iter().map(|f| (&blobs[0], f))) {
+        models.push(Model::parse(f.bytes()).map_err(|e| anyhow!("{}: {e}", p.display()))?);
+    }
+    let meta = *models[0].meta();
     let (h, w) = (meta.input_height as usize, meta.input_width as usize);
-    let mut float = FloatModel::new(onnx, &model)?;
-    let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(model.arena_len())];
-    let mut exec = Executor::new(&model, dsn_core::as_bytes_mut(&mut arena)).map_err(|e| anyhow!("{e}"))?;
+    for (p, m) in blobs.iter().zip(&models) {
+        if (m.meta().input_height as usize, m.meta().input_width as usize) != (h, w) {
+            bail!("{}: input size differs from {}", p.display(), blobs[0].display());
+        }
+    }
+    let mut arenas: Vec<Vec<dsn_core::Block64>> = models.iter().map(|m| vec![dsn_core::Block64::default(); dsn_core::blocks_for(m.arena_len())]).collect();
+    let mut engines: Vec<Box<dyn Engine + '_>> = vec![];
+    let mut blob_engines: Vec<Box<dyn Engine + '_>> = vec![];
+    for (m, a) in models.iter().zip(arenas.iter_mut()) {
+        let exec = Executor::new(m, dsn_core::as_bytes_mut(a)).map_err(|e| anyhow!("{e}"))?;
+        blob_engines.push(Box::new(BlobEngine { exec, width: w }));
+    }
+    if opts.float == FloatEngine::Dsn {
+        engines.push(blob_engines.pop().expect("the float blob's engine"));
+    } else {
+        engines.push(Box::new(FloatModel::new(onnx, &models[0])?));
+    }
+    engines.extend(blob_engines);
     let dirs = sequence_dirs(data)?;
     let mut seqs = vec![];
     for d in &dirs {
@@ -258,38 +355,45 @@ pub fn verify(blob: &Path, onnx: &Path, data: &Path, window: usize, progress: bo
         }
         seqs.push(s);
     }
-    let total: usize = seqs.iter().map(|s| 2 * s.frames.len()).sum();
-    let mut bar = crate::progress::Progress::new("verifying", total, progress);
-    let (mut fa, mut ba) = (Acc::default(), Acc::default());
-    let mut diffs = vec![];
+    let per_seq = if opts.sequence { 2 } else { 1 };
+    let total: usize = seqs.iter().map(|s| per_seq * s.frames.len()).sum();
+    let mut bar = crate::progress::Progress::new("verifying", total, opts.progress);
+    let mut acc: Vec<Acc> = engines.iter().map(|_| Acc::default()).collect();
+    let mut diffs: Vec<Vec<SequenceDiff>> = engines.iter().map(|_| vec![]).collect();
+    let window = opts.window;
     for (dir, s) in dirs.iter().zip(&seqs) {
         let n = s.frames.len();
-        // Paper protocol.
         for start in (0..n.saturating_sub(window - 1)).step_by(window) {
-            float.reset()?;
-            exec.reset_state();
-            let (mut f, mut q) = (None, None);
+            let mut last = vec![];
+            for e in engines.iter_mut() {
+                e.reset()?;
+            }
             for fr in &s.frames[start..start + window] {
-                f = Some(float.step(&fr.rgb)?);
-                q = Some(blob_step(&mut exec, w, &fr.rgb)?);
+                last = engines.iter_mut().map(|e| e.step(&fr.rgb)).collect::<Result<Vec<_>>>()?;
                 bar.inc();
             }
             let gt = &s.frames[start + window - 1].depth_mm;
-            score(&mut fa.paper, &f.expect("window >= 1").0, gt)?;
-            score(&mut ba.paper, &q.expect("window >= 1").0, gt)?;
+            for (a, step) in acc.iter_mut().zip(&last) {
+                score(&mut a.paper, &step.0, gt)?;
+            }
         }
-        // Sequence protocol.
-        float.reset()?;
-        exec.reset_state();
-        let (mut fs, mut qs, mut frames) = (vec![], vec![], vec![]);
+        if !opts.sequence {
+            continue;
+        }
+        for e in engines.iter_mut() {
+            e.reset()?;
+        }
+        let mut steps: Vec<Vec<Step>> = engines.iter().map(|_| vec![]).collect();
+        let mut frames: Vec<Vec<FrameDiff>> = engines.iter().map(|_| vec![]).collect();
         for fr in &s.frames {
-            let f = float.step(&fr.rgb)?;
-            let q = blob_step(&mut exec, w, &fr.rgb)?;
-            score(&mut fa.seq, &f.0, &fr.depth_mm)?;
-            score(&mut ba.seq, &q.0, &fr.depth_mm)?;
-            frames.push(diff(&q, &f));
-            fs.push(f);
-            qs.push(q);
+            let out = engines.iter_mut().map(|e| e.step(&fr.rgb)).collect::<Result<Vec<_>>>()?;
+            for (k, o) in out.iter().enumerate() {
+                score(&mut acc[k].seq, &o.0, &fr.depth_mm)?;
+                frames[k].push(diff(o, &out[0]));
+            }
+            for (st, o) in steps.iter_mut().zip(out) {
+                st.push(o);
+            }
             bar.inc();
         }
         let gt: Vec<Pose> = s
@@ -298,59 +402,103 @@ pub fn verify(blob: &Path, onnx: &Path, data: &Path, window: usize, progress: bo
             .map(|f| Pose::from_quaternion(f.pose.q.map(|v| v as f32), f.pose.t.map(|v| v as f32)))
             .collect();
         if n >= 2 {
-            pose_scores(&mut fa, &fs, &gt)?;
-            pose_scores(&mut ba, &qs, &gt)?;
+            for (a, st) in acc.iter_mut().zip(&steps) {
+                pose_scores(a, st, &gt)?;
+            }
         }
         let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        diffs.push(SequenceDiff { name, frames });
+        for (d, f) in diffs.iter_mut().zip(frames) {
+            d.push(SequenceDiff { name: name.clone(), frames: f });
+        }
     }
     bar.finish();
-    let (float, blob) = (fa.finish()?, ba.finish()?);
+    let metrics = acc.iter().map(|a| a.finish(opts.sequence)).collect::<Result<Vec<_>>>()?;
     let change = |b: f64, f: f64| if f != 0.0 { (b - f) / f } else { 0.0 };
-    Ok(Verify {
-        paper_abs_rel_change: change(blob.paper_abs_rel, float.paper_abs_rel),
-        paper_sc_inv_change: change(blob.paper_sc_inv, float.paper_sc_inv),
-        float,
-        blob,
-        sequences: diffs,
-    })
+    let float = metrics[0].clone();
+    let blobs = blobs
+        .iter()
+        .zip(metrics.into_iter().skip(1))
+        .zip(diffs.into_iter().skip(1))
+        .map(|((p, m), d)| BlobResult {
+            path: p.display().to_string(),
+            paper_abs_rel_change: change(m.paper_abs_rel, float.paper_abs_rel),
+            paper_sc_inv_change: change(m.paper_sc_inv, float.paper_sc_inv),
+            metrics: m,
+            sequences: d,
+        })
+        .collect();
+    let float_engine = match opts.float {
+        FloatEngine::Tract => "tract (ONNX)",
+        FloatEngine::Dsn => "dsn f32",
+    };
+    Ok(Verify { float_engine: float_engine.into(), float, blobs })
 }
 
 impl Verify {
-    /// The side-by-side table and a per-sequence summary of the per-frame differences (all frames
-    /// when `per_frame`).
+    /// The side-by-side table and, per blob, a per-sequence summary of the per-frame differences
+    /// (every frame when `per_frame`).
     pub fn table(&self, per_frame: bool) -> String {
         use std::fmt::Write;
         let mut s = String::new();
-        let (f, b) = (&self.float, &self.blob);
-        let _ = writeln!(s, "{:<26} {:>12} {:>12} {:>9}", "metric", "float", "blob", "change");
-        let mut row = |name: &str, x: f64, y: f64| {
-            let c = if x != 0.0 { format!("{:+.2}%", 100.0 * (y - x) / x) } else { "-".into() };
-            let _ = writeln!(s, "{name:<26} {x:>12.5} {y:>12.5} {c:>9}");
-        };
-        row("paper abs-rel", f.paper_abs_rel, b.paper_abs_rel);
-        row("paper sc-inv", f.paper_sc_inv, b.paper_sc_inv);
-        row("paper RMSE mm", f.paper_rmse_mm, b.paper_rmse_mm);
-        row("sequence abs-rel", f.sequence_abs_rel, b.sequence_abs_rel);
-        row("sequence sc-inv", f.sequence_sc_inv, b.sequence_sc_inv);
-        row("RPE translation mm", f.rpe_t_mm, b.rpe_t_mm);
-        row("RPE rotation deg", f.rpe_r_deg, b.rpe_r_deg);
-        row("ATE mm", f.ate_mm, b.ate_mm);
-        let _ = writeln!(s, "\nblob against float, per frame (sequence protocol):");
-        let _ = writeln!(s, "{:<12} {:>16} {:>16} {:>16} {:>14}", "sequence", "depth rel mean", "depth rel max", "disp normwise max", "pose max");
-        for q in &self.sequences {
-            let mean = q.frames.iter().map(|d| d.depth_mean_rel).sum::<f64>() / q.frames.len().max(1) as f64;
-            let max = q.frames.iter().map(|d| d.depth_mean_rel).fold(0.0, f64::max);
-            let dn = q.frames.iter().map(|d| d.disparity_normwise).fold(0.0, f64::max);
-            let pm = q.frames.iter().map(|d| d.rotation_rad.max(d.translation_mm)).fold(0.0, f64::max);
-            let _ = writeln!(s, "{:<12} {mean:>16.3e} {max:>16.3e} {dn:>16.3e} {pm:>14.3e}", q.name);
-            if per_frame {
-                for (i, d) in q.frames.iter().enumerate() {
-                    let _ = writeln!(
-                        s,
-                        "  frame {i:>4}   depth rel {:.3e}   disp {:.3e}   rot {:.3e} rad   trans {:.3e} mm",
-                        d.depth_mean_rel, d.disparity_normwise, d.rotation_rad, d.translation_mm
-                    );
+        let _ = writeln!(s, "float: {}", self.float_engine);
+        for (k, b) in self.blobs.iter().enumerate() {
+            let _ = writeln!(s, "blob {}: {}", k + 1, b.path);
+        }
+        let _ = write!(s, "{:<22} {:>10}", "metric", "float");
+        for k in 0..self.blobs.len() {
+            let _ = write!(s, " {:>10} {:>8}", format!("blob {}", k + 1), "change");
+        }
+        let _ = writeln!(s);
+        let rows: [(&str, fn(&EngineMetrics) -> f64); 8] = [
+            ("paper abs-rel", |m| m.paper_abs_rel),
+            ("paper sc-inv", |m| m.paper_sc_inv),
+            ("paper RMSE mm", |m| m.paper_rmse_mm),
+            ("sequence abs-rel", |m| m.sequence_abs_rel),
+            ("sequence sc-inv", |m| m.sequence_sc_inv),
+            ("RPE translation mm", |m| m.rpe_t_mm),
+            ("RPE rotation deg", |m| m.rpe_r_deg),
+            ("ATE mm", |m| m.ate_mm),
+        ];
+        let with_sequence = self.blobs.iter().any(|b| !b.sequences.is_empty());
+        for (name, get) in rows.iter().take(if with_sequence { 8 } else { 3 }) {
+            let x = get(&self.float);
+            let _ = write!(s, "{name:<22} {x:>10.5}");
+            for b in &self.blobs {
+                let y = get(&b.metrics);
+                let c = if x != 0.0 { format!("{:+.2}%", 100.0 * (y - x) / x) } else { "-".into() };
+                let _ = write!(s, " {y:>10.5} {c:>8}");
+            }
+            let _ = writeln!(s);
+        }
+        for (k, b) in self.blobs.iter().enumerate().filter(|(_, b)| !b.sequences.is_empty()) {
+            let _ = writeln!(s, "\nblob {} against float, per frame (sequence protocol):", k + 1);
+            let _ = writeln!(
+                s,
+                "{:<12} {:>15} {:>15} {:>15} {:>17} {:>12} {:>12}",
+                "sequence", "depth rel mean", "depth rel max", "depth bias", "disp normwise max", "rot max rad", "trans max mm"
+            );
+            for q in &b.sequences {
+                let n = q.frames.len().max(1) as f64;
+                let mean = q.frames.iter().map(|d| d.depth_mean_rel).sum::<f64>() / n;
+                let bias = q.frames.iter().map(|d| d.depth_bias_rel).sum::<f64>() / n;
+                let max = |f: fn(&FrameDiff) -> f64| q.frames.iter().map(f).fold(0.0, f64::max);
+                let _ = writeln!(
+                    s,
+                    "{:<12} {mean:>15.3e} {:>15.3e} {bias:>+15.3e} {:>17.3e} {:>12.3e} {:>12.3e}",
+                    q.name,
+                    max(|d| d.depth_mean_rel),
+                    max(|d| d.disparity_normwise),
+                    max(|d| d.rotation_rad),
+                    max(|d| d.translation_mm)
+                );
+                if per_frame {
+                    for (i, d) in q.frames.iter().enumerate() {
+                        let _ = writeln!(
+                            s,
+                            "  frame {i:>4}   depth rel {:.3e}   disp {:.3e}   rot {:.3e} rad   trans {:.3e} mm",
+                            d.depth_mean_rel, d.disparity_normwise, d.rotation_rad, d.translation_mm
+                        );
+                    }
                 }
             }
         }

@@ -209,7 +209,11 @@ fn write_impl(g: &Graph, plan: &Plan, precision: Precision, int8: Option<&Int8Pa
                 add_weight(&mut tensors, &mut strings, &format!("{}.weight", l.name), [w.kernel, w.kernel, w.cin, w.cout], &Payload::F(&w.weight), dtype)?,
                 add_weight(&mut tensors, &mut strings, &format!("{}.bias", l.name), [w.cout, 1, 1, 1], &Payload::F(&w.bias), DType::F32)?,
             ),
-            (None, _) => (NO_TENSOR, NO_TENSOR),
+            // An int8 concat carries only its requantization table (docs/numerics.md 4.1).
+            (None, Some((_, table, tdims))) => {
+                (NO_TENSOR, add_weight(&mut tensors, &mut strings, &format!("{}.params", l.name), *tdims, &Payload::I32(table), DType::I32)?)
+            }
+            (None, None) => (NO_TENSOR, NO_TENSOR),
         };
         let mut inputs = [NO_TENSOR; 4];
         for (s, &t) in inputs.iter_mut().zip(&l.inputs) {

@@ -14,6 +14,57 @@ pub fn onnx(preset: &str) -> PathBuf {
     data_dir().join(format!("{preset}.onnx"))
 }
 
+/// The data splits reference/make_data.sh renders with dsn-sim (all 192x256, 90 degree horizontal
+/// field of view, the seed's variety preset).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Split {
+    /// Validation: seeds 1001..=1004, 60 frames each (the int8 calibration set).
+    Val,
+    /// Test: seeds 2001..=2008, 60 frames; 2009 deforming; 2010 deforming with jumps.
+    Test,
+}
+
+/// The sim settings of one sequence of a split, as reference/make_data.sh gives them.
+pub fn split_config(seed: u64) -> dsn_sim::SimConfig {
+    let size = dsn_sim::Size { width: 256, height: 192 };
+    let mut cfg = dsn_sim::SimConfig::preset(seed, size);
+    cfg.intrinsics = dsn_sim::Intrinsics::from_hfov(size, 90.0);
+    if seed == 2009 || seed == 2010 {
+        cfg.deforming = true;
+    }
+    if seed == 2010 {
+        cfg.motion = dsn_sim::Motion::Jumps;
+    }
+    cfg
+}
+
+/// Seeds of a split.
+pub fn split_seeds(split: Split) -> Vec<u64> {
+    match split {
+        Split::Val => (1001..=1004).collect(),
+        Split::Test => (2001..=2010).collect(),
+    }
+}
+
+/// Renders the sequences `seeds` (60 frames each, settings of [`split_config`]) into
+/// `dir/seq{seed}` in the TUM layout, as reference/make_data.sh does; replaces what is there.
+pub fn render_split(dir: &std::path::Path, seeds: &[u64]) -> std::path::PathBuf {
+    std::fs::create_dir_all(dir).expect("split folder");
+    for &seed in seeds {
+        let out = dir.join(format!("seq{seed}"));
+        dsn_sim::write_sequence_with(&split_config(seed), 60, &out, &dsn_sim::WriteOptions { force: true }).expect("render");
+    }
+    dir.to_path_buf()
+}
+
+/// A fresh temporary folder for one test (removed first if a previous run left it).
+pub fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("dsn-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
 /// A small seeded generator (xorshift64*), so the suites need no extra dependency and never change
 /// their inputs between runs or machines.
 pub struct Rng(u64);

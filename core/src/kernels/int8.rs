@@ -366,6 +366,26 @@ pub fn disparity_head_i8(x: QSource<'_>, hw: (usize, usize), kernel: usize, weig
     })
 }
 
+/// int8 concat (docs/numerics.md 4.1): per pixel the channels of `a` then those of `b`, each
+/// requantized onto the output's grid, `y = sat8(zp_out + requant(x - zp_x, M_x))`; `params` is
+/// `[2, 2]`: `M, shift` of `a`, then of `b`. Equal parameters (`M = 2^30, shift = 1`) copy exactly.
+pub fn concat_i8(a: QSource<'_>, b: QSource<'_>, pixels: usize, params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
+    let (ca, cb) = (a.channels, b.channels);
+    ensure(a.data.len() == pixels * ca && b.data.len() == pixels * cb && out.len() == pixels * (ca + cb) && params.len() == 4)?;
+    let (ma, mb) = (Multiplier::from_pair(params[0], params[1]), Multiplier::from_pair(params[2], params[3]));
+    for p in 0..pixels {
+        let row = &mut out[p * (ca + cb)..(p + 1) * (ca + cb)];
+        let (ra, rb) = row.split_at_mut(ca);
+        for (o, &x) in ra.iter_mut().zip(&a.data[p * ca..(p + 1) * ca]) {
+            *o = sat8(zp_out as i64 + requant(x as i64 - a.zero_point as i64, ma));
+        }
+        for (o, &x) in rb.iter_mut().zip(&b.data[p * cb..(p + 1) * cb]) {
+            *o = sat8(zp_out as i64 + requant(x as i64 - b.zero_point as i64, mb));
+        }
+    }
+    Ok(())
+}
+
 /// int8 pose head (docs/numerics.md 4.5): per pixel the 1x1 conv sum plus bias (six channels),
 /// summed over the pixels, requantized (`params` `[6, 3]`: bias, M, shift) into the int16 pose.
 pub fn pose_head_i8(x: QSource<'_>, pixels: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
