@@ -309,3 +309,65 @@ fn tiers_check_shapes_like_scalar() {
         assert!((t.disparity_head)(src(&x), (2, 2), 3, &[0; 9], &[0; 3], &mut [0; 3]).is_err());
     }
 }
+
+/// Accumulators outside i32 and invalid multipliers (both outside the quantizer's guarantees) take
+/// the reference's output step inside the fast tiers; the bits must still be the reference's.
+#[test]
+fn output_steps_outside_the_fast_path() {
+    let tiers = tiers();
+    let mut rng = Rng(4242);
+    for case in 0..120 {
+        let c = random_conv(&mut rng);
+        let x = rng.acts(c.h * c.w * c.cin);
+        let wt = rng.weights(c.k * c.k * c.cin * c.cout, false);
+        let mut params = conv_params(&mut rng, c.cout, 1e-6);
+        for row in params.chunks_exact_mut(CONV_PARAMS) {
+            match rng.below(4) {
+                0 => row[0] = i32::MAX - rng.range(0, 1000) as i32,
+                1 => row[0] = i32::MIN + rng.range(0, 1000) as i32,
+                2 if rng.below(4) == 0 => row[1] = rng.range(1, 1 << 29) as i32, // an invalid M
+                _ => {}
+            }
+        }
+        let act = rng.pick(&[Activation::None, Activation::Relu, Activation::LeakyRelu(0.1)]);
+        let g = ConvGeometry { in_hw: (c.h, c.w), out_hw: c.out_hw, kernel: c.k, stride: c.s, pad: c.p, cout: c.cout, act };
+        let src = QSource { data: &x, channels: c.cin, zero_point: rng.zero_point() };
+        let zp_y = rng.zero_point();
+        let n = c.out_hw.0 * c.out_hw.1 * c.cout;
+        let mut want = vec![0i8; n];
+        (Int8Kernels::SCALAR.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut want).unwrap();
+        for t in &tiers {
+            let mut got = vec![0i8; n];
+            (t.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
+            assert!(got == want, "case {case}: tier {} differs from scalar", t.tier());
+        }
+    }
+    // ConvLSTM gates with biases at the ends of i32.
+    for case in 0..60 {
+        let (h, w, cx, ch, k) = (rng.range(1, 5) as usize, rng.range(1, 7) as usize, rng.range(1, 20) as usize, rng.range(1, 12) as usize, rng.pick(&[1usize, 3]));
+        let x = rng.acts(h * w * cx);
+        let h0 = rng.acts(h * w * ch);
+        let c0: Vec<i16> = (0..h * w * ch).map(|_| rng.next() as i16).collect();
+        let wt = rng.weights(k * k * (cx + ch) * 4 * ch, false);
+        let mut params = Vec::new();
+        for _ in 0..4 * ch {
+            let (mx, mh) = (rng.mult(1e-4), rng.mult(1e-4));
+            let big = |r: &mut Rng| if r.below(2) == 0 { i32::MAX - r.range(0, 100) as i32 } else { i32::MIN + r.range(0, 100) as i32 };
+            let (bx, bh) = (big(&mut rng), rng.range(-1000, 1000) as i32);
+            params.extend_from_slice(&[bx, mx.m, mx.shift, bh, mh.m, mh.shift]);
+        }
+        let mo = Multiplier::from_real(2f64.powi(-30) * 100.0).unwrap();
+        params.extend_from_slice(&[mo.m, mo.shift, 12, 0, 0, 0]);
+        let src = QSource { data: &x, channels: cx, zero_point: rng.zero_point() };
+        let zp_h = rng.zero_point();
+        let run = |kern: &Int8Kernels| {
+            let (mut hh, mut cc, mut gg) = (h0.clone(), c0.clone(), vec![0i16; 4 * h * w * ch]);
+            let stats = (kern.conv_lstm)(src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
+            (hh, cc, gg, stats)
+        };
+        let want = run(&Int8Kernels::SCALAR);
+        for t in &tiers {
+            assert!(run(t) == want, "lstm case {case}: tier {} differs from scalar", t.tier());
+        }
+    }
+}

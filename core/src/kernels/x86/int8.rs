@@ -99,6 +99,225 @@ trait Micro: Copy {
     fn shape(remaining: usize) -> (usize, usize);
     /// Writes `out[j][c]` (`j < np`, `c < nco`) = `sum over taps and ci of enc(x) * w` modulo 2^32.
     fn tile(self, t: &Tile<'_, Self::E>, out: &mut Sums) -> Result<(), ShapeError>;
+    /// The conv output step for channels `co0 .. co0 + out.len()` of one pixel from its sums
+    /// (without bias): the bits of [`int8::conv_output`]. `false` (with `out` partly written) when an
+    /// accumulator is outside i32; the caller then runs the reference on the block.
+    fn conv_out(self, rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+        conv_out_scalar(rq, co0, sums, out)
+    }
+    /// The ConvLSTM gate step for channels `co0 .. co0 + out.len()` of one pixel: the bits of
+    /// [`int8::lstm_gate`]; `false` as for [`Micro::conv_out`].
+    fn gate_out(self, rq: &GateRq, co0: usize, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+        gate_out_scalar(rq, co0, sx, sh, out)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Requantization (docs/numerics.md 4.3) in i64 instead of the reference's i128.
+//
+// With |acc| < 2^31 and 0 <= M < 2^31, |acc * M| < 2^62 and the rounding term is at most 2^61, so
+// `(acc * M + 2^(r - 1)) >> r` (r = 31 - shift in [1, 62]) is exact in i64 and equals the
+// reference's i128 value. An accumulator outside i32 (possible only outside the quantizer's overflow
+// proof) sends the block to the reference. Tables are built only when every multiplier is valid
+// (the reference maps an invalid one to 0; such a layer runs the reference's output step).
+
+/// Most channels whose requantization parameters are unpacked for the fast output step.
+const MAX_RQ: usize = 2048;
+
+/// Per channel: a bias, a multiplier M and the right shift `r = 31 - shift`.
+struct RqTable {
+    bias: [i32; MAX_RQ],
+    m: [i32; MAX_RQ],
+    r: [i32; MAX_RQ],
+}
+
+impl RqTable {
+    fn new() -> RqTable {
+        RqTable { bias: [0; MAX_RQ], m: [0; MAX_RQ], r: [1; MAX_RQ] }
+    }
+
+    /// Reads `n` rows of `stride` columns: the bias at column `bcol`, (M, shift) at `mcol`, `mcol + 1`.
+    /// `false` when `n > MAX_RQ`, the table is short, or a multiplier is invalid.
+    fn fill(&mut self, params: &[i32], stride: usize, bcol: usize, mcol: usize, n: usize) -> bool {
+        if n > MAX_RQ || params.len() < n * stride || bcol >= stride || mcol + 1 >= stride {
+            return false;
+        }
+        for (co, row) in params.chunks_exact(stride).take(n).enumerate() {
+            let mul = int8::Multiplier::from_pair(row[mcol], row[mcol + 1]);
+            if !mul.is_valid() {
+                return false;
+            }
+            (self.bias[co], self.m[co], self.r[co]) = (row[bcol], mul.m, 31 - mul.shift);
+        }
+        true
+    }
+}
+
+/// The conv output step's parameters: positive and negative (LeakyReLU) multipliers, the clamp.
+struct ConvRq {
+    pos: RqTable,
+    neg: RqTable,
+    leaky: bool,
+    zp: i32,
+    lo: i32,
+}
+
+impl ConvRq {
+    fn new(params: &[i32], cout: usize, act: Activation, zp_out: i32) -> Option<ConvRq> {
+        let mut rq = ConvRq { pos: RqTable::new(), neg: RqTable::new(), leaky: matches!(act, Activation::LeakyRelu(_)), zp: zp_out, lo: -128 };
+        if act == Activation::Relu {
+            rq.lo = zp_out.max(-128);
+        }
+        (rq.pos.fill(params, CONV_PARAMS, 0, 1, cout) && rq.neg.fill(params, CONV_PARAMS, 0, 3, cout)).then_some(rq)
+    }
+}
+
+/// The ConvLSTM gate step's parameters: the x part and the h part.
+struct GateRq {
+    x: RqTable,
+    h: RqTable,
+}
+
+impl GateRq {
+    fn new(params: &[i32], cout: usize) -> Option<GateRq> {
+        let mut rq = GateRq { x: RqTable::new(), h: RqTable::new() };
+        (rq.x.fill(params, LSTM_PARAMS, 0, 1, cout) && rq.h.fill(params, LSTM_PARAMS, 3, 4, cout)).then_some(rq)
+    }
+}
+
+#[inline]
+fn rq64(acc: i64, m: i32, r: i32) -> i64 {
+    (acc * m as i64 + (1i64 << (r - 1))) >> r
+}
+
+#[inline]
+fn in_i32(v: i64) -> bool {
+    v == v as i32 as i64
+}
+
+fn conv_out_scalar(rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+    for (c, (y, &s)) in out.iter_mut().zip(sums).enumerate() {
+        let co = co0 + c;
+        let acc = rq.pos.bias[co] as i64 + s as i64;
+        if !in_i32(acc) {
+            return false;
+        }
+        let t = if rq.leaky && acc < 0 { &rq.neg } else { &rq.pos };
+        *y = (rq.zp as i64 + rq64(acc, t.m[co], t.r[co])).clamp(rq.lo as i64, 127) as i8;
+    }
+    true
+}
+
+fn gate_out_scalar(rq: &GateRq, co0: usize, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+    for (c, ((y, &a), &b)) in out.iter_mut().zip(sx).zip(sh).enumerate() {
+        let co = co0 + c;
+        let (ax, ah) = (rq.x.bias[co] as i64 + a as i64, rq.h.bias[co] as i64 + b as i64);
+        if !in_i32(ax) || !in_i32(ah) {
+            return false;
+        }
+        let gx = rq64(ax, rq.x.m[co], rq.x.r[co]).clamp(-32768, 32767);
+        let gh = rq64(ah, rq.h.m[co], rq.h.r[co]).clamp(-32768, 32767);
+        *y = (gx + gh).clamp(-32768, 32767) as i16;
+    }
+    true
+}
+
+/// `(acc * m + 2^(r - 1)) >> r` on 8 i64 lanes (`acc` in i32 range, `m` and `r` zero- or
+/// sign-extended i32 in each lane).
+///
+/// # Safety
+/// The CPU runs AVX-512 F.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn rq_lanes(acc: __m512i, m: __m512i, r: __m512i) -> __m512i {
+    let one = _mm512_set1_epi64(1);
+    let round = _mm512_sllv_epi64(one, _mm512_sub_epi64(r, one));
+    _mm512_srav_epi64(_mm512_add_epi64(_mm512_mul_epi32(acc, m), round), r)
+}
+
+/// Loads `RqTable` entries `co .. co + 8` (masked to `mask`) as 8 sign-extended i64 lanes.
+///
+/// # Safety
+/// The CPU runs AVX-512 F and VL; `co + popcount-extent(mask) <= MAX_RQ`.
+#[inline]
+#[target_feature(enable = "avx512f,avx512vl")]
+unsafe fn ld8(a: &[i32; MAX_RQ], co: usize, mask: u8) -> __m512i {
+    // SAFETY: the caller keeps the masked lanes inside the array; masked-off lanes are not read.
+    unsafe { _mm512_cvtepi32_epi64(_mm256_maskz_loadu_epi32(mask, a.as_ptr().add(co))) }
+}
+
+/// [`conv_out_scalar`] on AVX-512, 8 channels at a time.
+///
+/// # Safety
+/// The CPU runs AVX-512 F and VL; `co0 + out.len() <= MAX_RQ` and `out.len() <= CO_BLOCK`.
+#[target_feature(enable = "avx512f,avx512vl")]
+unsafe fn conv_out_avx512(rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+    let nco = out.len();
+    let (lo, hi, zp) = (_mm512_set1_epi64(rq.lo as i64), _mm512_set1_epi64(127), _mm512_set1_epi64(rq.zp as i64));
+    let (imin, imax) = (_mm512_set1_epi64(i32::MIN as i64), _mm512_set1_epi64(i32::MAX as i64));
+    let mut c = 0;
+    while c < nco {
+        let mask = if nco - c >= 8 { 0xFF } else { (1u8 << (nco - c)) - 1 };
+        let co = co0 + c;
+        // SAFETY: `c + 8 <= CO_BLOCK` (c is a multiple of 8 below nco <= 64) for the masked sums load;
+        // table lanes `co .. co + 8` that the mask selects are below co0 + nco <= MAX_RQ; the store
+        // writes only the selected bytes `c .. min(c + 8, nco)` of `out`.
+        unsafe {
+            let s = _mm512_cvtepi32_epi64(_mm256_maskz_loadu_epi32(mask, sums.as_ptr().add(c)));
+            let acc = _mm512_add_epi64(s, ld8(&rq.pos.bias, co, mask));
+            if (_mm512_cmpgt_epi64_mask(acc, imax) | _mm512_cmplt_epi64_mask(acc, imin)) & mask != 0 {
+                return false;
+            }
+            let (mut m, mut r) = (ld8(&rq.pos.m, co, mask), ld8(&rq.pos.r, co, mask));
+            if rq.leaky {
+                let neg = _mm512_cmplt_epi64_mask(acc, _mm512_setzero_si512());
+                m = _mm512_mask_blend_epi64(neg, m, ld8(&rq.neg.m, co, mask));
+                r = _mm512_mask_blend_epi64(neg, r, ld8(&rq.neg.r, co, mask));
+            }
+            // Masked-off lanes have r = 0 from the zeroing loads; give them r = 1 (their result is
+            // never stored) so every shift count stays in range.
+            let r = _mm512_mask_blend_epi64(mask, _mm512_set1_epi64(1), r);
+            let v = _mm512_min_epi64(_mm512_max_epi64(_mm512_add_epi64(rq_lanes(acc, m, r), zp), lo), hi);
+            _mm512_mask_cvtepi64_storeu_epi8(out.as_mut_ptr().add(c).cast(), mask, v);
+        }
+        c += 8;
+    }
+    true
+}
+
+/// [`gate_out_scalar`] on AVX-512, 8 channels at a time.
+///
+/// # Safety
+/// As [`conv_out_avx512`].
+#[target_feature(enable = "avx512f,avx512vl")]
+unsafe fn gate_out_avx512(rq: &GateRq, co0: usize, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+    let nco = out.len();
+    let (lo, hi) = (_mm512_set1_epi64(-32768), _mm512_set1_epi64(32767));
+    let (imin, imax) = (_mm512_set1_epi64(i32::MIN as i64), _mm512_set1_epi64(i32::MAX as i64));
+    let mut c = 0;
+    while c < nco {
+        let mask = if nco - c >= 8 { 0xFF } else { (1u8 << (nco - c)) - 1 };
+        let co = co0 + c;
+        // SAFETY: as in `conv_out_avx512`: masked loads inside the sums and tables, the masked store
+        // inside `out`.
+        unsafe {
+            let ax = _mm512_add_epi64(_mm512_cvtepi32_epi64(_mm256_maskz_loadu_epi32(mask, sx.as_ptr().add(c))), ld8(&rq.x.bias, co, mask));
+            let ah = _mm512_add_epi64(_mm512_cvtepi32_epi64(_mm256_maskz_loadu_epi32(mask, sh.as_ptr().add(c))), ld8(&rq.h.bias, co, mask));
+            let bad = _mm512_cmpgt_epi64_mask(ax, imax) | _mm512_cmplt_epi64_mask(ax, imin) | _mm512_cmpgt_epi64_mask(ah, imax) | _mm512_cmplt_epi64_mask(ah, imin);
+            if bad & mask != 0 {
+                return false;
+            }
+            let one = _mm512_set1_epi64(1);
+            let rx = _mm512_mask_blend_epi64(mask, one, ld8(&rq.x.r, co, mask));
+            let rh = _mm512_mask_blend_epi64(mask, one, ld8(&rq.h.r, co, mask));
+            let gx = _mm512_min_epi64(_mm512_max_epi64(rq_lanes(ax, ld8(&rq.x.m, co, mask), rx), lo), hi);
+            let gh = _mm512_min_epi64(_mm512_max_epi64(rq_lanes(ah, ld8(&rq.h.m, co, mask), rh), lo), hi);
+            let g = _mm512_min_epi64(_mm512_max_epi64(_mm512_add_epi64(gx, gh), lo), hi);
+            _mm512_mask_cvtepi64_storeu_epi16(out.as_mut_ptr().add(c).cast(), mask, g);
+        }
+        c += 8;
+    }
+    true
 }
 
 /// Proof that the CPU runs AVX-512 F, BW, VL, VBMI and VNNI (only [`Vnni::new`] makes one).
@@ -295,6 +514,20 @@ impl Micro for Vnni {
             }
         }
         Ok(())
+    }
+    fn conv_out(self, rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+        if out.len() > CO_BLOCK || co0 + out.len() > MAX_RQ {
+            return conv_out_scalar(rq, co0, sums, out);
+        }
+        // SAFETY: `self` proves AVX-512 F and VL; the lengths were checked just above.
+        unsafe { conv_out_avx512(rq, co0, sums, out) }
+    }
+    fn gate_out(self, rq: &GateRq, co0: usize, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+        if out.len() > CO_BLOCK || co0 + out.len() > MAX_RQ {
+            return gate_out_scalar(rq, co0, sx, sh, out);
+        }
+        // SAFETY: `self` proves AVX-512 F and VL; the lengths were checked just above.
+        unsafe { gate_out_avx512(rq, co0, sx, sh, out) }
     }
 }
 
@@ -616,8 +849,12 @@ fn conv2d_with<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: b
     let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
     let n = out.len();
     let act = g.act;
+    let rq = ConvRq::new(params, g.cout, act, zp_out);
     let done = conv_sums(m, &[src], g, transposed, weights, n, &mut raw, &mut ext, |obase, co0, nco, s0, _| {
         let o = &mut out[obase + co0..obase + co0 + nco];
+        if rq.as_ref().is_some_and(|rq| m.conv_out(rq, co0, s0, o)) {
+            return;
+        }
         for (c, (y, &sv)) in o.iter_mut().zip(s0).enumerate() {
             let row = &params[(co0 + c) * CONV_PARAMS..(co0 + c + 1) * CONV_PARAMS];
             *y = int8::conv_output(row[0] as i64 + sv as i64, row, act, zp_out);
@@ -651,8 +888,12 @@ fn conv_lstm_with<M: Micro>(
     let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
     let n = gates.len();
     let hsrc = QSource { data: &*h, channels, zero_point: zp_h };
+    let rq = GateRq::new(params, g.cout);
     let done = conv_sums(m, &[x, hsrc], &g, false, weights, n, &mut raw, &mut ext, |obase, co0, nco, s0, s1| {
         let o = &mut gates[obase + co0..obase + co0 + nco];
+        if rq.as_ref().is_some_and(|rq| m.gate_out(rq, co0, s0, s1, o)) {
+            return;
+        }
         for (cc, ((y, &a), &b)) in o.iter_mut().zip(s0).zip(s1).enumerate() {
             let co = co0 + cc;
             *y = int8::lstm_gate(&params[co * LSTM_PARAMS..(co + 1) * LSTM_PARAMS], a as i64, b as i64);

@@ -7,6 +7,7 @@
 #![allow(unsafe_code)]
 
 pub mod int8;
+pub mod peak;
 
 use core::arch::x86_64::{CpuidResult, __cpuid, __cpuid_count};
 use core::sync::atomic::{AtomicU8, Ordering};
