@@ -471,6 +471,74 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Int8Parts> {
     Ok(Int8Parts { tensors: tq, layers })
 }
 
+/// The disparity head's bias correction (docs/numerics.md section 6): runs float and the quantized
+/// `parts` side by side over `sequences` (each carrying its own state), takes the mean over every
+/// pixel and frame of `logit(float) - logit(int8)` of the normalised disparity `(d - b) / a`, and adds
+/// it to the head's int32 bias in accumulator units. Removes the depth bias that the layers' rounding
+/// and clipping leave (a depth bias of 0.3 % moves abs-rel by up to 0.3 % of depth, several percent of
+/// the metric). Returns the correction in Q3.12 logit units.
+pub fn correct_disparity_bias(g: &Graph, parts: &mut Int8Parts, sequences: &[Sequence], progress: bool) -> Result<f64> {
+    check_sequences(g, sequences)?;
+    let li = g.layers.iter().position(|l| l.op == Op::DisparityHead).ok_or_else(|| anyhow!("the graph has no disparity head"))?;
+    let (a, b) = g.disp_ab;
+    let logit = |d: f32| {
+        let p = (((d - b) / a) as f64).clamp(1e-6, 1.0 - 1e-6);
+        (p / (1.0 - p)).ln()
+    };
+    let frames: usize = sequences.iter().map(|s| s.len()).sum();
+    let mut bar = crate::progress::Progress::new("bias correction", frames, progress);
+    let (fb, qb) = (AlignedBlob::from_bytes(&crate::write::write_f32(g, &crate::plan::plan(g))?), AlignedBlob::from_bytes(&write_parts(g, parts, false)?));
+    let fm = Model::parse(fb.bytes()).map_err(|e| anyhow!("bias correction blob: {e}"))?;
+    let qm = Model::parse(qb.bytes()).map_err(|e| anyhow!("bias correction blob: {e}"))?;
+    let mut fa = vec![dsn_core::Block64::default(); dsn_core::blocks_for(fm.arena_len())];
+    let mut qa = vec![dsn_core::Block64::default(); dsn_core::blocks_for(qm.arena_len())];
+    let mut fe = Executor::new(&fm, dsn_core::as_bytes_mut(&mut fa)).map_err(|e| anyhow!("{e}"))?;
+    let mut qe = Executor::new(&qm, dsn_core::as_bytes_mut(&mut qa)).map_err(|e| anyhow!("{e}"))?;
+    let w = fm.meta().input_width as usize;
+    let (mut sum, mut count) = (0f64, 0u64);
+    for seq in sequences {
+        fe.reset_state();
+        qe.reset_state();
+        for frame in seq {
+            for (y, row) in frame.chunks_exact(3 * w).enumerate() {
+                fe.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
+                qe.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
+            }
+            fe.run().map_err(|e| anyhow!("{e}"))?;
+            qe.run().map_err(|e| anyhow!("{e}"))?;
+            let (f, q) = (fe.disparity().map_err(|e| anyhow!("{e}"))?, qe.disparity().map_err(|e| anyhow!("{e}"))?);
+            for i in 0..f.len() {
+                sum += logit(f.get(i).unwrap_or(0.0)) - logit(q.get(i).unwrap_or(0.0));
+                count += 1;
+            }
+            bar.inc();
+        }
+    }
+    bar.finish();
+    let delta = sum / count.max(1) as f64;
+    // The head's accumulator is g / (s_x * s_w); g = logit.
+    let l = &g.layers[li];
+    let wts = l.weights.as_ref().ok_or_else(|| anyhow!("disparity head without weights"))?;
+    let amax = wts.weight.iter().fold(0f32, |m, v| m.max(v.abs()));
+    let s_w = if amax > 0.0 { amax as f64 / 127.0 } else { 1.0 };
+    let s_x = parts.tensors[l.inputs[0]].1 as f64;
+    let layer = parts.layers[li].as_mut().ok_or_else(|| anyhow!("disparity head not quantized"))?;
+    let step = (delta / (s_x * s_w)).round();
+    let bias = layer.1[0] as f64 + step;
+    layer.1[0] = i32_of(bias, &l.name)?;
+    let (_, abs_w) = sums(&layer.0, wts.kernel * wts.kernel, wts.cin, 1, 0, 0..wts.cin);
+    overflow_check(&l.name, layer.1[0] as i64, abs_w, 1)?;
+    Ok(delta * 4096.0)
+}
+
+/// Quantizes `g` with calibrated ranges, then applies the disparity bias correction over
+/// `sequences` ([`correct_disparity_bias`]): what `convert --precision int8` ships.
+pub fn quantize_corrected(g: &Graph, cal: &Calibration, sequences: &[Sequence], progress: bool) -> Result<Int8Parts> {
+    let mut parts = quantize(g, &cal.chosen)?;
+    correct_disparity_bias(g, &mut parts, sequences, progress)?;
+    Ok(parts)
+}
+
 /// The int8 blob of `g`, calibrated over `sequences` with min/max ranges.
 pub fn write_int8_blob(g: &Graph, sequences: &[Sequence]) -> Result<Vec<u8>> {
     let ranges = calibrate(g, sequences)?;
@@ -562,7 +630,7 @@ pub struct Int8Output {
 /// output's SQNR against float over the first `report_frames` frames (0: all) of the sequences.
 pub fn convert_int8_with(g: &Graph, sequences: &[Sequence], estimator: Estimator, report_frames: usize, progress: bool) -> Result<Int8Output> {
     let cal = calibrate_with(g, sequences, estimator, progress)?;
-    let parts = quantize(g, &cal.chosen)?;
+    let parts = quantize_corrected(g, &cal, sequences, progress)?;
     let blob = write_parts(g, &parts, false)?;
     // SQNR: float and int8 engines side by side on the same frames.
     let limit = if report_frames == 0 { usize::MAX } else { report_frames };
