@@ -99,16 +99,16 @@ trait Micro: Copy {
     fn shape(remaining: usize) -> (usize, usize);
     /// Writes `out[j][c]` (`j < np`, `c < nco`) = `sum over taps and ci of enc(x) * w` modulo 2^32.
     fn tile(self, t: &Tile<'_, Self::E>, out: &mut Sums) -> Result<(), ShapeError>;
-    /// The conv output step for channels `co0 .. co0 + out.len()` of one pixel from its sums
+    /// The conv output step for the loaded channel block (`out.len()` channels) of one pixel from its sums
     /// (without bias): the bits of [`int8::conv_output`]. `false` (with `out` partly written) when an
     /// accumulator is outside i32; the caller then runs the reference on the block.
-    fn conv_out(self, rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
-        conv_out_scalar(rq, co0, sums, out)
+    fn conv_out(self, rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+        conv_out_scalar(rq, sums, out)
     }
-    /// The ConvLSTM gate step for channels `co0 .. co0 + out.len()` of one pixel: the bits of
+    /// The ConvLSTM gate step for the loaded channel block of one pixel: the bits of
     /// [`int8::lstm_gate`]; `false` as for [`Micro::conv_out`].
-    fn gate_out(self, rq: &GateRq, co0: usize, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
-        gate_out_scalar(rq, co0, sx, sh, out)
+    fn gate_out(self, rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+        gate_out_scalar(rq, sx, sh, out)
     }
 }
 
@@ -119,69 +119,89 @@ trait Micro: Copy {
 // `(acc * M + 2^(r - 1)) >> r` (r = 31 - shift in [1, 62]) is exact in i64 and equals the
 // reference's i128 value. An accumulator outside i32 (possible only outside the quantizer's overflow
 // proof) sends the block to the reference. Tables are built only when every multiplier is valid
-// (the reference maps an invalid one to 0; such a layer runs the reference's output step).
+// (the reference maps an invalid one to 0; a block with one runs the reference's output step).
 
-/// Most channels whose requantization parameters are unpacked for the fast output step.
-const MAX_RQ: usize = 2048;
-
-/// Per channel: a bias, a multiplier M and the right shift `r = 31 - shift`.
+/// Per channel of one block of [`CO_BLOCK`] output channels: a bias, a multiplier M and the right
+/// shift `r = 31 - shift`.
 struct RqTable {
-    bias: [i32; MAX_RQ],
-    m: [i32; MAX_RQ],
-    r: [i32; MAX_RQ],
+    bias: [i32; CO_BLOCK],
+    m: [i32; CO_BLOCK],
+    r: [i32; CO_BLOCK],
 }
 
 impl RqTable {
-    fn new() -> RqTable {
-        RqTable { bias: [0; MAX_RQ], m: [0; MAX_RQ], r: [1; MAX_RQ] }
+    const fn new() -> RqTable {
+        RqTable { bias: [0; CO_BLOCK], m: [0; CO_BLOCK], r: [1; CO_BLOCK] }
     }
 
-    /// Reads `n` rows of `stride` columns: the bias at column `bcol`, (M, shift) at `mcol`, `mcol + 1`.
-    /// `false` when `n > MAX_RQ`, the table is short, or a multiplier is invalid.
-    fn fill(&mut self, params: &[i32], stride: usize, bcol: usize, mcol: usize, n: usize) -> bool {
-        if n > MAX_RQ || params.len() < n * stride || bcol >= stride || mcol + 1 >= stride {
+    /// Reads rows `co0 .. co0 + n` of a table of `stride` columns: the bias at column `bcol`, (M,
+    /// shift) at `mcol`, `mcol + 1`. `false` when `n > CO_BLOCK`, the table is short, or a
+    /// multiplier is invalid.
+    fn fill(&mut self, params: &[i32], stride: usize, bcol: usize, mcol: usize, co0: usize, n: usize) -> bool {
+        let Some(rows) = params.get(co0 * stride..(co0 + n) * stride) else { return false };
+        if n > CO_BLOCK || bcol >= stride || mcol + 1 >= stride {
             return false;
         }
-        for (co, row) in params.chunks_exact(stride).take(n).enumerate() {
+        for (c, row) in rows.chunks_exact(stride).enumerate() {
             let mul = int8::Multiplier::from_pair(row[mcol], row[mcol + 1]);
             if !mul.is_valid() {
                 return false;
             }
-            (self.bias[co], self.m[co], self.r[co]) = (row[bcol], mul.m, 31 - mul.shift);
+            (self.bias[c], self.m[c], self.r[c]) = (row[bcol], mul.m, 31 - mul.shift);
         }
         true
     }
 }
 
-/// The conv output step's parameters: positive and negative (LeakyReLU) multipliers, the clamp.
+/// The conv output step's parameters for one channel block: positive and negative (LeakyReLU)
+/// multipliers, the clamp. Loaded per block as the driver reaches it.
 struct ConvRq {
     pos: RqTable,
     neg: RqTable,
     leaky: bool,
     zp: i32,
     lo: i32,
+    /// The block loaded (`usize::MAX`: none) and whether its multipliers are all valid.
+    co0: usize,
+    ok: bool,
 }
 
 impl ConvRq {
-    fn new(params: &[i32], cout: usize, act: Activation, zp_out: i32) -> Option<ConvRq> {
-        let mut rq = ConvRq { pos: RqTable::new(), neg: RqTable::new(), leaky: matches!(act, Activation::LeakyRelu(_)), zp: zp_out, lo: -128 };
-        if act == Activation::Relu {
-            rq.lo = zp_out.max(-128);
+    fn new(act: Activation, zp_out: i32) -> ConvRq {
+        let lo = if act == Activation::Relu { zp_out.max(-128) } else { -128 };
+        ConvRq { pos: RqTable::new(), neg: RqTable::new(), leaky: matches!(act, Activation::LeakyRelu(_)), zp: zp_out, lo, co0: usize::MAX, ok: false }
+    }
+
+    /// Loads block `co0 .. co0 + n` unless it is the one loaded; returns whether it is usable.
+    fn load(&mut self, params: &[i32], co0: usize, n: usize) -> bool {
+        if self.co0 != co0 {
+            self.ok = self.pos.fill(params, CONV_PARAMS, 0, 1, co0, n) && self.neg.fill(params, CONV_PARAMS, 0, 3, co0, n);
+            self.co0 = co0;
         }
-        (rq.pos.fill(params, CONV_PARAMS, 0, 1, cout) && rq.neg.fill(params, CONV_PARAMS, 0, 3, cout)).then_some(rq)
+        self.ok
     }
 }
 
-/// The ConvLSTM gate step's parameters: the x part and the h part.
+/// The ConvLSTM gate step's parameters for one channel block: the x part and the h part.
 struct GateRq {
     x: RqTable,
     h: RqTable,
+    co0: usize,
+    ok: bool,
 }
 
 impl GateRq {
-    fn new(params: &[i32], cout: usize) -> Option<GateRq> {
-        let mut rq = GateRq { x: RqTable::new(), h: RqTable::new() };
-        (rq.x.fill(params, LSTM_PARAMS, 0, 1, cout) && rq.h.fill(params, LSTM_PARAMS, 3, 4, cout)).then_some(rq)
+    fn new() -> GateRq {
+        GateRq { x: RqTable::new(), h: RqTable::new(), co0: usize::MAX, ok: false }
+    }
+
+    /// As [`ConvRq::load`].
+    fn load(&mut self, params: &[i32], co0: usize, n: usize) -> bool {
+        if self.co0 != co0 {
+            self.ok = self.x.fill(params, LSTM_PARAMS, 0, 1, co0, n) && self.h.fill(params, LSTM_PARAMS, 3, 4, co0, n);
+            self.co0 = co0;
+        }
+        self.ok
     }
 }
 
@@ -195,9 +215,8 @@ fn in_i32(v: i64) -> bool {
     v == v as i32 as i64
 }
 
-fn conv_out_scalar(rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
-    for (c, (y, &s)) in out.iter_mut().zip(sums).enumerate() {
-        let co = co0 + c;
+fn conv_out_scalar(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+    for (co, (y, &s)) in out.iter_mut().zip(sums).enumerate() {
         let acc = rq.pos.bias[co] as i64 + s as i64;
         if !in_i32(acc) {
             return false;
@@ -208,9 +227,8 @@ fn conv_out_scalar(rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: &mut [i
     true
 }
 
-fn gate_out_scalar(rq: &GateRq, co0: usize, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
-    for (c, ((y, &a), &b)) in out.iter_mut().zip(sx).zip(sh).enumerate() {
-        let co = co0 + c;
+fn gate_out_scalar(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+    for (co, ((y, &a), &b)) in out.iter_mut().zip(sx).zip(sh).enumerate() {
         let (ax, ah) = (rq.x.bias[co] as i64 + a as i64, rq.h.bias[co] as i64 + b as i64);
         if !in_i32(ax) || !in_i32(ah) {
             return false;
@@ -238,10 +256,10 @@ unsafe fn rq_lanes(acc: __m512i, m: __m512i, r: __m512i) -> __m512i {
 /// Loads `RqTable` entries `co .. co + 8` (masked to `mask`) as 8 sign-extended i64 lanes.
 ///
 /// # Safety
-/// The CPU runs AVX-512 F and VL; `co + popcount-extent(mask) <= MAX_RQ`.
+/// The CPU runs AVX-512 F and VL; `co + 8 <= CO_BLOCK`.
 #[inline]
 #[target_feature(enable = "avx512f,avx512vl")]
-unsafe fn ld8(a: &[i32; MAX_RQ], co: usize, mask: u8) -> __m512i {
+unsafe fn ld8(a: &[i32; CO_BLOCK], co: usize, mask: u8) -> __m512i {
     // SAFETY: the caller keeps the masked lanes inside the array; masked-off lanes are not read.
     unsafe { _mm512_cvtepi32_epi64(_mm256_maskz_loadu_epi32(mask, a.as_ptr().add(co))) }
 }
@@ -249,19 +267,18 @@ unsafe fn ld8(a: &[i32; MAX_RQ], co: usize, mask: u8) -> __m512i {
 /// [`conv_out_scalar`] on AVX-512, 8 channels at a time.
 ///
 /// # Safety
-/// The CPU runs AVX-512 F and VL; `co0 + out.len() <= MAX_RQ` and `out.len() <= CO_BLOCK`.
+/// The CPU runs AVX-512 F and VL; `out.len() <= CO_BLOCK`.
 #[target_feature(enable = "avx512f,avx512vl")]
-unsafe fn conv_out_avx512(rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+unsafe fn conv_out_avx512(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
     let nco = out.len();
     let (lo, hi, zp) = (_mm512_set1_epi64(rq.lo as i64), _mm512_set1_epi64(127), _mm512_set1_epi64(rq.zp as i64));
     let (imin, imax) = (_mm512_set1_epi64(i32::MIN as i64), _mm512_set1_epi64(i32::MAX as i64));
     let mut c = 0;
     while c < nco {
         let mask = if nco - c >= 8 { 0xFF } else { (1u8 << (nco - c)) - 1 };
-        let co = co0 + c;
-        // SAFETY: `c + 8 <= CO_BLOCK` (c is a multiple of 8 below nco <= 64) for the masked sums load;
-        // table lanes `co .. co + 8` that the mask selects are below co0 + nco <= MAX_RQ; the store
-        // writes only the selected bytes `c .. min(c + 8, nco)` of `out`.
+        let co = c;
+        // SAFETY: `c + 8 <= CO_BLOCK` (c is a multiple of 8 below nco <= 64) for the sums and the
+        // tables; the masked store writes only the selected bytes `c .. min(c + 8, nco)` of `out`.
         unsafe {
             let s = _mm512_cvtepi32_epi64(_mm256_maskz_loadu_epi32(mask, sums.as_ptr().add(c)));
             let acc = _mm512_add_epi64(s, ld8(&rq.pos.bias, co, mask));
@@ -290,14 +307,14 @@ unsafe fn conv_out_avx512(rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: 
 /// # Safety
 /// As [`conv_out_avx512`].
 #[target_feature(enable = "avx512f,avx512vl")]
-unsafe fn gate_out_avx512(rq: &GateRq, co0: usize, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+unsafe fn gate_out_avx512(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
     let nco = out.len();
     let (lo, hi) = (_mm512_set1_epi64(-32768), _mm512_set1_epi64(32767));
     let (imin, imax) = (_mm512_set1_epi64(i32::MIN as i64), _mm512_set1_epi64(i32::MAX as i64));
     let mut c = 0;
     while c < nco {
         let mask = if nco - c >= 8 { 0xFF } else { (1u8 << (nco - c)) - 1 };
-        let co = co0 + c;
+        let co = c;
         // SAFETY: as in `conv_out_avx512`: masked loads inside the sums and tables, the masked store
         // inside `out`.
         unsafe {
@@ -515,19 +532,19 @@ impl Micro for Vnni {
         }
         Ok(())
     }
-    fn conv_out(self, rq: &ConvRq, co0: usize, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
-        if out.len() > CO_BLOCK || co0 + out.len() > MAX_RQ {
-            return conv_out_scalar(rq, co0, sums, out);
+    fn conv_out(self, rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+        if out.len() > CO_BLOCK {
+            return conv_out_scalar(rq, sums, out);
         }
-        // SAFETY: `self` proves AVX-512 F and VL; the lengths were checked just above.
-        unsafe { conv_out_avx512(rq, co0, sums, out) }
+        // SAFETY: `self` proves AVX-512 F and VL; the length was checked just above.
+        unsafe { conv_out_avx512(rq, sums, out) }
     }
-    fn gate_out(self, rq: &GateRq, co0: usize, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
-        if out.len() > CO_BLOCK || co0 + out.len() > MAX_RQ {
-            return gate_out_scalar(rq, co0, sx, sh, out);
+    fn gate_out(self, rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+        if out.len() > CO_BLOCK {
+            return gate_out_scalar(rq, sx, sh, out);
         }
-        // SAFETY: `self` proves AVX-512 F and VL; the lengths were checked just above.
-        unsafe { gate_out_avx512(rq, co0, sx, sh, out) }
+        // SAFETY: `self` proves AVX-512 F and VL; the length was checked just above.
+        unsafe { gate_out_avx512(rq, sx, sh, out) }
     }
 }
 
@@ -849,10 +866,10 @@ fn conv2d_with<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: b
     let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
     let n = out.len();
     let act = g.act;
-    let rq = ConvRq::new(params, g.cout, act, zp_out);
+    let mut rq = ConvRq::new(act, zp_out);
     let done = conv_sums(m, &[src], g, transposed, weights, n, &mut raw, &mut ext, |obase, co0, nco, s0, _| {
         let o = &mut out[obase + co0..obase + co0 + nco];
-        if rq.as_ref().is_some_and(|rq| m.conv_out(rq, co0, s0, o)) {
+        if rq.load(params, co0, nco) && m.conv_out(&rq, s0, o) {
             return;
         }
         for (c, (y, &sv)) in o.iter_mut().zip(s0).enumerate() {
@@ -888,10 +905,10 @@ fn conv_lstm_with<M: Micro>(
     let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
     let n = gates.len();
     let hsrc = QSource { data: &*h, channels, zero_point: zp_h };
-    let rq = GateRq::new(params, g.cout);
+    let mut rq = GateRq::new();
     let done = conv_sums(m, &[x, hsrc], &g, false, weights, n, &mut raw, &mut ext, |obase, co0, nco, s0, s1| {
         let o = &mut gates[obase + co0..obase + co0 + nco];
-        if rq.as_ref().is_some_and(|rq| m.gate_out(rq, co0, s0, s1, o)) {
+        if rq.load(params, co0, nco) && m.gate_out(&rq, s0, s1, o) {
             return;
         }
         for (cc, ((y, &a), &b)) in o.iter_mut().zip(s0).zip(s1).enumerate() {
