@@ -10,6 +10,7 @@ use crate::kernels::int8::{self, QSource};
 use crate::kernels::tier::{Int8Kernels, Tier, TierUnavailable};
 use crate::kernels::{activation, concat, conv, f16, heads, lstm, FloatElem, ShapeError};
 use crate::layer::{LayerDesc, Op, Precision};
+use crate::parallel::{for_bands, Parallel, Sequential};
 use crate::tensor::{DType, Region, TensorDesc, TensorView};
 
 /// Runs a model. Holds the model (a cheap copy) and borrows the arena for its lifetime.
@@ -242,12 +243,19 @@ impl<'m, 'a> Executor<'m, 'a> {
     /// Runs one time step: reads the input tensor and the state, writes every activation, the outputs
     /// and the new state.
     pub fn run(&mut self) -> Result<(), ExecError> {
+        self.run_with(&Sequential)
+    }
+
+    /// [`Self::run`] with the int8 convolutions split into bands of output rows that `par` runs
+    /// (possibly on several threads). The outputs and the state are the same bits for any
+    /// [`Parallel`]; float layers run on the calling thread.
+    pub fn run_with(&mut self, par: &dyn Parallel) -> Result<(), ExecError> {
         for i in 0..self.model.layer_count() {
             let l = self.model.layer(i).map_err(|_| ExecError::Internal("layer record"))?;
             match l.precision {
                 Precision::F32 => self.run_float::<f32>(&l)?,
                 Precision::F16 => self.run_float::<f16>(&l)?,
-                Precision::I8 => self.run_int8(i, &l)?,
+                Precision::I8 => self.run_int8(i, &l, par)?,
             }
         }
         Ok(())
@@ -331,7 +339,8 @@ impl<'m, 'a> Executor<'m, 'a> {
     }
 
     /// Runs one int8 layer (docs/numerics.md section 4); the validator guarantees the dtypes.
-    fn run_int8(&mut self, index: usize, l: &LayerDesc) -> Result<(), ExecError> {
+    fn run_int8(&mut self, index: usize, l: &LayerDesc, par: &dyn Parallel) -> Result<(), ExecError> {
+        let kern = self.int8;
         let x = self.desc(l.inputs[0])?;
         let (h, w, cin) = x.hwc();
         let model = self.model;
@@ -362,10 +371,22 @@ impl<'m, 'a> Executor<'m, 'a> {
                 };
                 match l.op {
                     Op::Conv | Op::ConvTranspose => {
-                        (self.int8.conv2d)(src, &g, l.op == Op::ConvTranspose, wt, params, y.zero_point, cast_mut::<i8>(yb)?)?
+                        let (out, transposed, zp) = (cast_mut::<i8>(yb)?, l.op == Op::ConvTranspose, y.zero_point);
+                        if out.len() != ho * wo * cout {
+                            return Err(ExecError::Internal("conv output size"));
+                        }
+                        let f = |y0: usize, [band]: [&mut [i8]; 1]| (kern.conv2d_rows)(src, &g, transposed, wt, params, zp, y0, band);
+                        for_bands(par, ho, [wo * cout], [out], &f, Ok(()), Result::and)?
                     }
-                    Op::DisparityHead => (self.int8.disparity_head)(src, (h, w), g.kernel, wt, params, cast_mut::<i16>(yb)?)?,
-                    _ => (self.int8.pose_head)(src, h * w, wt, params, cast_mut::<i16>(yb)?)?,
+                    Op::DisparityHead => {
+                        let out = cast_mut::<i16>(yb)?;
+                        if out.len() != h * w {
+                            return Err(ExecError::Internal("disparity size"));
+                        }
+                        let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.disparity_head_rows)(src, (h, w), g.kernel, wt, params, y0, band);
+                        for_bands(par, h, [w], [out], &f, Ok(()), Result::and)?
+                    }
+                    _ => (kern.pose_head)(src, h * w, wt, params, cast_mut::<i16>(yb)?)?,
                 }
             }
             Op::Concat => {
@@ -390,18 +411,22 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let (wt, params) = (weights(l.weight)?, table(l.bias)?);
                 let ranges = [self.range(&x)?, self.range(&hs)?, self.range(&cs)?, self.range(&gates)?];
                 let [xb, hb, cb, gb] = split_many(self.arena, ranges)?;
-                let stats = (self.int8.conv_lstm)(
-                    QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point },
-                    cast_mut::<i8>(hb)?,
-                    hs.zero_point,
-                    cast_mut::<i16>(cb)?,
-                    hs.dims[2] as usize,
-                    (h, w),
-                    l.kernel as usize,
-                    wt,
-                    params,
-                    cast_mut::<i16>(gb)?,
-                )?;
+                let xsrc = QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point };
+                let (hm, cm, gm) = (cast_mut::<i8>(hb)?, cast_mut::<i16>(cb)?, cast_mut::<i16>(gb)?);
+                let (ch, kernel) = (hs.dims[2] as usize, l.kernel as usize);
+                let stats = if par.parts() <= 1 {
+                    (kern.conv_lstm)(xsrc, hm, hs.zero_point, cm, ch, (h, w), kernel, wt, params, gm)?
+                } else {
+                    // The gate conv in bands (it reads all of h), then the elementwise update.
+                    let px = h * w;
+                    if ch == 0 || hm.len() != px * ch || cm.len() != hm.len() || gm.len() != 4 * hm.len() {
+                        return Err(ExecError::Internal("ConvLSTM sizes"));
+                    }
+                    let hsrc = QSource { data: &*hm, channels: ch, zero_point: hs.zero_point };
+                    let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.lstm_gates_rows)(xsrc, hsrc, (h, w), kernel, wt, params, y0, band);
+                    for_bands(par, h, [w * 4 * ch], [&mut *gm], &f, Ok(()), Result::and)?;
+                    int8::lstm_finish(gm, hm, hs.zero_point, cm, ch, params)?
+                };
                 self.cell_saturations += stats.cell_saturations as u64;
             }
             Op::Activation => return Err(ExecError::Unsupported { layer: index, why: "no standalone activation at int8" }),

@@ -27,6 +27,7 @@ pub mod error;
 pub mod exec;
 pub mod kernels;
 pub mod layer;
+pub mod parallel;
 pub mod tensor;
 mod validate;
 
@@ -35,5 +36,6 @@ pub use blob::{Header, Intrinsics, Meta, Model};
 pub use error::{BlobError, ExecError};
 pub use exec::Executor;
 pub use kernels::tier::{Int8Kernels, Tier, TierUnavailable};
+pub use parallel::{Parallel, Sequential};
 pub use layer::{Activation, LayerDesc, Op, Precision, NO_TENSOR};
 pub use tensor::{DType, Region, TensorDesc, TensorView};

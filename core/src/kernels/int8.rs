@@ -168,6 +168,14 @@ pub struct QSource<'a> {
 /// kernel nonzero, at most two sources, `weights` `[K, K, Cin, Cout]`, `out_len` `Ho * Wo * Cout`.
 /// Returns Cin (the sum of the sources' channels).
 pub(crate) fn check(srcs: &[QSource<'_>], g: &ConvGeometry, weights: &[i8], out_len: usize) -> Result<usize, ShapeError> {
+    let (cin, _) = check_rows(srcs, g, weights, 0, out_len)?;
+    ensure(out_len == g.out_hw.0 * g.out_hw.1 * g.cout)?;
+    Ok(cin)
+}
+
+/// [`check`] for a band of output rows: `out_len` is a whole number of output rows `[Wo, Cout]` and
+/// the band `y0 .. y0 + rows` lies inside `Ho`. Returns (Cin, rows).
+pub(crate) fn check_rows(srcs: &[QSource<'_>], g: &ConvGeometry, weights: &[i8], y0: usize, out_len: usize) -> Result<(usize, usize), ShapeError> {
     let (h, w) = g.in_hw;
     let cin: usize = srcs.iter().map(|s| s.channels).sum();
     for s in srcs {
@@ -175,8 +183,10 @@ pub(crate) fn check(srcs: &[QSource<'_>], g: &ConvGeometry, weights: &[i8], out_
     }
     ensure(g.stride > 0 && g.kernel > 0 && srcs.len() <= 2)?;
     ensure(weights.len() == g.kernel * g.kernel * cin * g.cout)?;
-    ensure(out_len == g.out_hw.0 * g.out_hw.1 * g.cout)?;
-    Ok(cin)
+    let row = g.out_hw.1 * g.cout;
+    let rows = out_len.checked_div(row).unwrap_or(0);
+    ensure(rows * row == out_len && y0.checked_add(rows).is_some_and(|e| e <= g.out_hw.0))?;
+    Ok((cin, rows))
 }
 
 /// The integer sums of a conv (`transposed` false) or a gathered transposed conv (true), per
@@ -190,11 +200,26 @@ pub fn conv_sums_i8(
     transposed: bool,
     weights: &[i8],
     out_len: usize,
+    emit: impl FnMut(usize, usize, [i64; 2]),
+) -> Result<(), ShapeError> {
+    check(srcs, g, weights, out_len)?;
+    conv_sums_i8_rows(srcs, g, transposed, weights, 0, out_len, emit)
+}
+
+/// [`conv_sums_i8`] for the band of output rows `y0 .. y0 + out_len / (Wo * Cout)`: `index` is into
+/// the band (`[rows, Wo, Cout]`).
+pub fn conv_sums_i8_rows(
+    srcs: &[QSource<'_>],
+    g: &ConvGeometry,
+    transposed: bool,
+    weights: &[i8],
+    y0: usize,
+    out_len: usize,
     mut emit: impl FnMut(usize, usize, [i64; 2]),
 ) -> Result<(), ShapeError> {
-    let cin = check(srcs, g, weights, out_len)?;
+    let (cin, rows) = check_rows(srcs, g, weights, y0, out_len)?;
     let (h, w) = g.in_hw;
-    let (ho, wo) = g.out_hw;
+    let wo = g.out_hw.1;
     let (k, s, p, cout) = (g.kernel, g.stride, g.pad, g.cout);
     let at = |o: usize, kk: usize, n: usize| -> Option<usize> {
         if transposed {
@@ -204,7 +229,7 @@ pub fn conv_sums_i8(
             (o * s + kk).checked_sub(p).filter(|&v| v < n)
         }
     };
-    for oy in 0..ho {
+    for oy in y0..y0 + rows {
         for ox in 0..wo {
             for co in 0..cout {
                 let mut sums = [0i64; 2];
@@ -226,7 +251,7 @@ pub fn conv_sums_i8(
                         }
                     }
                 }
-                emit((oy * wo + ox) * cout + co, co, sums);
+                emit(((oy - y0) * wo + ox) * cout + co, co, sums);
             }
         }
     }
@@ -252,10 +277,18 @@ pub fn conv_output(acc: i64, row: &[i32], act: Activation, zp_out: i32) -> i8 {
 /// activation (none, ReLU, LeakyReLU): `out = clamp(zp_out + requant(bias + sums, M or M_neg))`.
 /// `params` is `[Cout, 5]` (bias, M, shift, M_neg, shift_neg), `weights` `[K, K, Cin, Cout]`.
 pub fn conv2d_i8(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
+    check(&[src], g, weights, out.len())?;
+    conv2d_i8_rows(src, g, transposed, weights, params, zp_out, 0, out)
+}
+
+/// [`conv2d_i8`] for the band of output rows `y0 .. y0 + out.len() / (Wo * Cout)`, `out` the band
+/// (`[rows, Wo, Cout]`). Bands of one layer may run in any order or at the same time.
+#[allow(clippy::too_many_arguments)]
+pub fn conv2d_i8_rows(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
     ensure(params.len() == g.cout * CONV_PARAMS)?;
     ensure(!matches!(g.act, Activation::Sigmoid | Activation::Tanh))?;
     let n = out.len();
-    conv_sums_i8(&[src], g, transposed, weights, n, |i, co, sums| {
+    conv_sums_i8_rows(&[src], g, transposed, weights, y0, n, |i, co, sums| {
         let row = &params[co * CONV_PARAMS..(co + 1) * CONV_PARAMS];
         out[i] = conv_output(row[0] as i64 + sums[0], row, g.act, zp_out);
     })
@@ -292,13 +325,22 @@ pub fn conv_lstm_i8(
     let pixels = hw.0 * hw.1;
     ensure(channels > 0 && h.len() == pixels * channels && c.len() == h.len() && gates.len() == 4 * h.len())?;
     ensure(params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
+    lstm_gates_i8_rows(x, QSource { data: &*h, channels, zero_point: zp_h }, hw, kernel, weights, params, 0, gates)?;
+    lstm_finish(gates, h, zp_h, c, channels, params)
+}
+
+/// The gate conv of [`conv_lstm_i8`] for the band of rows `y0 .. y0 + gates.len() / (W * 4C)`:
+/// `gates` is the band of the `[H, W, 4C]` Q3.12 gates, `h` the whole state `[H, W, C]` (read only)
+/// with its zero point. Bands may run in any order or at the same time.
+#[allow(clippy::too_many_arguments)]
+pub fn lstm_gates_i8_rows(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+    let channels = h.channels;
+    ensure(channels > 0 && params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
     let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 4 * channels, act: Activation::None };
     let n = gates.len();
-    let hsrc = QSource { data: &*h, channels, zero_point: zp_h };
-    conv_sums_i8(&[x, hsrc], &g, false, weights, n, |i, co, sums| {
+    conv_sums_i8_rows(&[x, h], &g, false, weights, y0, n, |i, co, sums| {
         gates[i] = lstm_gate(&params[co * LSTM_PARAMS..(co + 1) * LSTM_PARAMS], sums[0], sums[1]);
-    })?;
-    lstm_finish(gates, h, zp_h, c, channels, params)
+    })
 }
 
 /// One Q3.12 gate of the int8 ConvLSTM (docs/numerics.md 4.6) from the two sums of its gate conv
@@ -358,10 +400,16 @@ pub fn lstm_update_i8(gates: &[i16], h: &mut [i8], zp_h: i32, c: &mut [i16], cha
 /// (`params` `[bias, M, shift]`), then sigmoid in Q0.15 into the int16 disparity `[H, W]` (the
 /// tensor's scale and zero point carry the affine a, b).
 pub fn disparity_head_i8(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
+    ensure(out.len() == hw.0 * hw.1)?;
+    disparity_head_i8_rows(x, hw, kernel, weights, params, 0, out)
+}
+
+/// [`disparity_head_i8`] for the band of rows `y0 .. y0 + out.len() / W`, `out` the band.
+pub fn disparity_head_i8_rows(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, out: &mut [i16]) -> Result<(), ShapeError> {
     ensure(params.len() == 3)?;
     let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 1, act: Activation::None };
     let n = out.len();
-    conv_sums_i8(&[x], &g, false, weights, n, |i, _, sums| {
+    conv_sums_i8_rows(&[x], &g, false, weights, y0, n, |i, _, sums| {
         out[i] = disparity_output(params, sums[0]);
     })
 }

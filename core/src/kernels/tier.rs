@@ -89,6 +89,12 @@ pub type ConvLstmI8 =
     fn(QSource<'_>, &mut [i8], i32, &mut [i16], usize, (usize, usize), usize, &[i8], &[i32], &mut [i16]) -> Result<LstmStats, ShapeError>;
 /// int8 disparity head: the signature of [`int8::disparity_head_i8`].
 pub type DisparityHeadI8 = fn(QSource<'_>, (usize, usize), usize, &[i8], &[i32], &mut [i16]) -> Result<(), ShapeError>;
+/// A band of output rows of an int8 conv: the signature of [`int8::conv2d_i8_rows`].
+pub type Conv2dRowsI8 = fn(QSource<'_>, &ConvGeometry, bool, &[i8], &[i32], i32, usize, &mut [i8]) -> Result<(), ShapeError>;
+/// A band of rows of an int8 ConvLSTM's gate conv: the signature of [`int8::lstm_gates_i8_rows`].
+pub type LstmGatesRowsI8 = fn(QSource<'_>, QSource<'_>, (usize, usize), usize, &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
+/// A band of rows of the int8 disparity head: the signature of [`int8::disparity_head_i8_rows`].
+pub type DisparityHeadRowsI8 = fn(QSource<'_>, (usize, usize), usize, &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
 /// int8 pose head: the signature of [`int8::pose_head_i8`].
 pub type PoseHeadI8 = fn(QSource<'_>, usize, &[i8], &[i32], &mut [i16]) -> Result<(), ShapeError>;
 
@@ -105,6 +111,12 @@ pub struct Int8Kernels {
     pub disparity_head: DisparityHeadI8,
     /// Pose head ([`int8::pose_head_i8`]).
     pub pose_head: PoseHeadI8,
+    /// A band of a conv's output rows ([`int8::conv2d_i8_rows`]).
+    pub conv2d_rows: Conv2dRowsI8,
+    /// A band of a ConvLSTM's gate rows ([`int8::lstm_gates_i8_rows`]).
+    pub lstm_gates_rows: LstmGatesRowsI8,
+    /// A band of the disparity head's rows ([`int8::disparity_head_i8_rows`]).
+    pub disparity_head_rows: DisparityHeadRowsI8,
 }
 
 impl fmt::Debug for Int8Kernels {
@@ -121,6 +133,9 @@ impl Int8Kernels {
         conv_lstm: int8::conv_lstm_i8,
         disparity_head: int8::disparity_head_i8,
         pose_head: int8::pose_head_i8,
+        conv2d_rows: int8::conv2d_i8_rows,
+        lstm_gates_rows: int8::lstm_gates_i8_rows,
+        disparity_head_rows: int8::disparity_head_i8_rows,
     };
 
     /// The table of `tier`, or [`TierUnavailable`] when this CPU cannot run it.
@@ -136,6 +151,9 @@ impl Int8Kernels {
                 conv2d: super::x86::int8::conv2d_avx2,
                 conv_lstm: super::x86::int8::conv_lstm_avx2,
                 disparity_head: super::x86::int8::disparity_head_avx2,
+                conv2d_rows: super::x86::int8::conv2d_rows_avx2,
+                lstm_gates_rows: super::x86::int8::lstm_gates_rows_avx2,
+                disparity_head_rows: super::x86::int8::disparity_head_rows_avx2,
                 ..Self::SCALAR
             },
             #[cfg(target_arch = "x86_64")]
@@ -144,6 +162,9 @@ impl Int8Kernels {
                 conv2d: super::x86::int8::conv2d_avx512vnni,
                 conv_lstm: super::x86::int8::conv_lstm_avx512vnni,
                 disparity_head: super::x86::int8::disparity_head_avx512vnni,
+                conv2d_rows: super::x86::int8::conv2d_rows_avx512vnni,
+                lstm_gates_rows: super::x86::int8::lstm_gates_rows_avx512vnni,
+                disparity_head_rows: super::x86::int8::disparity_head_rows_avx512vnni,
                 ..Self::SCALAR
             },
             #[cfg(not(target_arch = "x86_64"))]

@@ -658,8 +658,9 @@ fn tap_index(transposed: bool, o: usize, kk: usize, s: usize, p: usize) -> Optio
 }
 
 /// Computes the per-source sums of an int8 conv (`transposed` false) or gathered transposed conv
-/// over `srcs` (at most 2) and calls `emit(obase, co0, nco, sums_0, sums_1)` for every output pixel
-/// and block of channels, `obase = (oy * Wo + ox) * Cout`, `sums_s[c]` the exact sum of source `s`
+/// over `srcs` (at most 2) for the band of output rows `y0 .. y0 + out_len / (Wo * Cout)` and calls
+/// `emit(obase, co0, nco, sums_0, sums_1)` for every output pixel of the band and block of channels,
+/// `obase = ((oy - y0) * Wo + ox) * Cout`, `sums_s[c]` the exact sum of source `s`
 /// for channel `co0 + c` (as the reference defines it, without bias). Returns `Ok(false)`, having
 /// emitted nothing, when the layer is outside this engine's limits (the caller then runs the
 /// reference).
@@ -670,14 +671,15 @@ fn conv_sums<M: Micro>(
     g: &ConvGeometry,
     transposed: bool,
     weights: &[i8],
+    y0: usize,
     out_len: usize,
     raw: &mut Buf,
     ext: &mut [i32; MAX_EXTRA],
     mut emit: impl FnMut(usize, usize, usize, &[i32; CO_BLOCK], &[i32; CO_BLOCK]),
 ) -> Result<bool, ShapeError> {
-    let cin_total = int8::check(srcs, g, weights, out_len)?;
+    let (cin_total, rows) = int8::check_rows(srcs, g, weights, y0, out_len)?;
     let (h, w) = g.in_hw;
-    let (ho, wo) = g.out_hw;
+    let wo = g.out_hw.1;
     let (k, s, p, cout) = (g.kernel, g.stride, g.pad, g.cout);
     let nsrc = srcs.len();
     if nsrc == 0 || out_len == 0 || k > 7 || srcs.iter().any(|x| x.channels == 0 || !(-128..=127).contains(&x.zero_point)) {
@@ -735,7 +737,7 @@ fn conv_sums<M: Micro>(
     let mut sums: [Sums; 2] = [[[0; CO_BLOCK]; MAX_NP]; 2];
     let mut taps = [[(0usize, 0usize); MAX_TAPS]; 2];
     let zeros = [0i32; CO_BLOCK];
-    for oy in 0..ho {
+    for oy in y0..y0 + rows {
         let cy = if transposed { oy % s } else { 0 };
         // Listed kernel rows and the input row each reads (None: outside the input).
         let mut kys = [(0usize, None::<usize>); 7];
@@ -846,7 +848,7 @@ fn conv_sums<M: Micro>(
                         let [s0, s1] = &sums;
                         for (jj, (r0, r1)) in s0.iter().zip(s1).take(npt).enumerate() {
                             let ox = cx + (j0 + jt + jj) * dox;
-                            emit((oy * wo + ox) * cout, co0, nco, r0, if nsrc > 1 { r1 } else { &zeros });
+                            emit(((oy - y0) * wo + ox) * cout, co0, nco, r0, if nsrc > 1 { r1 } else { &zeros });
                         }
                         jt += npt;
                     }
@@ -860,14 +862,14 @@ fn conv_sums<M: Micro>(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn conv2d_with<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
+fn conv2d_with<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
     ensure(params.len() == g.cout * CONV_PARAMS)?;
     ensure(!matches!(g.act, Activation::Sigmoid | Activation::Tanh))?;
     let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
     let n = out.len();
     let act = g.act;
     let mut rq = ConvRq::new(act, zp_out);
-    let done = conv_sums(m, &[src], g, transposed, weights, n, &mut raw, &mut ext, |obase, co0, nco, s0, _| {
+    let done = conv_sums(m, &[src], g, transposed, weights, y0, n, &mut raw, &mut ext, |obase, co0, nco, s0, _| {
         let o = &mut out[obase + co0..obase + co0 + nco];
         if rq.load(params, co0, nco) && m.conv_out(&rq, s0, o) {
             return;
@@ -880,7 +882,32 @@ fn conv2d_with<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: b
     if done {
         Ok(())
     } else {
-        int8::conv2d_i8(src, g, transposed, weights, params, zp_out, out)
+        int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out)
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn lstm_gates_with<M: Micro>(m: M, x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+    let channels = h.channels;
+    ensure(channels > 0 && params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
+    let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 4 * channels, act: Activation::None };
+    let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
+    let n = gates.len();
+    let mut rq = GateRq::new();
+    let done = conv_sums(m, &[x, h], &g, false, weights, y0, n, &mut raw, &mut ext, |obase, co0, nco, s0, s1| {
+        let o = &mut gates[obase + co0..obase + co0 + nco];
+        if rq.load(params, co0, nco) && m.gate_out(&rq, s0, s1, o) {
+            return;
+        }
+        for (cc, ((y, &a), &b)) in o.iter_mut().zip(s0).zip(s1).enumerate() {
+            let co = co0 + cc;
+            *y = int8::lstm_gate(&params[co * LSTM_PARAMS..(co + 1) * LSTM_PARAMS], a as i64, b as i64);
+        }
+    })?;
+    if done {
+        Ok(())
+    } else {
+        int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates)
     }
 }
 
@@ -901,112 +928,90 @@ fn conv_lstm_with<M: Micro>(
     let pixels = hw.0 * hw.1;
     ensure(channels > 0 && h.len() == pixels * channels && c.len() == h.len() && gates.len() == 4 * h.len())?;
     ensure(params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
-    let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 4 * channels, act: Activation::None };
-    let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
-    let n = gates.len();
-    let hsrc = QSource { data: &*h, channels, zero_point: zp_h };
-    let mut rq = GateRq::new();
-    let done = conv_sums(m, &[x, hsrc], &g, false, weights, n, &mut raw, &mut ext, |obase, co0, nco, s0, s1| {
-        let o = &mut gates[obase + co0..obase + co0 + nco];
-        if rq.load(params, co0, nco) && m.gate_out(&rq, s0, s1, o) {
-            return;
-        }
-        for (cc, ((y, &a), &b)) in o.iter_mut().zip(s0).zip(s1).enumerate() {
-            let co = co0 + cc;
-            *y = int8::lstm_gate(&params[co * LSTM_PARAMS..(co + 1) * LSTM_PARAMS], a as i64, b as i64);
-        }
-    })?;
-    if !done {
-        return int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates);
-    }
+    lstm_gates_with(m, x, QSource { data: &*h, channels, zero_point: zp_h }, hw, kernel, weights, params, 0, gates)?;
     int8::lstm_finish(gates, h, zp_h, c, channels, params)
 }
 
-fn disparity_head_with<M: Micro>(m: M, x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
+#[allow(clippy::too_many_arguments)]
+fn disparity_head_with<M: Micro>(m: M, x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, out: &mut [i16]) -> Result<(), ShapeError> {
     ensure(params.len() == 3)?;
     let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 1, act: Activation::None };
     let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
     let n = out.len();
-    let done = conv_sums(m, &[x], &g, false, weights, n, &mut raw, &mut ext, |obase, _, _, s0, _| {
+    let done = conv_sums(m, &[x], &g, false, weights, y0, n, &mut raw, &mut ext, |obase, _, _, s0, _| {
         out[obase] = int8::disparity_output(params, s0[0] as i64);
     })?;
     if done {
         Ok(())
     } else {
-        int8::disparity_head_i8(x, hw, kernel, weights, params, out)
+        int8::disparity_head_i8_rows(x, hw, kernel, weights, params, y0, out)
     }
 }
 
-/// [`int8::conv2d_i8`] with AVX-512 VNNI (the reference where the CPU lacks it or the layer is
-/// outside this engine's limits). Same contract, same bits.
-pub fn conv2d_avx512vnni(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
-    match Vnni::new() {
-        Some(m) => conv2d_with(m, src, g, transposed, weights, params, zp_out, out),
-        None => int8::conv2d_i8(src, g, transposed, weights, params, zp_out, out),
-    }
+/// Defines the public entry points of one ISA: the reference's contract and bits, falling back to
+/// the reference where the CPU lacks the ISA (never the case for a table built by
+/// [`crate::kernels::tier::Int8Kernels::for_tier`]) or a layer is outside this engine's limits.
+macro_rules! entry_points {
+    ($isa:ident, $name:literal, $conv:ident, $conv_rows:ident, $lstm:ident, $gates_rows:ident, $disp:ident, $disp_rows:ident) => {
+        #[doc = concat!("[`int8::conv2d_i8`] on ", $name, ".")]
+        pub fn $conv(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
+            int8::check(&[src], g, weights, out.len())?;
+            $conv_rows(src, g, transposed, weights, params, zp_out, 0, out)
+        }
+
+        #[doc = concat!("[`int8::conv2d_i8_rows`] on ", $name, ".")]
+        #[allow(clippy::too_many_arguments)]
+        pub fn $conv_rows(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
+            match $isa::new() {
+                Some(m) => conv2d_with(m, src, g, transposed, weights, params, zp_out, y0, out),
+                None => int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out),
+            }
+        }
+
+        #[doc = concat!("[`int8::conv_lstm_i8`] with the gate conv on ", $name, ".")]
+        #[allow(clippy::too_many_arguments)]
+        pub fn $lstm(
+            x: QSource<'_>,
+            h: &mut [i8],
+            zp_h: i32,
+            c: &mut [i16],
+            channels: usize,
+            hw: (usize, usize),
+            kernel: usize,
+            weights: &[i8],
+            params: &[i32],
+            gates: &mut [i16],
+        ) -> Result<LstmStats, ShapeError> {
+            match $isa::new() {
+                Some(m) => conv_lstm_with(m, x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
+                None => int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
+            }
+        }
+
+        #[doc = concat!("[`int8::lstm_gates_i8_rows`] on ", $name, ".")]
+        #[allow(clippy::too_many_arguments)]
+        pub fn $gates_rows(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+            match $isa::new() {
+                Some(m) => lstm_gates_with(m, x, h, hw, kernel, weights, params, y0, gates),
+                None => int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates),
+            }
+        }
+
+        #[doc = concat!("[`int8::disparity_head_i8`] with the conv on ", $name, ".")]
+        pub fn $disp(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
+            ensure(out.len() == hw.0 * hw.1)?;
+            $disp_rows(x, hw, kernel, weights, params, 0, out)
+        }
+
+        #[doc = concat!("[`int8::disparity_head_i8_rows`] on ", $name, ".")]
+        pub fn $disp_rows(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, out: &mut [i16]) -> Result<(), ShapeError> {
+            match $isa::new() {
+                Some(m) => disparity_head_with(m, x, hw, kernel, weights, params, y0, out),
+                None => int8::disparity_head_i8_rows(x, hw, kernel, weights, params, y0, out),
+            }
+        }
+    };
 }
 
-/// [`int8::conv2d_i8`] with AVX2 (the reference where the CPU lacks it or the layer is outside
-/// this engine's limits). Same contract, same bits.
-pub fn conv2d_avx2(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
-    match Avx2::new() {
-        Some(m) => conv2d_with(m, src, g, transposed, weights, params, zp_out, out),
-        None => int8::conv2d_i8(src, g, transposed, weights, params, zp_out, out),
-    }
-}
-
-/// [`int8::conv_lstm_i8`] with the gate conv on AVX-512 VNNI. Same contract, same bits.
-#[allow(clippy::too_many_arguments)]
-pub fn conv_lstm_avx512vnni(
-    x: QSource<'_>,
-    h: &mut [i8],
-    zp_h: i32,
-    c: &mut [i16],
-    channels: usize,
-    hw: (usize, usize),
-    kernel: usize,
-    weights: &[i8],
-    params: &[i32],
-    gates: &mut [i16],
-) -> Result<LstmStats, ShapeError> {
-    match Vnni::new() {
-        Some(m) => conv_lstm_with(m, x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
-        None => int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
-    }
-}
-
-/// [`int8::conv_lstm_i8`] with the gate conv on AVX2. Same contract, same bits.
-#[allow(clippy::too_many_arguments)]
-pub fn conv_lstm_avx2(
-    x: QSource<'_>,
-    h: &mut [i8],
-    zp_h: i32,
-    c: &mut [i16],
-    channels: usize,
-    hw: (usize, usize),
-    kernel: usize,
-    weights: &[i8],
-    params: &[i32],
-    gates: &mut [i16],
-) -> Result<LstmStats, ShapeError> {
-    match Avx2::new() {
-        Some(m) => conv_lstm_with(m, x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
-        None => int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
-    }
-}
-
-/// [`int8::disparity_head_i8`] with the conv on AVX-512 VNNI. Same contract, same bits.
-pub fn disparity_head_avx512vnni(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
-    match Vnni::new() {
-        Some(m) => disparity_head_with(m, x, hw, kernel, weights, params, out),
-        None => int8::disparity_head_i8(x, hw, kernel, weights, params, out),
-    }
-}
-
-/// [`int8::disparity_head_i8`] with the conv on AVX2. Same contract, same bits.
-pub fn disparity_head_avx2(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
-    match Avx2::new() {
-        Some(m) => disparity_head_with(m, x, hw, kernel, weights, params, out),
-        None => int8::disparity_head_i8(x, hw, kernel, weights, params, out),
-    }
-}
+entry_points!(Vnni, "AVX-512 VNNI", conv2d_avx512vnni, conv2d_rows_avx512vnni, conv_lstm_avx512vnni, lstm_gates_rows_avx512vnni, disparity_head_avx512vnni, disparity_head_rows_avx512vnni);
+entry_points!(Avx2, "AVX2", conv2d_avx2, conv2d_rows_avx2, conv_lstm_avx2, lstm_gates_rows_avx2, disparity_head_avx2, disparity_head_rows_avx2);

@@ -1,0 +1,80 @@
+//! Work splitting without threads: the core cuts a layer into parts and hands them to a caller's
+//! [`Parallel`], which may run them on its own threads. The core never starts a thread.
+//!
+//! The int8 convolutions (conv, transposed conv, the ConvLSTM gate conv and its elementwise update,
+//! the disparity head) are split into bands of output rows; each band is a task that writes only its
+//! own rows, so the outputs are the same bits for any number of parts and any order of execution.
+
+/// Most parts one layer is split into.
+pub const MAX_PARTS: usize = 16;
+
+/// Runs the parts of a layer. Implementations decide where (the calling thread, worker threads);
+/// they must run every task exactly once and return only when all have finished.
+pub trait Parallel: Sync {
+    /// How many parts to split a layer into (1 to [`MAX_PARTS`]; other values are clamped).
+    fn parts(&self) -> usize;
+    /// Runs every task once, in any order, possibly at the same time; returns when all are done.
+    fn run(&self, tasks: &mut [&mut (dyn FnMut() + Send)]);
+}
+
+/// Runs every part on the calling thread, one after the other.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Sequential;
+
+impl Parallel for Sequential {
+    fn parts(&self) -> usize {
+        1
+    }
+    fn run(&self, tasks: &mut [&mut (dyn FnMut() + Send)]) {
+        for t in tasks {
+            t();
+        }
+    }
+}
+
+/// Splits `rows` rows (row `k` of buffer `i` is `row_lens[i]` elements of `bufs[i]`) into at most
+/// `par.parts()` bands and calls `f(y0, bands)` for each band `y0 .. y0 + n` through `par`, `bands`
+/// the band's parts of `bufs`. The results are folded with `merge`, starting from `init`.
+pub(crate) fn for_bands<'b, T: Send, const N: usize, R: Send + Copy>(
+    par: &dyn Parallel,
+    rows: usize,
+    row_lens: [usize; N],
+    bufs: [&'b mut [T]; N],
+    f: &(dyn Fn(usize, [&mut [T]; N]) -> R + Sync),
+    init: R,
+    merge: impl Fn(R, R) -> R,
+) -> R {
+    let parts = par.parts().clamp(1, MAX_PARTS).min(rows.max(1));
+    if parts <= 1 {
+        return f(0, bufs);
+    }
+    let per = rows.div_ceil(parts);
+    let mut rest: [&'b mut [T]; N] = bufs;
+    let mut results = [init; MAX_PARTS];
+    let mut results_it = results.iter_mut();
+    let mut y = 0usize;
+    let mut tasks: [_; MAX_PARTS] = core::array::from_fn(|_| {
+        let n = per.min(rows - y.min(rows));
+        let y0 = y;
+        y += n;
+        let band: [&'b mut [T]; N] = core::array::from_fn(|k| {
+            let whole = core::mem::take(&mut rest[k]);
+            let cut = n.saturating_mul(row_lens[k]).min(whole.len());
+            let (head, tail) = whole.split_at_mut(cut);
+            rest[k] = tail;
+            head
+        });
+        let mut slot = results_it.next();
+        let mut band = Some(band);
+        move || {
+            if let (Some(s), Some(b)) = (slot.take(), band.take()) {
+                if n > 0 {
+                    *s = f(y0, b);
+                }
+            }
+        }
+    });
+    let mut refs = tasks.each_mut().map(|t| t as &mut (dyn FnMut() + Send));
+    par.run(&mut refs[..parts]);
+    results[..parts].iter().fold(init, |a, &b| merge(a, b))
+}

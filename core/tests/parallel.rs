@@ -1,0 +1,125 @@
+//! Bands of output rows, run through a `Parallel` on several threads, give the whole layer's bits:
+//! every tier's row kernels (conv, transposed conv, ConvLSTM gates, disparity head) split into 1 to
+//! 7 bands and run on a thread pool equal the scalar whole-layer reference.
+
+mod support;
+
+use dsn_core::kernels::conv::ConvGeometry;
+use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS, LSTM_PARAMS};
+use dsn_core::{Activation, Int8Kernels, Parallel, Sequential, Tier};
+use support::pool::Pool;
+
+fn rng(state: &mut u64) -> u64 {
+    *state ^= *state << 13;
+    *state ^= *state >> 7;
+    *state ^= *state << 17;
+    *state
+}
+
+/// Runs `f(y0, band)` for `parts` bands of `rows` rows of `row_len` elements of `out` on `par`.
+fn bands<T: Send>(par: &dyn Parallel, rows: usize, row_len: usize, parts: usize, out: &mut [T], f: &(dyn Fn(usize, &mut [T]) + Sync)) {
+    let per = rows.div_ceil(parts.max(1)).max(1);
+    let mut tasks: Vec<Box<dyn FnMut() + Send + '_>> = Vec::new();
+    for (i, band) in out.chunks_mut(per * row_len).enumerate() {
+        tasks.push(Box::new(move || f(i * per, band)));
+    }
+    let mut refs: Vec<&mut (dyn FnMut() + Send)> = tasks.iter_mut().map(|t| &mut **t as &mut (dyn FnMut() + Send)).collect();
+    par.run(&mut refs);
+}
+
+fn tiers() -> Vec<Int8Kernels> {
+    Tier::ALL.into_iter().filter(|t| t.available()).map(|t| Int8Kernels::for_tier(t).unwrap()).collect()
+}
+
+#[test]
+fn conv_bands_on_threads_equal_the_whole_layer() {
+    let pools: Vec<Pool> = (1..=4).map(Pool::new).collect();
+    let mut s = 0xA5A5_1234u64;
+    for case in 0..80 {
+        let transposed = rng(&mut s).is_multiple_of(3);
+        let (h, w) = (1 + (rng(&mut s) % 11) as usize, 1 + (rng(&mut s) % 13) as usize);
+        let cin = 1 + (rng(&mut s) % 40) as usize;
+        let cout = 1 + (rng(&mut s) % 70) as usize;
+        let (k, st, p, out_hw) = if transposed {
+            (3, 2, 1, (2 * h, 2 * w))
+        } else {
+            let k = [1, 3, 5][(rng(&mut s) % 3) as usize];
+            let st = 1 + (rng(&mut s) % 2) as usize;
+            let p = k / 2;
+            (k, st, p, ((h + 2 * p - k) / st + 1, (w + 2 * p - k) / st + 1))
+        };
+        let x: Vec<i8> = (0..h * w * cin).map(|_| rng(&mut s) as i8).collect();
+        let wt: Vec<i8> = (0..k * k * cin * cout).map(|_| ((rng(&mut s) % 255) as i32 - 127) as i8).collect();
+        let m = Multiplier::from_real(40.0 / (74.0 * 73.0 * ((k * k * cin) as f64).sqrt())).unwrap();
+        let params: Vec<i32> = (0..cout).flat_map(|_| [(rng(&mut s) % 2001) as i32 - 1000, m.m, m.shift, m.m, m.shift - 3]).collect();
+        assert_eq!(params.len(), cout * CONV_PARAMS);
+        let g = ConvGeometry { in_hw: (h, w), out_hw, kernel: k, stride: st, pad: p, cout, act: Activation::LeakyRelu(0.1) };
+        let src = QSource { data: &x, channels: cin, zero_point: (rng(&mut s) % 256) as i32 - 128 };
+        let n = out_hw.0 * out_hw.1 * cout;
+        let mut want = vec![0i8; n];
+        (Int8Kernels::SCALAR.conv2d)(src, &g, transposed, &wt, &params, 7, &mut want).unwrap();
+        for t in tiers() {
+            for parts in [1, 2, 3, 7] {
+                let par: &dyn Parallel = if parts == 1 { &Sequential } else { &pools[(parts - 1).min(3)] };
+                let mut got = vec![0i8; n];
+                bands(par, out_hw.0, out_hw.1 * cout, parts, &mut got, &|y0, band| (t.conv2d_rows)(src, &g, transposed, &wt, &params, 7, y0, band).unwrap());
+                assert!(got == want, "case {case}: tier {} in {parts} bands differs", t.tier());
+            }
+        }
+    }
+}
+
+#[test]
+fn lstm_and_disparity_bands_on_threads_equal_the_whole_layer() {
+    let pool = Pool::new(3);
+    let mut s = 99u64;
+    for case in 0..40 {
+        let (h, w) = (1 + (rng(&mut s) % 9) as usize, 1 + (rng(&mut s) % 9) as usize);
+        let (cx, ch, k) = (1 + (rng(&mut s) % 20) as usize, 1 + (rng(&mut s) % 12) as usize, [1, 3][(rng(&mut s) % 2) as usize]);
+        let x: Vec<i8> = (0..h * w * cx).map(|_| rng(&mut s) as i8).collect();
+        let h0: Vec<i8> = (0..h * w * ch).map(|_| rng(&mut s) as i8).collect();
+        let wt: Vec<i8> = (0..k * k * (cx + ch) * 4 * ch).map(|_| ((rng(&mut s) % 255) as i32 - 127) as i8).collect();
+        let mx = Multiplier::from_real(8000.0 / (74.0 * 73.0 * ((k * k * cx) as f64).sqrt())).unwrap();
+        let mh = Multiplier::from_real(8000.0 / (74.0 * 73.0 * ((k * k * ch) as f64).sqrt())).unwrap();
+        let mut params: Vec<i32> = (0..4 * ch).flat_map(|_| [(rng(&mut s) % 20001) as i32 - 10000, mx.m, mx.shift, 0, mh.m, mh.shift]).collect();
+        let mo = Multiplier::from_real(2f64.powi(-30) * 100.0).unwrap();
+        params.extend_from_slice(&[mo.m, mo.shift, 11, 0, 0, 0]);
+        assert_eq!(params.len(), (4 * ch + 1) * LSTM_PARAMS);
+        let xs = QSource { data: &x, channels: cx, zero_point: -128 };
+        let hs = QSource { data: &h0, channels: ch, zero_point: 127 };
+        let mut want = vec![0i16; 4 * h * w * ch];
+        (Int8Kernels::SCALAR.lstm_gates_rows)(xs, hs, (h, w), k, &wt, &params, 0, &mut want).unwrap();
+        let dw: Vec<i8> = wt[..k * k * cx].to_vec();
+        let dm = Multiplier::from_real(20000.0 / (74.0 * 73.0 * ((k * k * cx) as f64).sqrt())).unwrap();
+        let dp = [123, dm.m, dm.shift];
+        let mut want_d = vec![0i16; h * w];
+        (Int8Kernels::SCALAR.disparity_head)(xs, (h, w), k, &dw, &dp, &mut want_d).unwrap();
+        for t in tiers() {
+            for parts in [1, 2, 3, 5] {
+                let mut got = vec![0i16; 4 * h * w * ch];
+                bands(&pool, h, w * 4 * ch, parts, &mut got, &|y0, band| (t.lstm_gates_rows)(xs, hs, (h, w), k, &wt, &params, y0, band).unwrap());
+                assert!(got == want, "case {case}: tier {} gates in {parts} bands differ", t.tier());
+                let mut got_d = vec![0i16; h * w];
+                bands(&pool, h, w, parts, &mut got_d, &|y0, band| (t.disparity_head_rows)(xs, (h, w), k, &dw, &dp, y0, band).unwrap());
+                assert!(got_d == want_d, "case {case}: tier {} disparity in {parts} bands differs", t.tier());
+            }
+        }
+    }
+}
+
+#[test]
+fn bands_outside_the_layer_are_errors() {
+    let g = ConvGeometry { in_hw: (4, 4), out_hw: (4, 4), kernel: 3, stride: 1, pad: 1, cout: 2, act: Activation::None };
+    let x = [0i8; 16];
+    let src = QSource { data: &x, channels: 1, zero_point: 0 };
+    for t in tiers() {
+        let mut out = [0i8; 16];
+        // Rows are Wo * Cout = 8 elements; the layer has 4.
+        for (y0, len) in [(3, 16), (1, 7), (4, 8), (usize::MAX, 8)] {
+            assert!((t.conv2d_rows)(src, &g, false, &[0; 18], &[0; 10], 0, y0, &mut out[..len]).is_err(), "{y0} {len}");
+        }
+        for (y0, len) in [(2, 16), (3, 8), (0, 16), (4, 0)] {
+            assert!((t.conv2d_rows)(src, &g, false, &[0; 18], &[0; 10], 0, y0, &mut out[..len]).is_ok(), "{y0} {len}");
+        }
+    }
+}
