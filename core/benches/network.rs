@@ -3,13 +3,18 @@
 //! int8 blobs (`tests/data/{tiny,edge}-int8.dsn`, or `--int8-dir DIR` for `DIR/{tiny,edge}-int8.dsn`)
 //! run on every kernel tier given by `--tier` (a name, or `all`, the default: every tier this CPU
 //! runs); the bench also checks that every tier leaves the same output and state bytes.
+//! `--threads N` splits the int8 convolutions into N bands on a pool of N threads (the calling thread
+//! and N - 1 workers started once; `Executor::run_with`).
 //!
-//!     cargo bench -p dsn-core --bench network [-- FRAMES] [--tier NAME|all] [--int8-dir DIR] [--int8-only]
+//!     cargo bench -p dsn-core --bench network [-- FRAMES] [--tier NAME|all] [--int8-dir DIR] [--int8-only] [--threads N]
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, DType, Executor, Model, Tier};
+#[path = "../tests/support/pool.rs"]
+mod pool;
+
+use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, DType, Executor, Model, Parallel, Tier};
 
 /// Reads a file into 64-byte aligned blocks; returns them with the file's length.
 fn read_aligned(path: &Path) -> std::io::Result<(Vec<Block64>, usize)> {
@@ -46,12 +51,12 @@ fn fill_input(exec: &mut Executor<'_, '_>, seed: u64) {
 }
 
 /// Median and minimum of `frames` steps after one warm-up step, ms.
-fn time_steps(exec: &mut Executor<'_, '_>, frames: usize) -> (f64, f64) {
-    exec.run().unwrap();
+fn time_steps(exec: &mut Executor<'_, '_>, par: &dyn Parallel, frames: usize) -> (f64, f64) {
+    exec.run_with(par).unwrap();
     let mut times: Vec<f64> = (0..frames)
         .map(|_| {
             let t = Instant::now();
-            exec.run().unwrap();
+            exec.run_with(par).unwrap();
             t.elapsed().as_secs_f64() * 1e3
         })
         .collect();
@@ -85,6 +90,9 @@ fn main() {
     let data = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data");
     let int8_dir = value("--int8-dir").map(PathBuf::from).unwrap_or_else(|| data.clone());
     let int8_only = args.iter().any(|a| a == "--int8-only");
+    let threads: usize = value("--threads").and_then(|v| v.parse().ok()).unwrap_or(1).max(1);
+    let pool = pool::Pool::new(threads);
+    println!("threads: {threads}");
 
     println!("{:<12} {:<11} {:>8} {:>10} {:>10} {:>8}", "blob", "tier", "GMAC", "median ms", "min ms", "GMAC/s");
     let mut blobs: Vec<(String, PathBuf, bool)> = Vec::new();
@@ -114,14 +122,14 @@ fn main() {
             exec.reset_state();
             for f in 0..3 {
                 fill_input(&mut exec, 7 + f);
-                exec.run().unwrap();
+                exec.run_with(&pool).unwrap();
             }
             let bytes = outputs(&exec);
             match &first {
                 None => first = Some((t, bytes)),
                 Some((t0, b0)) => assert!(b0 == &bytes, "{name}: tier {t} leaves other bytes than tier {t0}"),
             }
-            let (median, min) = time_steps(&mut exec, frames);
+            let (median, min) = time_steps(&mut exec, &pool, frames);
             let label = if int8 { t.name() } else { "-" };
             println!("{name:<12} {label:<11} {gmac:>8.3} {median:>10.2} {min:>10.2} {:>8.2}", gmac / (median / 1e3));
         }
