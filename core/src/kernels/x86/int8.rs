@@ -36,7 +36,9 @@ use crate::layer::Activation;
 /// Bytes of the stack buffer that holds the encoded input window of one output row strip.
 pub const BUF_BYTES: usize = 32 * 1024;
 /// Entries of the per-class, per-channel constant table (sources x classes x Cout).
-pub const MAX_EXTRA: usize = 8192;
+pub const MAX_EXTRA: usize = 4096;
+/// Most output channels of a layer on the fast path (the per-tap column sums).
+const MAX_TS: usize = 2048;
 /// Output channels of one tile's sums.
 const CO_BLOCK: usize = 64;
 /// Most output pixels in one tile.
@@ -708,24 +710,35 @@ fn conv_sums<M: Micro>(
 
     // Per source, class (cy, cx) and channel: OFFSET * -(sum w over the listed taps) + zp * (sum w
     // over the others), the part of the reference's sum the tiles do not compute.
+    // Each tap's column sums `ts[co] = sum_ci w[tap, ci, co]` once, then added into every class with
+    // that class's coefficient.
+    if cout > MAX_TS {
+        return Ok(false);
+    }
     ext[..nsrc * ncls * ncls * cout].fill(0);
+    let mut ts = [0i32; MAX_TS];
     let mut ci_off = 0;
     for (si, x) in srcs.iter().enumerate() {
-        for cy in 0..ncls {
-            for cx in 0..ncls {
-                let e = &mut ext[((si * ncls + cy) * ncls + cx) * cout..][..cout];
-                for ky in 0..k {
-                    for kx in 0..k {
+        for ky in 0..k {
+            for kx in 0..k {
+                let ts = &mut ts[..cout];
+                ts.fill(0);
+                let row0 = (ky * k + kx) * cin_total + ci_off;
+                for r in weights[row0 * cout..(row0 + x.channels) * cout].chunks_exact(cout) {
+                    for (a, &wv) in ts.iter_mut().zip(r) {
+                        *a += wv as i32; // |sum| <= 128 * Cin: no overflow
+                    }
+                }
+                for cy in 0..ncls {
+                    for cx in 0..ncls {
                         let listed = tap_index(transposed, cy, ky, s, p).is_some() && tap_index(transposed, cx, kx, s, p).is_some();
                         let coef = if listed { -(M::OFFSET as i32) } else { x.zero_point };
                         if coef == 0 {
                             continue;
                         }
-                        let row0 = (ky * k + kx) * cin_total + ci_off;
-                        for r in weights[row0 * cout..(row0 + x.channels) * cout].chunks_exact(cout) {
-                            for (a, &wv) in e.iter_mut().zip(r) {
-                                *a = a.wrapping_add(coef.wrapping_mul(wv as i32));
-                            }
+                        let e = &mut ext[((si * ncls + cy) * ncls + cx) * cout..][..cout];
+                        for (a, &t) in e.iter_mut().zip(ts.iter()) {
+                            *a = a.wrapping_add(coef.wrapping_mul(t));
                         }
                     }
                 }
@@ -785,20 +798,35 @@ fn conv_sums<M: Micro>(
                 for (si, x) in srcs.iter().enumerate() {
                     let cp = cpad[si];
                     let zp = M::enc(x.zero_point as i8); // in range: checked above
+                    let ch = x.channels;
                     for (r, &(ky, iy)) in kys[..nky].iter().enumerate() {
-                        for c in 0..ncols {
-                            let dst = &mut buf[base + (r * ncols + c) * cp..][..cp];
-                            let ix = usize::try_from(col0 + c as isize).ok().filter(|&v| v < w);
-                            match (iy, ix) {
-                                (Some(iy), Some(ix)) => {
-                                    let px = &x.data[(iy * w + ix) * x.channels..][..x.channels];
-                                    for (d, &v) in dst.iter_mut().zip(px) {
+                        let row = &mut buf[base + r * ncols * cp..][..ncols * cp];
+                        // Buffer columns inside the input: [c_lo, c_hi).
+                        let c_lo = (-col0).clamp(0, ncols as isize) as usize;
+                        let c_hi = (w as isize - col0).clamp(c_lo as isize, ncols as isize) as usize;
+                        let (c_lo, c_hi) = if iy.is_some() { (c_lo, c_hi) } else { (0, 0) };
+                        for (c, dst) in row.chunks_exact_mut(cp).enumerate() {
+                            if c < c_lo || c >= c_hi {
+                                dst[..ch].fill(zp);
+                                dst[ch..].fill(M::E::default());
+                            }
+                        }
+                        if let (Some(iy), true) = (iy, c_hi > c_lo) {
+                            let ix0 = (col0 + c_lo as isize) as usize;
+                            let src = &x.data[(iy * w + ix0) * ch..(iy * w + ix0 + (c_hi - c_lo)) * ch];
+                            let dst = &mut row[c_lo * cp..c_hi * cp];
+                            if cp == ch {
+                                for (d, &v) in dst.iter_mut().zip(src) {
+                                    *d = M::enc(v);
+                                }
+                            } else {
+                                for (d, px) in dst.chunks_exact_mut(cp).zip(src.chunks_exact(ch)) {
+                                    for (d, &v) in d.iter_mut().zip(px) {
                                         *d = M::enc(v);
                                     }
+                                    d[ch..].fill(M::E::default());
                                 }
-                                _ => dst[..x.channels].fill(zp),
                             }
-                            dst[x.channels..].fill(M::E::default());
                         }
                         for (t, &(kx, ix0)) in kxs[..nkx].iter().enumerate() {
                             let col = (ix0 - ix_min) as usize;
