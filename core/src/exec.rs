@@ -395,7 +395,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let params = table(l.bias)?;
                 let ranges = [self.range(&x)?, self.range(&b)?, self.range(&y)?];
                 let [ab, bb, yb] = split_many(self.arena, ranges)?;
-                int8::concat_i8(
+                (kern.concat)(
                     QSource { data: cast::<i8>(ab)?, channels: cin, zero_point: x.zero_point },
                     QSource { data: cast::<i8>(bb)?, channels: b.dims[2] as usize, zero_point: b.zero_point },
                     h * w,

@@ -371,3 +371,32 @@ fn output_steps_outside_the_fast_path() {
         }
     }
 }
+
+#[test]
+fn concat_tiers_match_scalar() {
+    let tiers = tiers();
+    let mut rng = Rng(31337);
+    for case in 0..300 {
+        let pixels = rng.range(0, 40) as usize;
+        let (ca, cb) = (rng.range(0, 20) as usize, rng.range(0, 20) as usize);
+        let a = rng.acts(pixels * ca);
+        let b = rng.acts(pixels * cb);
+        let (ma, mb) = (rng.mult(0.7), rng.mult(1.3));
+        let mut params = [ma.m, ma.shift, mb.m, mb.shift];
+        match rng.below(4) {
+            0 => params[..2].copy_from_slice(&[1 << 30, 1]), // exactly 1: a copy
+            1 => params[2] = 5,                                // invalid: the reference maps it to 0
+            _ => {}
+        }
+        let (sa, sb) = (QSource { data: &a, channels: ca, zero_point: rng.zero_point() }, QSource { data: &b, channels: cb, zero_point: rng.zero_point() });
+        let zp = rng.zero_point();
+        let mut want = vec![0i8; pixels * (ca + cb)];
+        (Int8Kernels::SCALAR.concat)(sa, sb, pixels, &params, zp, &mut want).unwrap();
+        for t in &tiers {
+            let mut got = vec![0x55u8 as i8; want.len()];
+            (t.concat)(sa, sb, pixels, &params, zp, &mut got).unwrap();
+            assert!(got == want, "case {case}: tier {} concat differs", t.tier());
+            assert!((t.concat)(sa, sb, pixels + 1, &params, zp, &mut got).is_err() || pixels * (ca + cb) == 0 && ca + cb == 0);
+        }
+    }
+}

@@ -95,6 +95,8 @@ pub type Conv2dRowsI8 = fn(QSource<'_>, &ConvGeometry, bool, &[i8], &[i32], i32,
 pub type LstmGatesRowsI8 = fn(QSource<'_>, QSource<'_>, (usize, usize), usize, &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
 /// A band of rows of the int8 disparity head: the signature of [`int8::disparity_head_i8_rows`].
 pub type DisparityHeadRowsI8 = fn(QSource<'_>, (usize, usize), usize, &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
+/// int8 concat with requantization: the signature of [`int8::concat_i8`].
+pub type ConcatI8 = fn(QSource<'_>, QSource<'_>, usize, &[i32], i32, &mut [i8]) -> Result<(), ShapeError>;
 /// int8 pose head: the signature of [`int8::pose_head_i8`].
 pub type PoseHeadI8 = fn(QSource<'_>, usize, &[i8], &[i32], &mut [i16]) -> Result<(), ShapeError>;
 
@@ -111,6 +113,8 @@ pub struct Int8Kernels {
     pub disparity_head: DisparityHeadI8,
     /// Pose head ([`int8::pose_head_i8`]).
     pub pose_head: PoseHeadI8,
+    /// Concat ([`int8::concat_i8`]).
+    pub concat: ConcatI8,
     /// A band of a conv's output rows ([`int8::conv2d_i8_rows`]).
     pub conv2d_rows: Conv2dRowsI8,
     /// A band of a ConvLSTM's gate rows ([`int8::lstm_gates_i8_rows`]).
@@ -133,6 +137,7 @@ impl Int8Kernels {
         conv_lstm: int8::conv_lstm_i8,
         disparity_head: int8::disparity_head_i8,
         pose_head: int8::pose_head_i8,
+        concat: int8::concat_i8,
         conv2d_rows: int8::conv2d_i8_rows,
         lstm_gates_rows: int8::lstm_gates_i8_rows,
         disparity_head_rows: int8::disparity_head_i8_rows,
@@ -154,6 +159,7 @@ impl Int8Kernels {
                 conv2d_rows: super::x86::int8::conv2d_rows_avx2,
                 lstm_gates_rows: super::x86::int8::lstm_gates_rows_avx2,
                 disparity_head_rows: super::x86::int8::disparity_head_rows_avx2,
+                concat: super::x86::int8::concat_i8_table,
                 ..Self::SCALAR
             },
             #[cfg(target_arch = "x86_64")]
@@ -165,6 +171,7 @@ impl Int8Kernels {
                 conv2d_rows: super::x86::int8::conv2d_rows_avx512vnni,
                 lstm_gates_rows: super::x86::int8::lstm_gates_rows_avx512vnni,
                 disparity_head_rows: super::x86::int8::disparity_head_rows_avx512vnni,
+                concat: super::x86::int8::concat_i8_table,
                 ..Self::SCALAR
             },
             #[cfg(not(target_arch = "x86_64"))]

@@ -976,6 +976,32 @@ fn disparity_head_with<M: Micro>(m: M, x: QSource<'_>, hw: (usize, usize), kerne
     }
 }
 
+/// [`int8::concat_i8`] through two 256-entry tables: an int8 input has only 256 values, so each
+/// input's requantization `sat8(zp_out + requant(x - zp_x, M_x))` is tabulated once per call with
+/// the reference's own functions and then looked up per byte. Same contract, same bits.
+pub fn concat_i8_table(a: QSource<'_>, b: QSource<'_>, pixels: usize, params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
+    let (ca, cb) = (a.channels, b.channels);
+    ensure(a.data.len() == pixels * ca && b.data.len() == pixels * cb && out.len() == pixels * (ca + cb) && params.len() == 4)?;
+    let table = |src: &QSource<'_>, m: i32, shift: i32| -> [i8; 256] {
+        let mul = int8::Multiplier::from_pair(m, shift);
+        core::array::from_fn(|i| int8::sat8(zp_out as i64 + int8::requant((i as i64 - 128) - src.zero_point as i64, mul)))
+    };
+    if ca == 0 || cb == 0 {
+        return int8::concat_i8(a, b, pixels, params, zp_out, out);
+    }
+    let (ta, tb) = (table(&a, params[0], params[1]), table(&b, params[2], params[3]));
+    for ((row, xa), xb) in out.chunks_exact_mut(ca + cb).zip(a.data.chunks_exact(ca)).zip(b.data.chunks_exact(cb)) {
+        let (ra, rb) = row.split_at_mut(ca);
+        for (o, &x) in ra.iter_mut().zip(xa) {
+            *o = ta[(x as i32 + 128) as usize];
+        }
+        for (o, &x) in rb.iter_mut().zip(xb) {
+            *o = tb[(x as i32 + 128) as usize];
+        }
+    }
+    Ok(())
+}
+
 /// Defines the public entry points of one ISA: the reference's contract and bits, falling back to
 /// the reference where the CPU lacks the ISA (never the case for a table built by
 /// [`crate::kernels::tier::Int8Kernels::for_tier`]) or a layer is outside this engine's limits.
