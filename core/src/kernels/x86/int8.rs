@@ -805,10 +805,14 @@ fn conv_sums<M: Micro>(
                         let c_lo = (-col0).clamp(0, ncols as isize) as usize;
                         let c_hi = (w as isize - col0).clamp(c_lo as isize, ncols as isize) as usize;
                         let (c_lo, c_hi) = if iy.is_some() { (c_lo, c_hi) } else { (0, 0) };
+                        if cp != ch {
+                            row.fill(M::E::default()); // the padding channels, once per row
+                        }
                         for (c, dst) in row.chunks_exact_mut(cp).enumerate() {
                             if c < c_lo || c >= c_hi {
-                                dst[..ch].fill(zp);
-                                dst[ch..].fill(M::E::default());
+                                for d in &mut dst[..ch] {
+                                    *d = zp;
+                                }
                             }
                         }
                         if let (Some(iy), true) = (iy, c_hi > c_lo) {
@@ -824,7 +828,6 @@ fn conv_sums<M: Micro>(
                                     for (d, &v) in d.iter_mut().zip(px) {
                                         *d = M::enc(v);
                                     }
-                                    d[ch..].fill(M::E::default());
                                 }
                             }
                         }
