@@ -33,8 +33,8 @@ enum Command {
         /// such folder, or raw `*.rgb` files (RGB8 frames at the model's input size).
         #[arg(long)]
         calib: Option<PathBuf>,
-        /// int8 range estimator: minmax, percentile (99.99), percentile:P, or mse.
-        #[arg(long, default_value = "minmax")]
+        /// int8 range estimator: mse, minmax, percentile (99.99) or percentile:P.
+        #[arg(long, default_value = "mse")]
         estimator: dsn_quantize::int8::Estimator,
         /// int8: write the per-layer report (ranges, scales, SQNR against float) as JSON here.
         #[arg(long)]
