@@ -409,6 +409,7 @@ unsafe fn vnni_weights<const NV: usize>(p: *const i8, cout: usize, nrows: usize,
     if NV == 4 {
         let mut r = [_mm512_setzero_si512(); 4];
         for (q, v) in r.iter_mut().enumerate().take(nrows) {
+            // SAFETY: row q < nrows is readable at the `nco` bytes the mask selects (the caller's contract).
             *v = unsafe { _mm512_maskz_loadu_epi8(mask, p.add(q * cout)) };
         }
         let lo01 = _mm512_unpacklo_epi8(r[0], r[1]);
@@ -422,6 +423,7 @@ unsafe fn vnni_weights<const NV: usize>(p: *const i8, cout: usize, nrows: usize,
     } else if NV == 2 {
         let mut r = [_mm256_setzero_si256(); 4];
         for (q, v) in r.iter_mut().enumerate().take(nrows) {
+            // SAFETY: row q < nrows is readable at the `nco` bytes the mask selects (the caller's contract).
             *v = unsafe { _mm256_maskz_loadu_epi8(mask as u32, p.add(q * cout)) };
         }
         let r01 = _mm512_inserti64x4::<1>(_mm512_zextsi256_si512(r[0]), r[1]);
@@ -431,6 +433,7 @@ unsafe fn vnni_weights<const NV: usize>(p: *const i8, cout: usize, nrows: usize,
     } else {
         let mut r = [_mm_setzero_si128(); 4];
         for (q, v) in r.iter_mut().enumerate().take(nrows) {
+            // SAFETY: row q < nrows is readable at the `nco` bytes the mask selects (the caller's contract).
             *v = unsafe { _mm_maskz_loadu_epi8(mask as u16, p.add(q * cout)) };
         }
         let a = _mm256_inserti128_si256::<1>(_mm256_zextsi128_si256(r[0]), r[1]);
