@@ -229,6 +229,70 @@ fn conv_out_scalar(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool 
     true
 }
 
+/// `(acc * m + 2^(r - 1)) >> r` on 4 i64 lanes with AVX2 (`acc` in i32 range, `r` in [1, 62]): the
+/// arithmetic shift (AVX2 has only the logical `vpsrlvq`) is `srl(p ^ s, r) ^ s` with `s` the sign
+/// mask of `p`, which is exact for every `p`.
+///
+/// # Safety
+/// The CPU runs AVX2.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn rq_lanes_avx2(acc: __m256i, m: __m256i, r: __m256i) -> __m256i {
+    let one = _mm256_set1_epi64x(1);
+    let p = _mm256_add_epi64(_mm256_mul_epi32(acc, m), _mm256_sllv_epi64(one, _mm256_sub_epi64(r, one)));
+    let sign = _mm256_cmpgt_epi64(_mm256_setzero_si256(), p);
+    _mm256_xor_si256(_mm256_srlv_epi64(_mm256_xor_si256(p, sign), r), sign)
+}
+
+/// [`conv_out_scalar`] with AVX2, 4 channels at a time (the last `nco % 4` scalar).
+///
+/// # Safety
+/// The CPU runs AVX2; `out.len() <= CO_BLOCK`.
+#[target_feature(enable = "avx2")]
+unsafe fn conv_out_avx2(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+    let nco = out.len();
+    let (imin, imax) = (_mm256_set1_epi64x(i32::MIN as i64), _mm256_set1_epi64x(i32::MAX as i64));
+    let (lo, hi, zp, zero) = (_mm256_set1_epi64x(rq.lo as i64), _mm256_set1_epi64x(127), _mm256_set1_epi64x(rq.zp as i64), _mm256_setzero_si256());
+    let ld = |a: &[i32; CO_BLOCK], c: usize| -> __m256i {
+        // SAFETY: `c + 4 <= nco <= CO_BLOCK`, so the 16 bytes read are inside the array.
+        unsafe { _mm256_cvtepi32_epi64(_mm_loadu_si128(a.as_ptr().add(c).cast())) }
+    };
+    let mut c = 0;
+    while c + 4 <= nco {
+        let acc = _mm256_add_epi64(ld(sums, c), ld(&rq.pos.bias, c));
+        if _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_or_si256(_mm256_cmpgt_epi64(acc, imax), _mm256_cmpgt_epi64(imin, acc)))) != 0 {
+            return false;
+        }
+        let (mut m, mut r) = (ld(&rq.pos.m, c), ld(&rq.pos.r, c));
+        if rq.leaky {
+            let neg = _mm256_cmpgt_epi64(zero, acc);
+            m = _mm256_blendv_epi8(m, ld(&rq.neg.m, c), neg);
+            r = _mm256_blendv_epi8(r, ld(&rq.neg.r, c), neg);
+        }
+        // SAFETY: the lanes' multipliers and shifts come from a table of valid multipliers
+        // (`r` in [1, 62]) and the CPU runs AVX2 (this function's contract).
+        let v = _mm256_add_epi64(unsafe { rq_lanes_avx2(acc, m, r) }, zp);
+        let v = _mm256_blendv_epi8(v, lo, _mm256_cmpgt_epi64(lo, v));
+        let v = _mm256_blendv_epi8(v, hi, _mm256_cmpgt_epi64(v, hi));
+        let mut lanes = [0i64; 4];
+        // SAFETY: `lanes` holds 4 i64 (32 bytes); unaligned store.
+        unsafe { _mm256_storeu_si256(lanes.as_mut_ptr().cast(), v) };
+        for (o, &l) in out[c..c + 4].iter_mut().zip(&lanes) {
+            *o = l as i8; // clamped to [-128, 127] above
+        }
+        c += 4;
+    }
+    for co in c..nco {
+        let acc = rq.pos.bias[co] as i64 + sums[co] as i64;
+        if !in_i32(acc) {
+            return false;
+        }
+        let t = if rq.leaky && acc < 0 { &rq.neg } else { &rq.pos };
+        out[co] = (rq.zp as i64 + rq64(acc, t.m[co], t.r[co])).clamp(rq.lo as i64, 127) as i8;
+    }
+    true
+}
+
 fn gate_out_scalar(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
     for (co, ((y, &a), &b)) in out.iter_mut().zip(sx).zip(sh).enumerate() {
         let (ax, ah) = (rq.x.bias[co] as i64 + a as i64, rq.h.bias[co] as i64 + b as i64);
@@ -643,6 +707,13 @@ impl Micro for Avx2 {
             }
         }
         Ok(())
+    }
+    fn conv_out(self, rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+        if out.len() > CO_BLOCK {
+            return conv_out_scalar(rq, sums, out);
+        }
+        // SAFETY: `self` proves AVX2; the length was checked just above.
+        unsafe { conv_out_avx2(rq, sums, out) }
     }
 }
 
