@@ -348,14 +348,16 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Int8Parts> {
     // Every tensor takes its own range; a concat requantizes its inputs onto its output's grid
     // (docs/numerics.md 4.1), so the recurrent state and the image keep their own fine scales.
     let (a, b) = g.disp_ab;
-    let mut tq: Vec<(DType, f32, i32)> = vec![(DType::I8, 1.0, 0); n];
-    for t in 0..n {
-        let (lo, hi) = ranges.0[t];
+    let mut tq: Vec<(DType, f32, i32)> = Vec::with_capacity(n);
+    for (t, &(lo, hi)) in ranges.0.iter().enumerate().take(n) {
         if !lo.is_finite() || !hi.is_finite() {
             bail!("tensor {}: no finite calibrated range", g.tensors[t].name);
         }
         let (s, zp) = if t == g.input { (1.0 / 255.0, -128) } else { int8_params(lo, hi) };
-        tq[t] = (DType::I8, s, zp);
+        tq.push((DType::I8, s, zp));
+    }
+    if tq.len() != n {
+        bail!("calibration has {} ranges for {n} tensors", tq.len());
     }
     let mut pose_scale = 1.0f32;
     {

@@ -449,7 +449,8 @@ impl Verify {
             let _ = write!(s, " {:>10} {:>8}", format!("blob {}", k + 1), "change");
         }
         let _ = writeln!(s);
-        let rows: [(&str, fn(&EngineMetrics) -> f64); 8] = [
+        type Row = (&'static str, fn(&EngineMetrics) -> f64);
+        let rows: [Row; 8] = [
             ("paper abs-rel", |m| m.paper_abs_rel),
             ("paper sc-inv", |m| m.paper_sc_inv),
             ("paper RMSE mm", |m| m.paper_rmse_mm),
