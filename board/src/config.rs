@@ -15,7 +15,7 @@
 //!                        # absent = assume the model's field of view, centred
 //!
 //! [model]
-//! path = "model.dsn"     # blob; absent = the bundled model (tests/data/edge.dsn or tiny.dsn)
+//! path = "model.dsn"     # blob; absent = the bundled model (tests/data/edge-int8.dsn, else edge.dsn or tiny.dsn)
 //! processor = "model"    # or "passthrough": camera image only, no depth
 //!
 //! [display]

@@ -13,7 +13,7 @@ use dsn_board::config::{self, ConfigError, ConfigFile, SinkKind};
 use dsn_board::frame::PREFERRED_FORMATS;
 use dsn_board::processor::{FrameProcessor, Passthrough};
 use dsn_board::runtime_processor::{
-    bundled_model_paths, load_model, Calibration, RuntimeProcessor,
+    bundled_model_paths, load_model, tier_from_env, Calibration, RuntimeProcessor,
 };
 use dsn_board::sinks::fbdev::FbDevSink;
 use dsn_board::sinks::png::PngSink;
@@ -411,7 +411,8 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
             if let Some(g) = file.run.max_gap {
                 policy.max_sequence_gap = g.max(1);
             }
-            Box::new(RuntimeProcessor::new(model, calibration, policy))
+            let tier = tier_from_env().map_err(BoardError::Setup)?;
+            Box::new(RuntimeProcessor::new(model, calibration, policy).with_tier(tier))
         }
         other => {
             return Err(BoardError::Setup(format!(

@@ -50,10 +50,11 @@ pub fn load_model(path: &Path) -> Result<Model<'static>, ModelError> {
 }
 
 /// The model blobs the board looks for when none is named, in order (the quantizer's shipped
-/// blobs in the repository's `tests/data`).
-pub fn bundled_model_paths() -> [std::path::PathBuf; 2] {
+/// blobs in the repository's `tests/data`): the int8 edge model that ships on the boxes first, then
+/// the f32 ones.
+pub fn bundled_model_paths() -> [std::path::PathBuf; 3] {
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data");
-    [data.join("edge.dsn"), data.join("tiny.dsn")]
+    [data.join("edge-int8.dsn"), data.join("edge.dsn"), data.join("tiny.dsn")]
 }
 
 /// A camera calibration: intrinsics (pixels, OpenCV convention) at a frame size.
@@ -107,6 +108,32 @@ fn reset_name(r: ResetReason) -> Option<&'static str> {
     }
 }
 
+/// The int8 kernel tier named by the `DSN_TIER` environment variable (`scalar`, `avx2`,
+/// `avx512vnni`), if set. Errors: an unknown name, or a tier this CPU cannot run, as a message that
+/// lists the tiers it can.
+pub fn tier_from_env() -> Result<Option<dsn_core::Tier>, String> {
+    let Ok(name) = std::env::var("DSN_TIER") else {
+        return Ok(None);
+    };
+    let usable: Vec<&str> = dsn_core::Tier::ALL
+        .iter()
+        .filter(|t| t.available())
+        .map(|t| t.name())
+        .collect();
+    match dsn_core::Tier::from_name(&name) {
+        Some(t) if t.available() => Ok(Some(t)),
+        Some(t) => Err(format!(
+            "DSN_TIER={name}: this CPU cannot run the {} tier (it runs: {})",
+            t.name(),
+            usable.join(", ")
+        )),
+        None => Err(format!(
+            "DSN_TIER={name}: unknown tier (this CPU runs: {})",
+            usable.join(", ")
+        )),
+    }
+}
+
 /// The depth network as a [`FrameProcessor`].
 pub struct RuntimeProcessor {
     model: Model<'static>,
@@ -117,6 +144,7 @@ pub struct RuntimeProcessor {
     reset_pending: bool,
     max_image: (u32, u32),
     clock: StdClock,
+    tier: Option<dsn_core::Tier>,
 }
 
 impl RuntimeProcessor {
@@ -136,7 +164,15 @@ impl RuntimeProcessor {
             reset_pending: false,
             max_image: (640, 480),
             clock: StdClock::default(),
+            tier: None,
         }
+    }
+
+    /// Forces the core's int8 kernel tier (default: the fastest this CPU runs). Call
+    /// [`tier_from_env`] to honour `DSN_TIER`.
+    pub fn with_tier(mut self, tier: Option<dsn_core::Tier>) -> Self {
+        self.tier = tier;
+        self
     }
 
     /// The model's input size, `(width, height)` in pixels.
@@ -160,9 +196,13 @@ impl RuntimeProcessor {
         let blocks = vec![Block64([0; 64]); blocks_for(len)];
         let arena: &'static mut [Block64] = Box::leak(blocks.into_boxed_slice());
         let arena = as_bytes_mut(arena);
-        let p = Pipeline::new(&self.model, cfg, arena).map_err(|_| {
+        let mut p = Pipeline::new(&self.model, cfg, arena).map_err(|_| {
             ProcessError::Unsupported("camera cannot be mapped onto the model's view")
         })?;
+        if let Some(t) = self.tier {
+            p.set_tier(t)
+                .map_err(|_| ProcessError::Unsupported("the int8 tier forced by DSN_TIER"))?;
+        }
         self.pipeline = Some(((w, h), p));
         Ok(())
     }

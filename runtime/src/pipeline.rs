@@ -528,6 +528,19 @@ impl<'m, 'a> Pipeline<'m, 'a> {
         Ok(())
     }
 
+    /// The int8 kernel tier the core runs (see `dsn_core::Tier`; it decides speed, never bits).
+    pub fn tier(&self) -> dsn_core::Tier {
+        self.exec.tier()
+    }
+
+    /// Forces the core's int8 kernel tier, e.g. from the `DSN_TIER` environment variable on a
+    /// hosted target. Every tier returns the same bits.
+    ///
+    /// Errors: `dsn_core::TierUnavailable` when this CPU cannot run the tier (nothing changes).
+    pub fn set_tier(&mut self, tier: dsn_core::Tier) -> Result<(), dsn_core::TierUnavailable> {
+        self.exec.set_tier(tier)
+    }
+
     /// Asks for a state reset before the next frame (trajectory restarts, [`ResetReason::Requested`]).
     pub fn request_reset(&mut self) {
         self.policy.request_reset();
