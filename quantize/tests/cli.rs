@@ -57,8 +57,25 @@ fn failures_write_nothing() {
     assert!(!st.status.success());
     assert!(!out.exists());
     let st = exe().args(["convert", data("tiny.onnx").to_str().unwrap(), "-o", out.to_str().unwrap(), "--precision", "int8"]).output().unwrap();
-    assert!(!st.status.success(), "int8 is not implemented yet and must say so");
+    assert!(!st.status.success(), "int8 without --calib must fail");
+    assert!(String::from_utf8_lossy(&st.stderr).contains("--calib"));
     assert!(!out.exists());
+    // An empty calibration folder, and a wrong estimator: clear errors, nothing written.
+    let empty = tmp("empty-calib");
+    let _ = std::fs::remove_dir_all(&empty);
+    std::fs::create_dir_all(&empty).unwrap();
+    let tiny = data("tiny.onnx");
+    let st = exe().args(["convert", tiny.to_str().unwrap(), "-o", out.to_str().unwrap(), "--precision", "int8", "--calib", empty.to_str().unwrap()]).output().unwrap();
+    assert!(!st.status.success());
+    assert!(String::from_utf8_lossy(&st.stderr).contains("holds no sequences"), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(!out.exists());
+    let st = exe().args(["convert", tiny.to_str().unwrap(), "-o", out.to_str().unwrap(), "--precision", "int8", "--calib", empty.to_str().unwrap(), "--estimator", "median"]).output().unwrap();
+    assert!(!st.status.success());
+    assert!(String::from_utf8_lossy(&st.stderr).contains("unknown range estimator"));
+    assert!(!out.exists());
+    let st = exe().args(["verify", data("tiny.dsn").to_str().unwrap(), "--onnx", tiny.to_str().unwrap(), "--data", empty.to_str().unwrap()]).output().unwrap();
+    assert!(!st.status.success());
+    assert!(String::from_utf8_lossy(&st.stderr).contains("holds no sequences"));
     let st = exe().args(["inspect", garbage.to_str().unwrap()]).output().unwrap();
     assert!(!st.status.success());
     assert!(String::from_utf8_lossy(&st.stderr).contains("truncated") || String::from_utf8_lossy(&st.stderr).contains("magic"));

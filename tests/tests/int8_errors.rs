@@ -109,3 +109,18 @@ fn standalone_activation_is_refused_by_name() {
     let e = write_int8_blob(&g, &[vec![frame()]]).unwrap_err().to_string();
     assert!(e.contains("odd_tanh") && e.contains("outside the int8 contract"), "{e}");
 }
+
+#[test]
+fn a_reduction_that_could_overflow_is_refused_by_name() {
+    let mut g = micro_graph();
+    // The pose head sums its 1x1 conv over every pixel: a bias near 2^29 in accumulator units,
+    // times the pixels, cannot be proven to fit int32.
+    let pose = g.layers.iter_mut().find(|l| l.op == Op::PoseHead).expect("pose head");
+    let w = pose.weights.as_mut().unwrap();
+    for k in 0..w.cout {
+        let amax = (0..w.cin).map(|ci| w.weight[ci * w.cout + k].abs()).fold(0f32, f32::max);
+        w.bias[k] = 3e4 * amax;
+    }
+    let e = write_int8_blob(&g, &[vec![frame(), frame()]]).unwrap_err().to_string();
+    assert!(e.contains("pose") && e.contains("could overflow"), "{e}");
+}
