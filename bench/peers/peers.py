@@ -153,9 +153,12 @@ def loop(run, inputs, image, steps, warmup):
         t = time.perf_counter()
         outs = run(feed)
         dt = (time.perf_counter() - t) * 1e3
+        fed = 0
         for name, value in outs.items():
             if name.endswith("_out") and name[:-4] in feed:
                 feed[name[:-4]] = np.ascontiguousarray(value, np.float32)
+                fed += 1
+        assert fed == len(feed) - 1, f"not every state input is fed back: outputs {list(outs)}"
         if i >= warmup:
             times.append(dt)
     return statistics.median(times)

@@ -16,7 +16,12 @@ fn main() -> TractResult<()> {
     let model = tract_onnx::onnx().model_for_path(path)?;
     let n_in = model.input_outlets()?.len();
     let names_in: Vec<String> = (0..n_in).map(|i| model.node(model.input_outlets().unwrap()[i].node).name.clone()).collect();
-    let names_out: Vec<String> = model.output_outlets()?.iter().map(|o| model.node(o.node).name.clone()).collect();
+    // Output names: the ONNX graph output names are tract's outlet labels (node names as a fallback).
+    let names_out: Vec<String> = model
+        .output_outlets()?
+        .iter()
+        .map(|o| model.outlet_label(*o).map(str::to_owned).unwrap_or_else(|| model.node(o.node).name.clone()))
+        .collect();
     let plan = model.into_optimized()?.into_runnable()?;
 
     // Inputs: image in [0, 1) from a fixed pattern, states zero; state outputs fed back by name.
@@ -39,6 +44,8 @@ fn main() -> TractResult<()> {
         .map(|o| o.strip_suffix("_out").and_then(|base| names_in.iter().position(|n| n == base)))
         .collect();
 
+    let fed = feed.iter().filter(|f| f.is_some()).count();
+    assert_eq!(fed, n_in - 1, "every state input must be fed by an output: outputs {names_out:?}, inputs {names_in:?}");
     let step = |inputs: &mut TVec<TValue>| -> TractResult<f64> {
         let t = Instant::now();
         let outs = plan.run(inputs.clone())?;
@@ -55,6 +62,6 @@ fn main() -> TractResult<()> {
     }
     let mut times: Vec<f64> = (0..steps).map(|_| step(&mut inputs)).collect::<TractResult<_>>()?;
     times.sort_by(f64::total_cmp);
-    println!("tract median_ms={:.3} min_ms={:.3} steps={}", times[times.len() / 2], times[0], steps);
+    println!("tract median_ms={:.3} min_ms={:.3} steps={} states_fed_back={}", times[times.len() / 2], times[0], steps, fed);
     Ok(())
 }
