@@ -64,7 +64,11 @@ impl Rng {
     }
 }
 
+/// The x86 flags of `/proc/cpuinfo` (none on other targets: under qemu-user the file is the host's).
 fn cpuinfo_flags() -> Vec<String> {
+    if !cfg!(target_arch = "x86_64") {
+        return vec![];
+    }
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| s.lines().find(|l| l.starts_with("flags")).map(|l| l.split_whitespace().map(str::to_owned).collect()))
