@@ -1,6 +1,6 @@
 //! Whole-network step time of the core on the committed blobs (and `tests/data/paper.dsn` when
 //! `reference/make_paper.sh` has made it): median over repeated steps after a warm-up, one thread.
-//! int8 blobs (`tests/data/{tiny,edge}-int8.dsn`, or `--int8-dir DIR` for `DIR/{tiny,edge}-int8.dsn`)
+//! int8 blobs (`tests/data/{tiny,edge}-int8.dsn` and, when made, `paper-int8.dsn`; or `--int8-dir DIR`)
 //! run on every kernel tier given by `--tier` (a name, or `all`, the default: every tier this CPU
 //! runs); the bench also checks that every tier leaves the same output and state bytes.
 //! `--threads N` splits the int8 convolutions into N bands on a pool of N threads (the calling thread
@@ -101,8 +101,12 @@ fn main() {
             blobs.push((preset.to_owned(), data.join(format!("{preset}.dsn")), false));
         }
     }
-    for preset in ["tiny", "edge"] {
-        blobs.push((format!("{preset}-int8"), int8_dir.join(format!("{preset}-int8.dsn")), true));
+    for preset in ["tiny", "edge", "paper"] {
+        let path = int8_dir.join(format!("{preset}-int8.dsn"));
+        // The paper int8 blob is made on demand (never committed), like the paper f32 blob.
+        if preset != "paper" || path.is_file() {
+            blobs.push((format!("{preset}-int8"), path, true));
+        }
     }
     for (name, path, int8) in blobs {
         let Ok((blob, len)) = read_aligned(&path) else {
