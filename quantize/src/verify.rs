@@ -129,7 +129,7 @@ impl Engine for BlobEngine<'_, '_> {
 pub enum FloatEngine {
     /// tract running the ONNX graph (independent of dsn).
     Tract,
-    /// dsn's f32 reference path on the ONNX converted in memory (faster; checked against tract by
+    /// dsn's f32 reference path on the ONNX converted in memory (checked against tract by
     /// the float reference suite).
     Dsn,
 }
