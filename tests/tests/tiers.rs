@@ -1,7 +1,8 @@
 //! Whole-network int8 on every kernel tier: the tiny model converted to int8 (calibrated on seeded
 //! frames) runs 6 frames with its state carried, on every tier this CPU runs and split into 1 to 3
 //! parts on a thread pool; disparity, pose and every state tensor must be the same bytes as the
-//! scalar tier's on every frame. Prints the tiers that ran.
+//! scalar tier's on every frame; so do the committed trained tiny and edge int8 blobs over 30
+//! frames. Prints the tiers that ran.
 
 #[path = "../../core/tests/support/pool.rs"]
 mod pool;
@@ -73,5 +74,30 @@ fn int8_tiny_is_the_same_bytes_on_every_tier_and_part_count() {
                 assert!(a == b, "tier {t}, {} parts: frame {frame} differs from scalar", par.parts());
             }
         }
+    }
+}
+
+/// The shipped trained int8 blobs (tiny and edge), 30 frames each with the state carried: every tier
+/// and 1 or 2 parts give the scalar tier's bytes on every frame.
+#[test]
+fn committed_int8_blobs_are_the_same_bytes_on_every_tier_over_30_frames() {
+    let pool = pool::Pool::new(2);
+    let tiers: Vec<Tier> = Tier::ALL.into_iter().filter(|t| t.available()).collect();
+    for preset in ["tiny", "edge"] {
+        let blob = AlignedBlob::read(&dsn_tests::data_dir().join(format!("{preset}-int8.dsn"))).unwrap();
+        let model = Model::parse(blob.bytes()).unwrap();
+        let (h, w) = (model.meta().input_height as usize, model.meta().input_width as usize);
+        let fr = frames(31, h, w, 30);
+        let want = run(&model, Tier::Scalar, &Sequential, &fr);
+        for &t in &tiers[1..] {
+            let pars: [&dyn Parallel; 2] = [&Sequential, &pool];
+            for par in pars {
+                let got = run(&model, t, par, &fr);
+                for (frame, (a, b)) in got.iter().zip(&want).enumerate() {
+                    assert!(a == b, "{preset}: tier {t}, {} parts: frame {frame} differs from scalar", par.parts());
+                }
+            }
+        }
+        println!("{preset}-int8: 30 frames equal on tiers {:?} with 1 and 2 parts", tiers.iter().map(|t| t.name()).collect::<Vec<_>>());
     }
 }
