@@ -30,6 +30,11 @@ impl From<ShapeError> for ExecError {
     }
 }
 
+/// The convolution geometry of a layer record between its input and output sizes.
+fn layer_geometry(l: &LayerDesc, in_hw: (usize, usize), out_hw: (usize, usize), cout: usize) -> conv::ConvGeometry {
+    conv::ConvGeometry { in_hw, out_hw, kernel: l.kernel as usize, stride: l.stride as usize, pad: l.pad as usize, cout, act: l.act }
+}
+
 fn cast<T: bytemuck::Pod>(bytes: &[u8]) -> Result<&[T], ExecError> {
     bytemuck::try_cast_slice(bytes).map_err(|_| ExecError::Internal("misaligned tensor"))
 }
@@ -284,15 +289,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let ranges = [self.range(&x)?, self.range(&y)?];
                 let [xb, yb] = split_many(self.arena, ranges)?;
                 let (xs, ys) = (cast::<T>(xb)?, cast_mut::<T>(yb)?);
-                let g = conv::ConvGeometry {
-                    in_hw: (h, w),
-                    out_hw: (ho, wo),
-                    kernel: l.kernel as usize,
-                    stride: l.stride as usize,
-                    pad: l.pad as usize,
-                    cout,
-                    act: l.act,
-                };
+                let g = layer_geometry(l, (h, w), (ho, wo), cout);
                 let src = conv::Source { data: xs, channels: cin };
                 match l.op {
                     Op::Conv => conv::conv2d(&[src], &g, wt, bias, ys)?,
@@ -360,15 +357,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let ranges = [self.range(&x)?, self.range(&y)?];
                 let [xb, yb] = split_many(self.arena, ranges)?;
                 let src = QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point };
-                let g = conv::ConvGeometry {
-                    in_hw: (h, w),
-                    out_hw: (ho, wo),
-                    kernel: l.kernel as usize,
-                    stride: l.stride as usize,
-                    pad: l.pad as usize,
-                    cout,
-                    act: l.act,
-                };
+                let g = layer_geometry(l, (h, w), (ho, wo), cout);
                 match l.op {
                     Op::Conv | Op::ConvTranspose => {
                         let (out, transposed, zp) = (cast_mut::<i8>(yb)?, l.op == Op::ConvTranspose, y.zero_point);

@@ -16,7 +16,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
-use dsn_runtime::{CropResize, Frame, Intrinsics, PixelFormat, PolicyConfig, StatePolicy, Thumbnail, YuvRange};
+use dsn_runtime::{CropResize, Frame, Intrinsics, PixelFormat, PolicyConfig, RuntimeError, StatePolicy, Thumbnail, YuvRange};
 
 use crate::int8::Sequence;
 
@@ -233,10 +233,10 @@ fn split_at_resets(frames: Vec<(u32, Vec<u8>)>, spec: InputSpec) -> Result<Vec<S
     let mut runs: Vec<Sequence> = vec![];
     for (i, (n, f)) in frames.into_iter().enumerate() {
         // Inputs smaller than the thumbnail grid get no scene-cut detection (gaps still reset).
-        let thumb = if spec.width >= 32 && spec.height >= 24 {
-            Thumbnail::from_rgb(&f, spec.width, spec.height).map_err(|e| anyhow!("frame {i}: {e:?}")).context("scene-cut thumbnail")?
-        } else {
-            Thumbnail::default()
+        let thumb = match Thumbnail::from_rgb(&f, spec.width, spec.height) {
+            Ok(t) => t,
+            Err(RuntimeError::UnsupportedModel) => Thumbnail::default(),
+            Err(e) => return Err(anyhow!("frame {i}: {e:?}")).context("scene-cut thumbnail"),
         };
         let seq = Some(n);
         if policy.decide(seq, &thumb).is_some() || runs.is_empty() {

@@ -122,21 +122,26 @@ fn check_sequences(g: &Graph, sequences: &[Sequence]) -> Result<()> {
     Ok(())
 }
 
-/// Runs a blob over `sequences` (state reset before each), calling `visit(exec)` after every frame.
-fn run_blob(bytes: &[u8], sequences: &[Sequence], progress: &mut crate::progress::Progress, mut visit: impl FnMut(&Executor<'_, '_>) -> Result<()>) -> Result<()> {
-    let blob = AlignedBlob::from_bytes(bytes);
-    let model = Model::parse(blob.bytes()).map_err(|e| anyhow!("calibration blob: {e}"))?;
-    let w = model.meta().input_width as usize;
-    let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(model.arena_len())];
-    let mut exec = Executor::new(&model, dsn_core::as_bytes_mut(&mut arena)).map_err(|e| anyhow!("{e}"))?;
+/// Runs every blob of `blobs` in lockstep over `sequences` (each engine's state reset before every
+/// sequence, then carried), calling `visit(engines)` after every frame, in the order of `blobs`.
+fn run_lockstep(blobs: &[&[u8]], sequences: &[Sequence], progress: &mut crate::progress::Progress, mut visit: impl FnMut(&[Executor<'_, '_>]) -> Result<()>) -> Result<()> {
+    let aligned: Vec<AlignedBlob> = blobs.iter().map(|b| AlignedBlob::from_bytes(b)).collect();
+    let models = aligned.iter().map(|b| Model::parse(b.bytes()).map_err(|e| anyhow!("calibration blob: {e}"))).collect::<Result<Vec<_>>>()?;
+    let mut arenas: Vec<Vec<dsn_core::Block64>> = models.iter().map(|m| vec![dsn_core::Block64::default(); dsn_core::blocks_for(m.arena_len())]).collect();
+    let mut execs = models
+        .iter()
+        .zip(arenas.iter_mut())
+        .map(|(m, a)| Executor::new(m, dsn_core::as_bytes_mut(a)).map_err(|e| anyhow!("{e}")))
+        .collect::<Result<Vec<_>>>()?;
     for seq in sequences {
-        exec.reset_state();
+        for e in execs.iter_mut() {
+            e.reset_state();
+        }
         for frame in seq {
-            for (y, row) in frame.chunks_exact(3 * w).enumerate() {
-                exec.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
+            for e in execs.iter_mut() {
+                crate::step_rgb8(e, frame)?;
             }
-            exec.run().map_err(|e| anyhow!("{e}"))?;
-            visit(&exec)?;
+            visit(&execs)?;
             progress.inc();
         }
     }
@@ -172,7 +177,8 @@ pub fn calibrate_with(g: &Graph, sequences: &[Sequence], estimator: Estimator, p
     let passes = if estimator == Estimator::MinMax { 1 } else { 2 };
     let mut bar = crate::progress::Progress::new("calibrating", frames * passes, progress);
     let mut seen = vec![(f32::INFINITY, f32::NEG_INFINITY); n];
-    run_blob(&bytes, sequences, &mut bar, |exec| {
+    run_lockstep(&[&bytes], sequences, &mut bar, |execs| {
+        let exec = &execs[0];
         for (t, r) in seen.iter_mut().enumerate() {
             let v = exec.tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
             for i in 0..v.len() {
@@ -189,7 +195,8 @@ pub fn calibrate_with(g: &Graph, sequences: &[Sequence], estimator: Estimator, p
     let mut chosen = seen.clone();
     if estimator != Estimator::MinMax {
         let mut hist = vec![vec![0u64; BINS]; n];
-        run_blob(&bytes, sequences, &mut bar, |exec| {
+        run_lockstep(&[&bytes], sequences, &mut bar, |execs| {
+            let exec = &execs[0];
             for (t, h) in hist.iter_mut().enumerate() {
                 let (lo, hi) = seen[t];
                 let v = exec.tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
@@ -489,33 +496,16 @@ pub fn correct_disparity_bias(g: &Graph, parts: &mut Int8Parts, sequences: &[Seq
     };
     let frames: usize = sequences.iter().map(|s| s.len()).sum();
     let mut bar = crate::progress::Progress::new("bias correction", frames, progress);
-    let (fb, qb) = (AlignedBlob::from_bytes(&crate::write::write_f32(g, &crate::plan::plan(g))?), AlignedBlob::from_bytes(&write_parts(g, parts, false)?));
-    let fm = Model::parse(fb.bytes()).map_err(|e| anyhow!("bias correction blob: {e}"))?;
-    let qm = Model::parse(qb.bytes()).map_err(|e| anyhow!("bias correction blob: {e}"))?;
-    let mut fa = vec![dsn_core::Block64::default(); dsn_core::blocks_for(fm.arena_len())];
-    let mut qa = vec![dsn_core::Block64::default(); dsn_core::blocks_for(qm.arena_len())];
-    let mut fe = Executor::new(&fm, dsn_core::as_bytes_mut(&mut fa)).map_err(|e| anyhow!("{e}"))?;
-    let mut qe = Executor::new(&qm, dsn_core::as_bytes_mut(&mut qa)).map_err(|e| anyhow!("{e}"))?;
-    let w = fm.meta().input_width as usize;
+    let (float, quant) = (crate::write::write_f32(g, &crate::plan::plan(g))?, write_parts(g, parts, false)?);
     let (mut sum, mut count) = (0f64, 0u64);
-    for seq in sequences {
-        fe.reset_state();
-        qe.reset_state();
-        for frame in seq {
-            for (y, row) in frame.chunks_exact(3 * w).enumerate() {
-                fe.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
-                qe.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
-            }
-            fe.run().map_err(|e| anyhow!("{e}"))?;
-            qe.run().map_err(|e| anyhow!("{e}"))?;
-            let (f, q) = (fe.disparity().map_err(|e| anyhow!("{e}"))?, qe.disparity().map_err(|e| anyhow!("{e}"))?);
-            for i in 0..f.len() {
-                sum += logit(f.get(i).unwrap_or(0.0)) - logit(q.get(i).unwrap_or(0.0));
-                count += 1;
-            }
-            bar.inc();
+    run_lockstep(&[&float, &quant], sequences, &mut bar, |execs| {
+        let (f, q) = (execs[0].disparity().map_err(|e| anyhow!("{e}"))?, execs[1].disparity().map_err(|e| anyhow!("{e}"))?);
+        for i in 0..f.len() {
+            sum += logit(f.get(i).unwrap_or(0.0)) - logit(q.get(i).unwrap_or(0.0));
+            count += 1;
         }
-    }
+        Ok(())
+    })?;
     bar.finish();
     let delta = sum / count.max(1) as f64;
     // The head's accumulator is g / (s_x * s_w); g = logit.
@@ -650,37 +640,20 @@ pub fn convert_int8_with(g: &Graph, sequences: &[Sequence], estimator: Estimator
     let index = blob_index(g);
     let n = g.tensors.len();
     let mut bar = crate::progress::Progress::new("measuring SQNR", frames, progress);
-    let (fb, qb) = (AlignedBlob::from_bytes(&flat_f32_blob(g)?), AlignedBlob::from_bytes(&write_parts(g, &parts, true)?));
-    let fm = Model::parse(fb.bytes()).map_err(|e| anyhow!("report blob: {e}"))?;
-    let qm = Model::parse(qb.bytes()).map_err(|e| anyhow!("report blob: {e}"))?;
-    let mut fa = vec![dsn_core::Block64::default(); dsn_core::blocks_for(fm.arena_len())];
-    let mut qa = vec![dsn_core::Block64::default(); dsn_core::blocks_for(qm.arena_len())];
-    let mut fe = Executor::new(&fm, dsn_core::as_bytes_mut(&mut fa)).map_err(|e| anyhow!("{e}"))?;
-    let mut qe = Executor::new(&qm, dsn_core::as_bytes_mut(&mut qa)).map_err(|e| anyhow!("{e}"))?;
-    let w = fm.meta().input_width as usize;
+    let (float, quant) = (flat_f32_blob(g)?, write_parts(g, &parts, true)?);
     let (mut sig, mut noise) = (vec![0f64; n], vec![0f64; n]);
-    for seq in &subset {
-        fe.reset_state();
-        qe.reset_state();
-        for frame in seq {
-            for (y, row) in frame.chunks_exact(3 * w).enumerate() {
-                fe.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
-                qe.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
+    run_lockstep(&[&float, &quant], &subset, &mut bar, |execs| {
+        for t in 0..n {
+            let f = execs[0].tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
+            let q = execs[1].tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
+            for i in 0..f.len() {
+                let (x, y) = (f.get(i).unwrap_or(0.0) as f64, q.get(i).unwrap_or(0.0) as f64);
+                sig[t] += x * x;
+                noise[t] += (y - x) * (y - x);
             }
-            fe.run().map_err(|e| anyhow!("{e}"))?;
-            qe.run().map_err(|e| anyhow!("{e}"))?;
-            for t in 0..n {
-                let f = fe.tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
-                let q = qe.tensor(index[t]).map_err(|e| anyhow!("{e}"))?;
-                for i in 0..f.len() {
-                    let (x, y) = (f.get(i).unwrap_or(0.0) as f64, q.get(i).unwrap_or(0.0) as f64);
-                    sig[t] += x * x;
-                    noise[t] += (y - x) * (y - x);
-                }
-            }
-            bar.inc();
         }
-    }
+        Ok(())
+    })?;
     bar.finish();
     let mut tensors = vec![];
     for l in &g.layers {

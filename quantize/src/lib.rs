@@ -59,6 +59,16 @@ pub fn write_f16(graph: &ir::Graph) -> Result<Vec<u8>, write::WriteError> {
     write::write_float(graph, &plan, dsn_core::Precision::F16)
 }
 
+/// Writes one RGB8 frame `[H, W, 3]` at the model's input size into `exec`'s input and runs one
+/// step (the state carried from the previous one).
+pub fn step_rgb8(exec: &mut dsn_core::Executor<'_, '_>, rgb8: &[u8]) -> anyhow::Result<()> {
+    let w = exec.model().meta().input_width as usize;
+    for (y, row) in rgb8.chunks_exact(3 * w).enumerate() {
+        exec.write_input_row(y, row).map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    exec.run().map_err(|e| anyhow::anyhow!("{e}"))
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same folder, so a failure leaves no
 /// partial file behind.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {

@@ -111,7 +111,6 @@ impl Engine for FloatModel {
 /// The dsn core running a blob.
 struct BlobEngine<'m, 'a> {
     exec: Executor<'m, 'a>,
-    width: usize,
 }
 
 impl Engine for BlobEngine<'_, '_> {
@@ -120,7 +119,7 @@ impl Engine for BlobEngine<'_, '_> {
         Ok(())
     }
     fn step(&mut self, rgb: &[u8]) -> Result<Step> {
-        blob_step(&mut self.exec, self.width, rgb)
+        blob_step(&mut self.exec, rgb)
     }
 }
 
@@ -134,12 +133,9 @@ pub enum FloatEngine {
     Dsn,
 }
 
-/// Runs the dsn executor on RGB8 frames.
-fn blob_step(exec: &mut Executor<'_, '_>, w: usize, rgb: &[u8]) -> Result<Step> {
-    for (y, row) in rgb.chunks_exact(3 * w).enumerate() {
-        exec.write_input_row(y, row).map_err(|e| anyhow!("{e}"))?;
-    }
-    exec.run().map_err(|e| anyhow!("{e}"))?;
+/// Runs the dsn executor on one RGB8 frame.
+fn blob_step(exec: &mut Executor<'_, '_>, rgb: &[u8]) -> Result<Step> {
+    crate::step_rgb8(exec, rgb)?;
     let v = exec.disparity().map_err(|e| anyhow!("{e}"))?;
     let disp = (0..v.len()).map(|i| v.get(i).unwrap_or(0.0)).collect();
     Ok((disp, exec.pose().map_err(|e| anyhow!("{e}"))?))
@@ -335,7 +331,7 @@ pub fn verify(blobs: &[PathBuf], onnx: &Path, data: &Path, opts: VerifyOptions) 
     let mut blob_engines: Vec<Box<dyn Engine + '_>> = vec![];
     for (m, a) in models.iter().zip(arenas.iter_mut()) {
         let exec = Executor::new(m, dsn_core::as_bytes_mut(a)).map_err(|e| anyhow!("{e}"))?;
-        blob_engines.push(Box::new(BlobEngine { exec, width: w }));
+        blob_engines.push(Box::new(BlobEngine { exec }));
     }
     if opts.float == FloatEngine::Dsn {
         engines.push(blob_engines.pop().expect("the float blob's engine"));
@@ -389,7 +385,9 @@ pub fn verify(blobs: &[PathBuf], onnx: &Path, data: &Path, opts: VerifyOptions) 
             let out = engines.iter_mut().map(|e| e.step(&fr.rgb)).collect::<Result<Vec<_>>>()?;
             for (k, o) in out.iter().enumerate() {
                 score(&mut acc[k].seq, &o.0, &fr.depth_mm)?;
-                frames[k].push(diff(o, &out[0]));
+                if k > 0 {
+                    frames[k].push(diff(o, &out[0]));
+                }
             }
             for (st, o) in steps.iter_mut().zip(out) {
                 st.push(o);

@@ -91,6 +91,92 @@ impl Rng {
     }
 }
 
+/// What one engine produced over a sequence: per frame the disparity, pose and every state tensor
+/// (dequantized or widened to f32).
+pub struct Run {
+    /// Disparity per frame, 1/mm.
+    pub disparity: Vec<Vec<f32>>,
+    /// Pose per frame.
+    pub pose: Vec<[f32; 6]>,
+    /// State tensors per frame.
+    pub states: Vec<Vec<Vec<f32>>>,
+}
+
+/// Runs a blob of any precision over RGB8 `frames` with the state carried; returns the outputs and
+/// the executor's cell-state saturation count.
+pub fn run_blob(blob: &[u8], frames: &[Vec<u8>]) -> (Run, u64) {
+    let blob = dsn_quantize::AlignedBlob::from_bytes(blob);
+    let model = dsn_core::Model::parse(blob.bytes()).unwrap();
+    let states = model.meta().state_count as usize;
+    let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(model.arena_len())];
+    let mut exec = dsn_core::Executor::new(&model, dsn_core::as_bytes_mut(&mut arena)).unwrap();
+    let mut r = Run { disparity: vec![], pose: vec![], states: vec![] };
+    let view = |v: dsn_core::TensorView<'_>| (0..v.len()).map(|i| v.get(i).unwrap()).collect::<Vec<f32>>();
+    for f in frames {
+        dsn_quantize::step_rgb8(&mut exec, f).unwrap();
+        r.disparity.push(view(exec.disparity().unwrap()));
+        r.pose.push(exec.pose().unwrap());
+        r.states.push((0..states).map(|k| view(exec.state_tensor(k).unwrap())).collect());
+    }
+    (r, exec.cell_saturations())
+}
+
+/// `n` seeded RGB8 frames `[h, w, 3]`: six coloured blobs drifting right two pixels a frame, plus
+/// a little noise.
+pub fn blob_frames(seed: u64, h: usize, w: usize, n: usize) -> Vec<Vec<u8>> {
+    let mut rng = Rng::new(seed);
+    let blobs: Vec<(f32, f32, f32, [f32; 3])> =
+        (0..6).map(|_| (rng.unit() * w as f32, rng.unit() * h as f32, 10.0 + rng.unit() * 40.0, [rng.unit(), rng.unit(), rng.unit()])).collect();
+    (0..n)
+        .map(|t| {
+            let mut f = Vec::with_capacity(h * w * 3);
+            for y in 0..h {
+                for x in 0..w {
+                    for ch in 0..3 {
+                        let mut v = 0.15f32;
+                        for &(bx, by, r, col) in &blobs {
+                            v += col[ch] * (-((x as f32 - bx - 2.0 * t as f32).powi(2) + (y as f32 - by).powi(2)) / (r * r)).exp();
+                        }
+                        f.push((v.clamp(0.0, 1.0) * 255.0) as u8 ^ (rng.byte() & 7));
+                    }
+                }
+            }
+            f
+        })
+        .collect()
+}
+
+/// How far `got` strays from `want` over the frames: worst-frame normwise relative error
+/// ([`rel_err`]) of disparity, pose and the states, and the mean over frames of the mean absolute
+/// relative disparity difference.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Stray {
+    /// Disparity, worst frame.
+    pub disparity: f32,
+    /// Pose, worst frame.
+    pub pose: f32,
+    /// Any state tensor, worst frame.
+    pub state: f32,
+    /// Mean `|got - want| / want` of the disparity.
+    pub mean_abs_rel: f64,
+}
+
+/// [`Stray`] of `got` against `want` (same frames).
+pub fn stray(got: &Run, want: &Run) -> Stray {
+    let mut s = Stray::default();
+    let n = want.disparity.len();
+    for t in 0..n {
+        s.disparity = s.disparity.max(rel_err(&got.disparity[t], &want.disparity[t]));
+        s.pose = s.pose.max(rel_err(&got.pose[t], &want.pose[t]));
+        for (x, y) in got.states[t].iter().zip(&want.states[t]) {
+            s.state = s.state.max(rel_err(x, y));
+        }
+        s.mean_abs_rel += got.disparity[t].iter().zip(&want.disparity[t]).map(|(x, y)| ((x - y) / y).abs() as f64).sum::<f64>() / want.disparity[t].len() as f64;
+    }
+    s.mean_abs_rel /= n.max(1) as f64;
+    s
+}
+
 /// `[C, H, W]` (NCHW with N = 1) to `[H, W, C]`.
 pub fn chw_to_hwc(x: &[f32], c: usize, h: usize, w: usize) -> Vec<f32> {
     let mut out = vec![0f32; x.len()];

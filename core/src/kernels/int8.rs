@@ -322,10 +322,30 @@ pub fn conv_lstm_i8(
     params: &[i32],
     gates: &mut [i16],
 ) -> Result<LstmStats, ShapeError> {
+    conv_lstm_i8_using(x, h, zp_h, c, channels, hw, params, gates, |x, h, gates| {
+        lstm_gates_i8_rows(x, h, hw, kernel, weights, params, 0, gates)
+    })
+}
+
+/// [`conv_lstm_i8`] with the gate conv given as `gate_conv(x, h, gates)` (all rows from row 0):
+/// the shape checks, then the gate conv, then [`lstm_finish`]. The fast tiers pass their own gate
+/// conv, which must return the reference's bits.
+#[allow(clippy::too_many_arguments)]
+pub fn conv_lstm_i8_using(
+    x: QSource<'_>,
+    h: &mut [i8],
+    zp_h: i32,
+    c: &mut [i16],
+    channels: usize,
+    hw: (usize, usize),
+    params: &[i32],
+    gates: &mut [i16],
+    gate_conv: impl FnOnce(QSource<'_>, QSource<'_>, &mut [i16]) -> Result<(), ShapeError>,
+) -> Result<LstmStats, ShapeError> {
     let pixels = hw.0 * hw.1;
     ensure(channels > 0 && h.len() == pixels * channels && c.len() == h.len() && gates.len() == 4 * h.len())?;
     ensure(params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
-    lstm_gates_i8_rows(x, QSource { data: &*h, channels, zero_point: zp_h }, hw, kernel, weights, params, 0, gates)?;
+    gate_conv(x, QSource { data: &*h, channels, zero_point: zp_h }, gates)?;
     lstm_finish(gates, h, zp_h, c, channels, params)
 }
 

@@ -1030,11 +1030,9 @@ fn conv_lstm_with<M: Micro>(
     params: &[i32],
     gates: &mut [i16],
 ) -> Result<LstmStats, ShapeError> {
-    let pixels = hw.0 * hw.1;
-    ensure(channels > 0 && h.len() == pixels * channels && c.len() == h.len() && gates.len() == 4 * h.len())?;
-    ensure(params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
-    lstm_gates_with(m, x, QSource { data: &*h, channels, zero_point: zp_h }, hw, kernel, weights, params, 0, gates)?;
-    int8::lstm_finish(gates, h, zp_h, c, channels, params)
+    int8::conv_lstm_i8_using(x, h, zp_h, c, channels, hw, params, gates, |x, h, gates| {
+        lstm_gates_with(m, x, h, hw, kernel, weights, params, 0, gates)
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
