@@ -6,7 +6,8 @@
 //! the CPU supports ([`Int8Kernels::for_tier`], [`crate::Executor::set_tier`]); asking for one it does
 //! not support is a [`TierUnavailable`] error, never undefined behaviour.
 //!
-//! Names (for a `DSN_TIER` environment variable on the std side): `scalar`, `avx2`, `avx512vnni`.
+//! Names (for a `DSN_TIER` environment variable on the std side): `scalar`, `neondot`, `avx2`,
+//! `avx512vnni`, `amx`.
 
 use core::fmt;
 
@@ -24,18 +25,25 @@ pub enum Tier {
     Avx2,
     /// x86-64 AVX-512 (F, BW, VL, VBMI) with VNNI: `vpdpbusd` on offset activations.
     Avx512Vnni,
+    /// x86-64 AMX-INT8 tiles (`tdpbssd`) on top of the AVX-512 VNNI tier. Needs the Linux
+    /// permission for the tile data state; without it the tier is not available.
+    Amx,
+    /// aarch64 NEON with the dot-product extension (`sdot`).
+    NeonDot,
 }
 
 impl Tier {
-    /// Every tier, slowest first.
-    pub const ALL: [Tier; 3] = [Tier::Scalar, Tier::Avx2, Tier::Avx512Vnni];
+    /// Every tier, slowest first within an architecture.
+    pub const ALL: [Tier; 5] = [Tier::Scalar, Tier::NeonDot, Tier::Avx2, Tier::Avx512Vnni, Tier::Amx];
 
-    /// The tier's name: `scalar`, `avx2` or `avx512vnni`.
+    /// The tier's name: `scalar`, `neondot`, `avx2`, `avx512vnni` or `amx`.
     pub const fn name(self) -> &'static str {
         match self {
             Tier::Scalar => "scalar",
             Tier::Avx2 => "avx2",
             Tier::Avx512Vnni => "avx512vnni",
+            Tier::Amx => "amx",
+            Tier::NeonDot => "neondot",
         }
     }
 
@@ -55,6 +63,9 @@ impl Tier {
             Tier::Avx2 => super::x86::cpu().avx2,
             #[cfg(target_arch = "x86_64")]
             Tier::Avx512Vnni => super::x86::cpu().avx512vnni,
+            // Built in a later step; not offered until its kernels exist.
+            Tier::Amx => false,
+            Tier::NeonDot => false,
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
         }
@@ -174,6 +185,7 @@ impl Int8Kernels {
                 concat: super::x86::int8::concat_i8_table,
                 ..Self::SCALAR
             },
+            Tier::Amx | Tier::NeonDot => return Err(TierUnavailable(tier)),
             #[cfg(not(target_arch = "x86_64"))]
             _ => return Err(TierUnavailable(tier)),
         })
@@ -200,7 +212,8 @@ mod tests {
             assert_eq!(Tier::from_name(t.name()), Some(t));
         }
         assert_eq!(Tier::from_name(" AVX512VNNI "), Some(Tier::Avx512Vnni));
-        assert_eq!(Tier::from_name("amx"), None);
+        assert_eq!(Tier::from_name("amx"), Some(Tier::Amx));
+        assert_eq!(Tier::from_name("neon"), None);
         assert!(Tier::Scalar.available());
         assert!(Tier::best().available());
     }

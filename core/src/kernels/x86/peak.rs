@@ -117,6 +117,6 @@ pub fn peak_macs(tier: Tier, iters: u64) -> Option<u64> {
             unsafe { avx2_loop(iters) };
             Some(iters * AVX2_PAIRS * 16)
         }
-        Tier::Scalar => None,
+        _ => None,
     }
 }
