@@ -255,6 +255,13 @@ impl<'m, 'a> Executor<'m, 'a> {
     /// (possibly on several threads). The outputs and the state are the same bits for any
     /// [`Parallel`]; float layers run on the calling thread.
     pub fn run_with(&mut self, par: &dyn Parallel) -> Result<(), ExecError> {
+        self.run_observed(par, &mut |_| {})
+    }
+
+    /// [`Self::run_with`], calling `after_layer(i)` on the calling thread as soon as layer `i` has
+    /// finished (in layer order), for per-layer timing on the std side. The outputs are the same
+    /// bits as [`Self::run_with`].
+    pub fn run_observed(&mut self, par: &dyn Parallel, after_layer: &mut dyn FnMut(usize)) -> Result<(), ExecError> {
         for i in 0..self.model.layer_count() {
             let l = self.model.layer(i).map_err(|_| ExecError::Internal("layer record"))?;
             match l.precision {
@@ -262,6 +269,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                 Precision::F16 => self.run_float::<f16>(&l)?,
                 Precision::I8 => self.run_int8(i, &l, par)?,
             }
+            after_layer(i);
         }
         Ok(())
     }
