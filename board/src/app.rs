@@ -117,10 +117,13 @@ pub fn run(
 ) -> Summary {
     let start = Instant::now();
     let (dw, dh) = opts.display;
+    let (proc_threads, proc_tier) = (processor.threads() as u32, processor.tier());
     telemetry.emit(&Event::Start {
         mode: opts.mode,
         processor: processor.name(),
         inference: processor.is_inference(),
+        threads: proc_threads,
+        tier: proc_tier,
         version: env!("CARGO_PKG_VERSION"),
         display: [dw, dh],
     });
@@ -498,6 +501,8 @@ pub fn run(
         ate_rigid_mm: report.ate_rigid_mm,
         ate_sim3_mm: report.ate_sim3_mm,
         ate_frames: report.ate_frames,
+        threads: proc_threads,
+        tier: proc_tier,
     };
     telemetry.emit(&Event::Stop { summary: &summary });
     if opts.print_summary {
@@ -524,8 +529,14 @@ pub fn write_summary(out: &mut dyn std::io::Write, s: &Summary) -> std::io::Resu
     )?;
     writeln!(
         out,
-        "  speed: {:.1} fps displayed, {:.1} fps processed, {:.2} ms per frame in the processor",
-        s.display_fps, s.process_fps, s.process_ms_mean
+        "  speed: {:.1} fps displayed, {:.1} fps processed, {:.2} ms per frame in the processor ({} {}{}{})",
+        s.display_fps,
+        s.process_fps,
+        s.process_ms_mean,
+        s.threads,
+        if s.threads == 1 { "thread" } else { "threads" },
+        if s.tier.is_some() { ", tier " } else { "" },
+        s.tier.unwrap_or("")
     )?;
     writeln!(
         out,

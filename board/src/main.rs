@@ -13,7 +13,8 @@ use dsn_board::config::{self, ConfigError, ConfigFile, SinkKind};
 use dsn_board::frame::PREFERRED_FORMATS;
 use dsn_board::processor::{FrameProcessor, Passthrough};
 use dsn_board::runtime_processor::{
-    bundled_model_paths, load_model, tier_from_env, Calibration, RuntimeProcessor,
+    bundled_model_paths, load_model, threads_from_env, tier_from_env, Calibration,
+    RuntimeProcessor,
 };
 use dsn_board::sinks::fbdev::FbDevSink;
 use dsn_board::sinks::png::PngSink;
@@ -71,6 +72,10 @@ struct Cli {
     /// Stop after N drawn frames.
     #[arg(long, global = true)]
     frames: Option<u64>,
+    /// Threads the network runs on, 1 to 16: the inference thread and N - 1 workers (1 = no
+    /// workers). Overrides DSN_THREADS; default: the CPUs available, at most 2.
+    #[arg(long, global = true, value_name = "N")]
+    threads: Option<String>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -225,6 +230,8 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         Some(p) => ConfigFile::load(p)?,
         None => ConfigFile::default(),
     };
+    // Checked before anything is opened, whichever processor runs.
+    let threads = threads_from_env(cli.threads.as_deref()).map_err(BoardError::Setup)?;
     signals::install()
         .map_err(|e| BoardError::Setup(format!("cannot install signal handlers: {e}")))?;
     let counters = Arc::new(Counters::default());
@@ -412,7 +419,12 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
                 policy.max_sequence_gap = g.max(1);
             }
             let tier = tier_from_env().map_err(BoardError::Setup)?;
-            Box::new(RuntimeProcessor::new(model, calibration, policy).with_tier(tier))
+            Box::new(
+                RuntimeProcessor::new(model, calibration, policy)
+                    .with_tier(tier)
+                    .with_threads(threads)
+                    .map_err(BoardError::Setup)?,
+            )
         }
         other => {
             return Err(BoardError::Setup(format!(

@@ -138,6 +138,17 @@ pub trait FrameProcessor: Send {
     /// True when this processor runs the depth network (false for [`Passthrough`]).
     fn is_inference(&self) -> bool;
 
+    /// Threads the processor works on: the inference thread and its own workers (1: none).
+    fn threads(&self) -> usize {
+        1
+    }
+
+    /// The network's int8 kernel tier (`scalar`, `avx2`, ...), for telemetry; `None` when the
+    /// processor runs no network.
+    fn tier(&self) -> Option<&'static str> {
+        None
+    }
+
     /// Processes one frame into `out`. `out.meta` is set by the caller.
     fn process(
         &mut self,

@@ -6,12 +6,20 @@
 //! model-input image) is allocated then and reused for every frame. If a reopened camera comes
 //! back with another frame size, a new pipeline with a new arena is built (the old arena is not
 //! reclaimed: the pipeline borrows it for the life of the process).
+//!
+//! With more than one thread ([`RuntimeProcessor::with_threads`], `--threads` / `DSN_THREADS`),
+//! the core's int8 layers are split into row bands run on a [`WorkerPool`] started with the
+//! processor: the inference thread and `threads - 1` workers. The outputs are the same bits for
+//! any thread count.
 
 use crate::frame::{FrameRef, PixelFormat, TruthDepth};
 use crate::processor::{fit_size, DepthMap, FrameProcessor, ProcessError, ProcessedView};
 use core::fmt::Write as _;
 use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, Model};
-use dsn_runtime::{Config, Frame, Intrinsics, Pipeline, PolicyConfig, ResetReason, StdClock};
+use dsn_runtime::pool::WorkerPool;
+use dsn_runtime::{
+    Config, Frame, Intrinsics, Parallel, Pipeline, PolicyConfig, ResetReason, Sequential, StdClock,
+};
 use std::path::Path;
 
 /// Why a model could not be loaded.
@@ -134,6 +142,53 @@ pub fn tier_from_env() -> Result<Option<dsn_core::Tier>, String> {
     }
 }
 
+/// Most threads the network runs on (the core splits a layer into at most this many parts).
+pub const MAX_THREADS: usize = dsn_core::parallel::MAX_PARTS;
+
+/// The thread count used when neither `--threads` nor `DSN_THREADS` is given: the CPUs this
+/// process may use, at most 2.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get().min(2))
+}
+
+/// Parses a thread count given by `origin` (`--threads` or `DSN_THREADS`, for the message): a
+/// whole number from 1 to [`MAX_THREADS`].
+pub fn parse_threads(origin: &str, value: &str) -> Result<usize, String> {
+    match value.trim().parse::<usize>() {
+        Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "{origin} {value:?}: want a whole number of threads from 1 to {MAX_THREADS} \
+             (1 = the inference thread alone)"
+        )),
+    }
+}
+
+/// The thread count: the `--threads` flag's value if given, else `env` (the value of
+/// `DSN_THREADS`, if set), else [`default_threads`]. Errors: an unusable value, as a message that
+/// names where it came from.
+pub fn threads_setting(flag: Option<&str>, env: Option<&str>) -> Result<usize, String> {
+    match (flag, env) {
+        (Some(v), _) => parse_threads("--threads", v),
+        (None, Some(v)) => parse_threads("DSN_THREADS", v),
+        (None, None) => Ok(default_threads()),
+    }
+}
+
+/// [`threads_setting`] with `DSN_THREADS` read from the environment (ignored when the flag is
+/// given; a value that is not UTF-8 is an error).
+pub fn threads_from_env(flag: Option<&str>) -> Result<usize, String> {
+    if flag.is_some() {
+        return threads_setting(flag, None);
+    }
+    match std::env::var("DSN_THREADS") {
+        Ok(v) => threads_setting(None, Some(&v)),
+        Err(std::env::VarError::NotPresent) => threads_setting(None, None),
+        Err(std::env::VarError::NotUnicode(v)) => Err(format!(
+            "DSN_THREADS {v:?}: want a whole number of threads from 1 to {MAX_THREADS}"
+        )),
+    }
+}
+
 /// The depth network as a [`FrameProcessor`].
 pub struct RuntimeProcessor {
     model: Model<'static>,
@@ -145,6 +200,8 @@ pub struct RuntimeProcessor {
     max_image: (u32, u32),
     clock: StdClock,
     tier: Option<dsn_core::Tier>,
+    /// Worker threads for the layer parts; `None` runs everything on the inference thread.
+    pool: Option<WorkerPool>,
 }
 
 impl RuntimeProcessor {
@@ -165,7 +222,22 @@ impl RuntimeProcessor {
             max_image: (640, 480),
             clock: StdClock::default(),
             tier: None,
+            pool: None,
         }
+    }
+
+    /// Runs the network on `threads` threads (clamped to 1 ..= [`MAX_THREADS`]): the inference
+    /// thread and `threads - 1` workers, started here, once. 1 (the default) starts none.
+    ///
+    /// Errors: the operating system refused to start a thread.
+    pub fn with_threads(mut self, threads: usize) -> Result<Self, String> {
+        self.pool = None;
+        if threads > 1 {
+            let pool = WorkerPool::try_new(threads)
+                .map_err(|e| format!("cannot start {threads} threads for the network: {e}"))?;
+            self.pool = Some(pool);
+        }
+        Ok(self)
     }
 
     /// Forces the core's int8 kernel tier (default: the fastest this CPU runs). Call
@@ -217,6 +289,18 @@ impl FrameProcessor for RuntimeProcessor {
         true
     }
 
+    fn threads(&self) -> usize {
+        self.pool.as_ref().map_or(1, |p| p.parts())
+    }
+
+    fn tier(&self) -> Option<&'static str> {
+        let tier = match &self.pipeline {
+            Some((_, p)) => p.tier(),
+            None => self.tier.unwrap_or_else(dsn_core::Tier::best),
+        };
+        Some(tier.name())
+    }
+
     fn process(
         &mut self,
         frame: &FrameRef<'_>,
@@ -227,6 +311,10 @@ impl FrameProcessor for RuntimeProcessor {
             self.build(w, h)?;
         }
         let clock = &self.clock;
+        let par: &dyn Parallel = match &self.pool {
+            Some(pool) => pool,
+            None => &Sequential,
+        };
         let Some((_, p)) = self.pipeline.as_mut() else {
             return Err(ProcessError::Failed("no pipeline"));
         };
@@ -244,7 +332,7 @@ impl FrameProcessor for RuntimeProcessor {
         .map_err(|_| ProcessError::Unsupported("frame refused by the runtime"))?
         .with_sequence(frame.sequence())
         .with_timestamp_us(frame.timestamp_us());
-        let o = match p.process_timed(&rf, clock) {
+        let o = match p.process_timed_with(&rf, clock, par) {
             Ok(o) => o,
             Err(e) => {
                 let mut s = heapless::String::new();
@@ -301,5 +389,36 @@ impl FrameProcessor for RuntimeProcessor {
             }
         }
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thread_counts_from_the_flag_the_environment_or_the_default() {
+        assert_eq!(threads_setting(Some("3"), Some("2")), Ok(3), "the flag wins");
+        assert_eq!(threads_setting(Some("1"), Some("junk")), Ok(1), "even over a bad variable");
+        assert_eq!(threads_setting(None, Some("2")), Ok(2));
+        assert_eq!(threads_setting(None, Some(" 4 ")), Ok(4));
+        assert_eq!(threads_setting(Some("16"), None), Ok(MAX_THREADS));
+        let d = threads_setting(None, None).unwrap();
+        assert_eq!(d, default_threads());
+        assert!((1..=2).contains(&d));
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        assert_eq!(d, cpus.min(2));
+    }
+
+    #[test]
+    fn bad_thread_counts_are_errors_that_name_their_origin() {
+        for bad in ["0", "17", "-1", "two", "", "2.5", "1e3", "99999999999999999999999"] {
+            let e = threads_setting(Some(bad), None).unwrap_err();
+            assert!(e.starts_with("--threads "), "{e}");
+            assert!(e.contains("from 1 to 16"), "{e}");
+            let e = threads_setting(None, Some(bad)).unwrap_err();
+            assert!(e.starts_with("DSN_THREADS "), "{e}");
+            assert!(e.contains(&format!("{bad:?}")), "{e}");
+        }
     }
 }

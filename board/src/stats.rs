@@ -212,6 +212,10 @@ pub struct Summary {
     pub ate_sim3_mm: Option<f64>,
     /// Poses in that segment.
     pub ate_frames: u64,
+    /// Threads the processor ran the network on.
+    pub threads: u32,
+    /// The network's int8 kernel tier, if it ran one.
+    pub tier: Option<&'static str>,
 }
 
 #[cfg(test)]

@@ -23,6 +23,11 @@ pub enum Event<'a> {
         processor: &'a str,
         /// True when the processor runs the depth network.
         inference: bool,
+        /// Threads the processor runs the network on (the inference thread and its workers).
+        threads: u32,
+        /// The network's int8 kernel tier (`scalar`, `avx2`, `avx512vnni`); absent without a
+        /// network.
+        tier: Option<&'a str>,
         /// The board's version.
         version: &'a str,
         /// Display width and height in pixels.

@@ -1,6 +1,7 @@
 //! The board's steady state allocates nothing: a counting global allocator watches every
 //! thread (capture, inference, display and sinks, telemetry) over 1000 drawn frames, with the
-//! passthrough processor and with the depth network (the runtime's generated test model).
+//! passthrough processor and with the depth network (the runtime's generated test model, and the
+//! committed int8 model on 2 threads).
 
 #[path = "../../runtime/tests/common/mod.rs"]
 mod tinynet;
@@ -11,7 +12,7 @@ use dsn_board::capture::FrameSource;
 use dsn_board::display::Canvas;
 use dsn_board::frame::PixelFormat;
 use dsn_board::processor::{FrameProcessor, Passthrough};
-use dsn_board::runtime_processor::{load_model_bytes, RuntimeProcessor};
+use dsn_board::runtime_processor::{load_model, load_model_bytes, RuntimeProcessor};
 use dsn_board::sinks::fbdev::{blit, FbLayout};
 use dsn_board::sinks::y4m::Y4mSink;
 use dsn_board::sinks::{Sink, SinkError};
@@ -71,18 +72,18 @@ impl Sink for MemoryFb {
     }
 }
 
-/// Runs the board over `WARMUP + MEASURED` drawn frames and returns the allocations counted
+/// Runs the board over `WARMUP + measured` drawn frames and returns the allocations counted
 /// between the two marks.
 fn allocations_in_steady_state(
     processor: Box<dyn FrameProcessor>,
     source: Box<dyn FrameSource>,
+    measured: u64,
 ) -> u64 {
     const WARMUP: u64 = 100;
-    const MEASURED: u64 = 1000;
     let marks = Arc::new(Mutex::new((0u64, 0u64)));
     let probe_marks = marks.clone();
     let probe = Box::new(move |shown: u64| {
-        if shown == WARMUP || shown == WARMUP + MEASURED {
+        if shown == WARMUP || shown == WARMUP + measured {
             let now = ALLOCATIONS.load(SeqCst);
             // Locking a std Mutex does not allocate.
             let mut m = probe_marks.lock().unwrap();
@@ -108,7 +109,7 @@ fn allocations_in_steady_state(
     let counters = Arc::new(Counters::default());
     let opts = RunOptions {
         mode: "pattern",
-        max_frames: Some(WARMUP + MEASURED),
+        max_frames: Some(WARMUP + measured),
         stats_every: Duration::from_millis(1),
         display: (w, h),
         probe: Some(probe),
@@ -116,10 +117,10 @@ fn allocations_in_steady_state(
     };
     let summary = run(source, processor, sinks, telemetry, counters, opts);
     assert_eq!(summary.reason, "frame_limit");
-    assert_eq!(summary.displayed, WARMUP + MEASURED);
-    assert!(summary.captured >= WARMUP + MEASURED);
+    assert_eq!(summary.displayed, WARMUP + measured);
+    assert!(summary.captured >= WARMUP + measured);
     assert_eq!(summary.process_errors, 0);
-    assert_eq!(writes.load(SeqCst), WARMUP + MEASURED);
+    assert_eq!(writes.load(SeqCst), WARMUP + measured);
     let (a, b) = *marks.lock().unwrap();
     assert!(a > 0, "the warm-up mark was taken");
     b - a
@@ -135,7 +136,11 @@ fn steady_state_allocates_nothing_over_1000_frames() {
 
     // Passthrough; skipped sequence numbers exercise the drop accounting.
     let source = PatternSource::new(PixelFormat::Yuyv, 160, 120, None, 0.0).with_drops(7);
-    let n = allocations_in_steady_state(Box::new(Passthrough::new(160, 120)), Box::new(source));
+    let n = allocations_in_steady_state(
+        Box::new(Passthrough::new(160, 120)),
+        Box::new(source),
+        1000,
+    );
     assert_eq!(
         n, 0,
         "allocations in 1000 steady-state frames with the passthrough"
@@ -147,9 +152,23 @@ fn steady_state_allocates_nothing_over_1000_frames() {
     let model = load_model_bytes(tinynet::blob_bytes(&blob)).unwrap();
     let source = PatternSource::new(PixelFormat::Yuyv, 320, 240, None, 0.0).with_drops(50);
     let p = RuntimeProcessor::new(model, None, PolicyConfig::default());
-    let n = allocations_in_steady_state(Box::new(p), Box::new(source));
+    let n = allocations_in_steady_state(Box::new(p), Box::new(source), 1000);
     assert_eq!(
         n, 0,
         "allocations in 1000 steady-state frames with the depth network"
+    );
+
+    // The committed int8 model on 2 threads: its layers are split into parts that run on a
+    // worker thread as well (fewer frames: each takes milliseconds).
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/tiny-int8.dsn");
+    let model = load_model(std::path::Path::new(path)).unwrap();
+    let source = PatternSource::new(PixelFormat::Yuyv, 320, 240, None, 0.0).with_drops(50);
+    let p = RuntimeProcessor::new(model, None, PolicyConfig::default())
+        .with_threads(2)
+        .unwrap();
+    let n = allocations_in_steady_state(Box::new(p), Box::new(source), 200);
+    assert_eq!(
+        n, 0,
+        "allocations in 200 steady-state frames with the int8 network on 2 threads"
     );
 }

@@ -81,6 +81,52 @@ fn sim_frames_through_the_network_give_depth_trajectory_and_accuracy() {
     let start: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
     assert_eq!(start["inference"], true);
     assert_eq!(start["processor"], "dsn");
+    assert_eq!(start["threads"], 1);
+    assert_eq!(start["tier"], dsn_core::Tier::best().name());
+}
+
+/// The committed tiny int8 model: its layers are split into parts on the worker threads.
+fn int8_model() -> dsn_core::Model<'static> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/data/tiny-int8.dsn");
+    dsn_board::runtime_processor::load_model(std::path::Path::new(path)).unwrap()
+}
+
+#[test]
+fn worker_threads_give_the_same_depth_and_poses_as_one_thread() {
+    use dsn_board::capture::FrameSource;
+    let mut procs: Vec<RuntimeProcessor> = [1, 2, 3]
+        .into_iter()
+        .map(|n| {
+            RuntimeProcessor::new(int8_model(), None, PolicyConfig::default())
+                .with_threads(n)
+                .unwrap()
+        })
+        .collect();
+    let threads: Vec<usize> = procs.iter().map(|p| p.threads()).collect();
+    assert_eq!(threads, [1, 2, 3]);
+    let mut src = PatternSource::new(PixelFormat::Yuyv, 320, 240, None, 0.0);
+    let mut buf = dsn_board::frame::FrameBuf::with_capacity(0);
+    let mut views: Vec<ProcessedView> =
+        procs.iter().map(|_| ProcessedView::new(buf.meta)).collect();
+    for i in 0..5 {
+        src.next_frame(&mut buf).unwrap();
+        let frame = buf.as_frame().unwrap();
+        for (p, v) in procs.iter_mut().zip(views.iter_mut()) {
+            p.process(&frame, v).unwrap();
+        }
+        let bits = |v: &ProcessedView| -> Vec<u32> {
+            let mut b: Vec<u32> = v.depth.values().iter().map(|d| d.to_bits()).collect();
+            let w = v.world.unwrap();
+            b.extend(w.r.iter().flatten().chain(w.t.iter()).map(|x| x.to_bits()));
+            b
+        };
+        let want = bits(&views[0]);
+        assert!(views[0].depth.values().iter().any(|&d| d > 0.0), "frame {i}: no depth");
+        assert_eq!(bits(&views[1]), want, "2 threads, frame {i}");
+        assert_eq!(bits(&views[2]), want, "3 threads, frame {i}");
+    }
+    // The tier in force once the pipeline exists.
+    assert_eq!(procs[2].tier(), Some(dsn_core::Tier::best().name()));
 }
 
 #[test]

@@ -4,17 +4,15 @@
 //! run on every kernel tier given by `--tier` (a name, or `all`, the default: every tier this CPU
 //! runs); the bench also checks that every tier leaves the same output and state bytes.
 //! `--threads N` splits the int8 convolutions into N bands on a pool of N threads (the calling thread
-//! and N - 1 workers started once; `Executor::run_with`).
+//! and N - 1 workers started once: `dsn_runtime::pool::WorkerPool`; `Executor::run_with`).
 //!
 //!     cargo bench -p dsn-core --bench network [-- FRAMES] [--tier NAME|all] [--int8-dir DIR] [--int8-only] [--threads N]
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-#[path = "../tests/support/pool.rs"]
-mod pool;
-
 use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, DType, Executor, Model, Parallel, Tier};
+use dsn_runtime::pool::WorkerPool;
 
 /// Reads a file into 64-byte aligned blocks; returns them with the file's length.
 fn read_aligned(path: &Path) -> std::io::Result<(Vec<Block64>, usize)> {
@@ -91,7 +89,8 @@ fn main() {
     let int8_dir = value("--int8-dir").map(PathBuf::from).unwrap_or_else(|| data.clone());
     let int8_only = args.iter().any(|a| a == "--int8-only");
     let threads: usize = value("--threads").and_then(|v| v.parse().ok()).unwrap_or(1).max(1);
-    let pool = pool::Pool::new(threads);
+    let pool = WorkerPool::new(threads);
+    let threads = pool.parts();
     println!("threads: {threads}");
 
     println!("{:<12} {:<11} {:>8} {:>10} {:>10} {:>8}", "blob", "tier", "GMAC", "median ms", "min ms", "GMAC/s");

@@ -1,13 +1,12 @@
 //! Bands of output rows, run through a `Parallel` on several threads, give the whole layer's bits:
 //! every tier's row kernels (conv, transposed conv, ConvLSTM gates, disparity head) split into 1 to
-//! 7 bands and run on a thread pool equal the scalar whole-layer reference.
-
-mod support;
+//! 7 bands and run on the runtime's worker pool (`dsn_runtime::pool::WorkerPool`) equal the scalar
+//! whole-layer reference.
 
 use dsn_core::kernels::conv::ConvGeometry;
 use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS, LSTM_PARAMS};
 use dsn_core::{Activation, Int8Kernels, Parallel, Sequential, Tier};
-use support::pool::Pool;
+use dsn_runtime::pool::WorkerPool as Pool;
 
 fn rng(state: &mut u64) -> u64 {
     *state ^= *state << 13;

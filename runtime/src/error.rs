@@ -82,7 +82,7 @@ pub enum RuntimeError {
     },
     /// A metric was asked of inputs of different lengths, or of no valid samples.
     MetricInput,
-    /// The inference core refused; see [`crate::Pipeline::process_timed`] for what is left changed.
+    /// The inference core refused; see [`crate::Pipeline::process_timed_with`] for what is left changed.
     Core(dsn_core::ExecError),
 }
 

@@ -1,6 +1,8 @@
 //! The frame pipeline around [`dsn_core`]: camera pixels in, depth in millimetres and a camera
-//! trajectory out. `#![no_std]`, no allocation, no `unsafe`; the `std` feature adds a clock
-//! ([`StdClock`]) and owned aligned buffers ([`owned::AlignedBuf`]).
+//! trajectory out. `#![no_std]`, no allocation, no `unsafe` without the `std` feature, which adds a clock
+//! ([`StdClock`]), owned aligned buffers ([`owned::AlignedBuf`]) and [`pool::WorkerPool`], worker
+//! threads for the core's layer parts (its one `unsafe` block hands the borrowed tasks of a run to
+//! threads started once; see [`pool`]).
 //!
 //! The per-frame work is one type, [`Pipeline`]:
 //!
@@ -40,7 +42,7 @@
 //! - Errors are [`RuntimeError`]; no call panics on any input, and a refused frame leaves every
 //!   piece of state as it was.
 #![no_std]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 #![deny(missing_docs)]
 #[cfg(feature = "std")]
 extern crate std;
@@ -54,6 +56,8 @@ pub mod metrics;
 pub mod owned;
 pub mod pipeline;
 pub mod policy;
+#[cfg(feature = "std")]
+pub mod pool;
 pub mod resize;
 pub mod se3;
 pub mod timing;
@@ -64,6 +68,7 @@ pub use error::RuntimeError;
 pub use fov::{DetectConfig, FovConfig, FovDetector, FovEllipse, FovMask};
 pub use frame::{Frame, PixelFormat};
 pub use pipeline::{model_intrinsics, ArenaLayout, Config, DepthMap, Output, Pipeline};
+pub use dsn_core::{Parallel, Sequential};
 pub use policy::{PolicyConfig, ResetReason, StatePolicy, Thumbnail};
 pub use resize::{CropResize, Intrinsics};
 pub use se3::Pose;

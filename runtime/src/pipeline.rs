@@ -13,8 +13,12 @@
 //!
 //! No allocation: the caller provides one 64-byte aligned arena of [`Pipeline::arena_len`] bytes,
 //! which the pipeline splits into the core's arena and its own buffers.
+//!
+//! No threads of its own: [`Pipeline::process_with`] hands the parts of the int8 layers to a
+//! caller's [`dsn_core::Parallel`] (on a hosted target, `pool::WorkerPool` with the `std`
+//! feature: threads started once); the outputs are the same bits as [`Pipeline::process`]'s.
 
-use dsn_core::{ExecError, Executor, Meta, Model};
+use dsn_core::{ExecError, Executor, Meta, Model, Parallel, Sequential};
 
 use crate::color::YuvRange;
 use crate::error::RuntimeError;
@@ -367,12 +371,37 @@ impl<'m, 'a> Pipeline<'m, 'a> {
         })
     }
 
-    /// Processes one frame without timing (every timing reads 0). See [`Pipeline::process_timed`].
+    /// Processes one frame without timing (every timing reads 0), every layer on the calling
+    /// thread. See [`Pipeline::process_timed`].
     pub fn process(&mut self, frame: &Frame<'_>) -> Result<Output<'_>, RuntimeError> {
-        self.process_timed(frame, &NoClock)
+        self.process_timed_with(frame, &NoClock, &Sequential)
     }
 
-    /// Processes one frame, timing each stage on `clock`.
+    /// Processes one frame without timing, running the parts of the int8 layers through `par`
+    /// (e.g. a `pool::WorkerPool`, with the `std` feature). The outputs are the same bits as
+    /// [`Pipeline::process`]'s for any [`Parallel`]. See [`Pipeline::process_timed_with`].
+    pub fn process_with(
+        &mut self,
+        frame: &Frame<'_>,
+        par: &dyn Parallel,
+    ) -> Result<Output<'_>, RuntimeError> {
+        self.process_timed_with(frame, &NoClock, par)
+    }
+
+    /// Processes one frame, timing each stage on `clock`, every layer on the calling thread.
+    /// See [`Pipeline::process_timed_with`].
+    pub fn process_timed<C: Clock + ?Sized>(
+        &mut self,
+        frame: &Frame<'_>,
+        clock: &C,
+    ) -> Result<Output<'_>, RuntimeError> {
+        self.process_timed_with(frame, clock, &Sequential)
+    }
+
+    /// Processes one frame, timing each stage on `clock`; the core's int8 layers are split into
+    /// `par.parts()` bands of rows run through `par` (`dsn_core::Executor::run_with`), float
+    /// layers and the pipeline's own stages run on the calling thread. The outputs (depth,
+    /// validity, poses, state) are the same bits for any [`Parallel`]; nothing is allocated.
     ///
     /// Errors, with nothing changed (state, trajectory, history, policy, mask, frame counter):
     /// [`RuntimeError::FrameGeometry`] (the frame is not the configured size). A frame whose bytes
@@ -381,10 +410,11 @@ impl<'m, 'a> Pipeline<'m, 'a> {
     /// [`RuntimeError::Core`] (the core refused the input or the step): the trajectory, history,
     /// mask and frame counter are unchanged, but the core may have updated part of its state, so a
     /// reset is scheduled for the next frame ([`ResetReason::Requested`]).
-    pub fn process_timed<C: Clock + ?Sized>(
+    pub fn process_timed_with<C: Clock + ?Sized>(
         &mut self,
         frame: &Frame<'_>,
         clock: &C,
+        par: &dyn Parallel,
     ) -> Result<Output<'_>, RuntimeError> {
         self.crop.check_frame(frame)?;
         let mut sw = Stopwatch::start(clock);
@@ -424,7 +454,7 @@ impl<'m, 'a> Pipeline<'m, 'a> {
         if reset.is_some() {
             self.exec.reset_state();
         }
-        if let Err(e) = self.exec.run() {
+        if let Err(e) = self.exec.run_with(par) {
             self.policy.request_reset();
             return Err(RuntimeError::Core(e));
         }

@@ -1,14 +1,12 @@
 //! Whole-network int8 on every kernel tier: the tiny model converted to int8 (calibrated on seeded
 //! frames) runs 6 frames with its state carried, on every tier this CPU runs and split into 1 to 3
-//! parts on a thread pool; disparity, pose and every state tensor must be the same bytes as the
-//! scalar tier's on every frame; so do the committed trained tiny and edge int8 blobs over 30
-//! frames. Prints the tiers that ran.
-
-#[path = "../../core/tests/support/pool.rs"]
-mod pool;
+//! parts on the runtime's worker pool; disparity, pose and every state tensor must be the same
+//! bytes as the scalar tier's on every frame; so do the committed trained tiny and edge int8 blobs
+//! over 30 frames. Prints the tiers that ran.
 
 use dsn_core::{Executor, Model, Parallel, Sequential, Tier};
 use dsn_quantize::AlignedBlob;
+use dsn_runtime::pool::WorkerPool;
 use dsn_tests::{onnx, Rng};
 
 fn frames(seed: u64, h: usize, w: usize, n: usize) -> Vec<Vec<u8>> {
@@ -60,7 +58,7 @@ fn int8_tiny_is_the_same_bytes_on_every_tier_and_part_count() {
     assert_eq!((model.meta().input_height as usize, model.meta().input_width as usize), (h, w));
     let fr = frames(5, h, w, 6);
     let want = run(&model, Tier::Scalar, &Sequential, &fr);
-    let pools = [pool::Pool::new(2), pool::Pool::new(3)];
+    let pools = [WorkerPool::new(2), WorkerPool::new(3)];
     let tiers: Vec<Tier> = Tier::ALL.into_iter().filter(|t| t.available()).collect();
     println!("tiers: {:?}", tiers.iter().map(|t| t.name()).collect::<Vec<_>>());
     for &t in &tiers {
@@ -81,7 +79,7 @@ fn int8_tiny_is_the_same_bytes_on_every_tier_and_part_count() {
 /// and 1 or 2 parts give the scalar tier's bytes on every frame.
 #[test]
 fn committed_int8_blobs_are_the_same_bytes_on_every_tier_over_30_frames() {
-    let pool = pool::Pool::new(2);
+    let pool = WorkerPool::new(2);
     let tiers: Vec<Tier> = Tier::ALL.into_iter().filter(|t| t.available()).collect();
     for preset in ["tiny", "edge"] {
         let blob = AlignedBlob::read(&dsn_tests::data_dir().join(format!("{preset}-int8.dsn"))).unwrap();
