@@ -5,7 +5,7 @@
 //!
 //!     cargo bench -p dsn-core --bench layers -- BLOB [--tier NAME] [--steps N] [--top N]
 //!
-//! `BLOB` defaults to tests/data/edge-int8.dsn; `--tier` to the fastest this CPU runs; `--steps` to
+//! `BLOB` (relative to the repository root or the core folder) defaults to tests/data/edge-int8.dsn; `--tier` to the fastest this CPU runs; `--steps` to
 //! 11; `--top N` prints only the N slowest layers (the total line always covers every layer).
 
 use std::path::PathBuf;
@@ -22,6 +22,8 @@ fn main() {
         .iter()
         .find(|a| !a.starts_with("--") && !flag_values.contains(a))
         .map(PathBuf::from)
+        // cargo runs benches in the package folder; a relative path is also tried from the repo root.
+        .map(|p| if p.is_relative() && !p.exists() { PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join(&p) } else { p })
         .unwrap_or_else(|| data.join("edge-int8.dsn"));
     let tier = match value("--tier") {
         Some(n) => Tier::from_name(&n).unwrap_or_else(|| panic!("unknown tier {n:?}")),
