@@ -1,6 +1,7 @@
 //! int8 conv kernel throughput per tier on representative layer shapes, next to the measured peak
 //! of the instruction each tier is built on (a register-only loop of `vpdpbusd` for AVX-512 VNNI,
-//! `vpmaddwd` + `vpaddd` for AVX2). Median of repeated runs after a warm-up, one thread.
+//! `vpmaddwd` + `vpaddd` for AVX2, `tdpbssd` on 16 x 64-byte tiles for AMX, `sdot` for NEON).
+//! Median of repeated runs after a warm-up, one thread.
 //!
 //!     cargo bench -p dsn-core --bench kernels [-- REPS]
 
@@ -34,19 +35,23 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-#[cfg(not(target_arch = "x86_64"))]
+#[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
 fn peak_gmacs(_tier: Tier) -> Option<f64> {
     None
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
 fn peak_gmacs(tier: Tier) -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    use dsn_core::kernels::x86::peak::peak_macs;
+    #[cfg(target_arch = "aarch64")]
+    use dsn_core::kernels::aarch64::peak::peak_macs;
     let iters = 2_000_000u64;
-    dsn_core::kernels::x86::peak::peak_macs(tier, iters / 10)?;
+    peak_macs(tier, iters / 10)?;
     let runs: Vec<f64> = (0..7)
         .map(|_| {
             let t = Instant::now();
-            let macs = dsn_core::kernels::x86::peak::peak_macs(tier, iters).unwrap_or(0);
+            let macs = peak_macs(tier, iters).unwrap_or(0);
             macs as f64 / t.elapsed().as_secs_f64() / 1e9
         })
         .collect();

@@ -9,8 +9,8 @@
 //! - [`kernels`] holds the scalar reference kernels (f32, f16, int8) and, per ISA, optimized int8
 //!   kernels that return the same bits, chosen once by CPU feature ([`Tier`], [`Int8Kernels`]).
 //!
-//! `unsafe` is denied crate-wide and allowed only in the SIMD modules (`kernels::x86`), where every
-//! block states why it is sound.
+//! `unsafe` is denied crate-wide and allowed only in the SIMD modules (`kernels::x86`,
+//! `kernels::aarch64`), where every block states why it is sound.
 //!
 //! Layouts are `[H, W, C]`; units: disparity in 1/mm, rotations in radians, translations in mm.
 #![no_std]

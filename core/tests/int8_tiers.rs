@@ -85,6 +85,10 @@ fn expected_tiers() -> Vec<Tier> {
     }
     if ["avx512f", "avx512bw", "avx512vl", "avx512vbmi", "avx512_vnni"].iter().all(|f| has(f)) {
         out.push(Tier::Avx512Vnni);
+        // AMX also needs Linux's permission for the tile data state (requested by the detection).
+        if cfg!(target_os = "linux") && has("amx_tile") && has("amx_int8") {
+            out.push(Tier::Amx);
+        }
     }
     if let Ok(list) = std::env::var("DSN_EXPECT_TIERS") {
         for name in list.split(',').filter(|s| !s.trim().is_empty()) {
@@ -213,6 +217,14 @@ fn conv_tiers_match_scalar_on_wide_rows_and_past_limits() {
         ConvCase { h: 3, w: 3, cin: 1200, cout: 5, k: 7, s: 1, p: 3, transposed: false, out_hw: (3, 3) },
         // 128 * 128 * K * K * Cin reaches 2^31: the reference runs.
         ConvCase { h: 2, w: 2, cin: 2700, cout: 3, k: 7, s: 1, p: 3, transposed: false, out_hw: (2, 2) },
+        // AMX tails: input channels not a multiple of 64 (nor of 4), output channels not a multiple
+        // of 16, widths not a multiple of 16 pixels; output channels in several passes of the
+        // repacked-weight cache; weights too large for it (the VNNI kernel runs).
+        ConvCase { h: 5, w: 33, cin: 100, cout: 50, k: 3, s: 1, p: 1, transposed: false, out_hw: (5, 33) },
+        ConvCase { h: 4, w: 19, cin: 201, cout: 300, k: 3, s: 1, p: 1, transposed: false, out_hw: (4, 19) },
+        ConvCase { h: 3, w: 21, cin: 70, cout: 130, k: 5, s: 2, p: 2, transposed: false, out_hw: (2, 11) },
+        ConvCase { h: 4, w: 9, cin: 66, cout: 35, k: 3, s: 2, p: 1, transposed: true, out_hw: (8, 17) },
+        ConvCase { h: 3, w: 5, cin: 300, cout: 20, k: 7, s: 1, p: 3, transposed: false, out_hw: (3, 5) },
         // Representative layers.
         ConvCase { h: 12, w: 16, cin: 128, cout: 128, k: 3, s: 1, p: 1, transposed: false, out_hw: (12, 16) },
         ConvCase { h: 6, w: 8, cin: 256, cout: 128, k: 3, s: 2, p: 1, transposed: true, out_hw: (12, 16) },
@@ -402,5 +414,32 @@ fn concat_tiers_match_scalar() {
             assert!(got == want, "case {case}: tier {} concat differs", t.tier());
             assert!((t.concat)(sa, sb, pixels + 1, &params, zp, &mut got).is_err() || pixels * (ca + cb) == 0 && ca + cb == 0);
         }
+    }
+}
+
+/// Geometries the network does not use but the kernels' contract allows: transposed convs with
+/// kernels 1, 2, 4, 5, 7 and strides 2 and 3 (parity classes that list no tap at all), convs with
+/// even kernels, stride 3 and padding other than K / 2.
+#[test]
+fn conv_tiers_match_scalar_on_other_geometries() {
+    let tiers = tiers();
+    let mut rng = Rng(0x5EED_F0DD);
+    let geoms = [(1usize, 2usize, 0usize, true), (2, 2, 0, true), (4, 2, 1, true), (5, 2, 2, true), (3, 3, 1, true), (5, 3, 0, true), (7, 2, 3, true), (2, 1, 0, false), (4, 3, 1, false), (7, 3, 2, false), (5, 2, 0, false)];
+    for case in 0..120 {
+        let (k, s, p, transposed) = rng.pick(&geoms);
+        let h = rng.range(1, 9) as usize;
+        let w = rng.pick(&[1usize, 2, 3, 5, 8, 13, 20]);
+        let cin = rng.pick(&[1usize, 3, 4, 5, 16, 17, 33]);
+        let cout = rng.pick(&[1usize, 3, 16, 17, 31, 40]);
+        let c = if transposed {
+            let max = |n: usize| ((n - 1) * s + k + (s - 1)).saturating_sub(2 * p).max(1);
+            let out_hw = (rng.range(1, max(h) as i64) as usize, rng.range(1, max(w) as i64) as usize);
+            ConvCase { h, w, cin, cout, k, s, p, transposed, out_hw }
+        } else {
+            let (h, w) = (h.max(k), w.max(k));
+            let out = |n: usize| (n + 2 * p - k) / s + 1;
+            ConvCase { h, w, cin, cout, k, s, p, transposed, out_hw: (out(h), out(w)) }
+        };
+        run_conv_case(&mut rng, &c, &tiers, &format!("geometry case {case} (k{k} s{s} p{p} transposed {transposed})"));
     }
 }

@@ -8,9 +8,9 @@
 //! reference) or [`half::f16`]. Both accumulate in f32 in the same order; docs/numerics.md states the
 //! f16 contract. The int8 kernels live in [`int8`].
 //!
-//! Optimized int8 kernels live in per-ISA folders (`x86/` for AVX2 and AVX-512 VNNI) and are reached
-//! through a [`tier::Int8Kernels`] table chosen once by CPU feature ([`tier::Tier`]); they return the
-//! references' bits (docs/kernels.md).
+//! Optimized int8 kernels live in per-ISA folders (`x86/` for AVX2 and AVX-512 VNNI, `aarch64/` for
+//! NEON with the dot-product extension) and are reached through a [`tier::Int8Kernels`] table chosen
+//! once by CPU feature ([`tier::Tier`]); they return the references' bits (docs/kernels.md).
 
 pub mod activation;
 pub mod concat;
@@ -20,6 +20,8 @@ pub mod int8;
 pub mod lstm;
 pub mod math;
 pub mod tier;
+#[cfg(target_arch = "aarch64")]
+pub mod aarch64;
 #[cfg(target_arch = "x86_64")]
 pub mod x86;
 

@@ -25,10 +25,14 @@ pub enum Tier {
     Avx2,
     /// x86-64 AVX-512 (F, BW, VL, VBMI) with VNNI: `vpdpbusd` on offset activations.
     Avx512Vnni,
-    /// x86-64 AMX-INT8 tiles (`tdpbssd`) on top of the AVX-512 VNNI tier. Needs the Linux
-    /// permission for the tile data state; without it the tier is not available.
+    /// x86-64 AMX-INT8 tiles (`tdpbssd`) for convs, transposed convs and ConvLSTM gate convs, on
+    /// top of the AVX-512 VNNI tier (which runs everything else). Needs the Linux permission for
+    /// the tile data state, which detection requests (`arch_prctl(ARCH_REQ_XCOMP_PERM)`); without
+    /// it, or on another OS, the tier is not available.
     Amx,
-    /// aarch64 NEON with the dot-product extension (`sdot`).
+    /// aarch64 NEON with the dot-product extension (`sdot`: i8 x i8, 4-way, i32) for the convs,
+    /// the ConvLSTM gate convs and the disparity head. Detected statically (`dotprod` target
+    /// feature) or, on Linux, from `ID_AA64ISAR0_EL1` (read with `mrs`, emulated by the kernel).
     NeonDot,
 }
 
@@ -55,7 +59,8 @@ impl Tier {
     }
 
     /// Whether this CPU (and its operating system, for the wider registers' state) runs the tier.
-    /// Detected with `cpuid` and `xgetbv` on x86-64; only [`Tier::Scalar`] elsewhere.
+    /// Detected with `cpuid` and `xgetbv` on x86-64 and from `ID_AA64ISAR0_EL1` on aarch64 Linux;
+    /// only [`Tier::Scalar`] elsewhere.
     pub fn available(self) -> bool {
         match self {
             Tier::Scalar => true,
@@ -63,8 +68,11 @@ impl Tier {
             Tier::Avx2 => super::x86::cpu().avx2,
             #[cfg(target_arch = "x86_64")]
             Tier::Avx512Vnni => super::x86::cpu().avx512vnni,
-            // Built in a later step; not offered until its kernels exist.
-            Tier::Amx => false,
+            #[cfg(target_arch = "x86_64")]
+            Tier::Amx => super::x86::cpu().amx,
+            #[cfg(target_arch = "aarch64")]
+            Tier::NeonDot => super::aarch64::cpu().dotprod,
+            #[cfg(not(target_arch = "aarch64"))]
             Tier::NeonDot => false,
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
@@ -185,7 +193,31 @@ impl Int8Kernels {
                 concat: super::x86::int8::concat_i8_table,
                 ..Self::SCALAR
             },
-            Tier::Amx | Tier::NeonDot => return Err(TierUnavailable(tier)),
+            #[cfg(target_arch = "x86_64")]
+            Tier::Amx => Int8Kernels {
+                tier,
+                conv2d: super::x86::amx::conv2d_amx,
+                conv_lstm: super::x86::amx::conv_lstm_amx,
+                disparity_head: super::x86::int8::disparity_head_avx512vnni,
+                conv2d_rows: super::x86::amx::conv2d_rows_amx,
+                lstm_gates_rows: super::x86::amx::lstm_gates_rows_amx,
+                disparity_head_rows: super::x86::int8::disparity_head_rows_avx512vnni,
+                concat: super::x86::int8::concat_i8_table,
+                ..Self::SCALAR
+            },
+            #[cfg(target_arch = "aarch64")]
+            Tier::NeonDot => Int8Kernels {
+                tier,
+                conv2d: super::aarch64::int8::conv2d_neondot,
+                conv_lstm: super::aarch64::int8::conv_lstm_neondot,
+                disparity_head: super::aarch64::int8::disparity_head_neondot,
+                conv2d_rows: super::aarch64::int8::conv2d_rows_neondot,
+                lstm_gates_rows: super::aarch64::int8::lstm_gates_rows_neondot,
+                disparity_head_rows: super::aarch64::int8::disparity_head_rows_neondot,
+                ..Self::SCALAR
+            },
+            #[cfg(not(target_arch = "aarch64"))]
+            Tier::NeonDot => return Err(TierUnavailable(tier)),
             #[cfg(not(target_arch = "x86_64"))]
             _ => return Err(TierUnavailable(tier)),
         })

@@ -21,6 +21,9 @@
 //!   the exact sum whenever that fits an i32. It does when `128 * 127 * K * K * Cin_source < 2^31`
 //!   (every `|x'| <= 128`, `|w| <= 128`); layers beyond that run the scalar reference.
 //!
+//! The driver here also runs the AMX-INT8 micro-kernel of [`super::amx`] (`Micro::SLACK`,
+//! `Micro::co_range` and the `*_pass` functions exist for it).
+//!
 //! Limits (beyond them the scalar reference runs): a source's channels and the taps of one output
 //! row must fit the stack buffer ([`BUF_BYTES`]); the per-class constants must fit [`MAX_EXTRA`].
 #![allow(unsafe_code)]
@@ -40,43 +43,43 @@ pub const MAX_EXTRA: usize = 4096;
 /// Most output channels of a layer on the fast path (the per-tap column sums).
 const MAX_TS: usize = 2048;
 /// Output channels of one tile's sums.
-const CO_BLOCK: usize = 64;
+pub(super) const CO_BLOCK: usize = 64;
 /// Most output pixels in one tile.
-const MAX_NP: usize = 16;
+pub(super) const MAX_NP: usize = 16;
 /// Most taps (7 x 7).
 const MAX_TAPS: usize = 49;
 
-type Sums = [[i32; CO_BLOCK]; MAX_NP];
+pub(super) type Sums = [[i32; CO_BLOCK]; MAX_NP];
 
 #[repr(C, align(64))]
 struct Buf([u8; BUF_BYTES]);
 
 /// One tile of work for a micro-kernel: `np` output pixels by `nco` output channels over one
 /// source. Every offset is validated by [`validate`] before a micro-kernel touches memory.
-struct Tile<'a, E> {
+pub(super) struct Tile<'a, E> {
     /// The encoded input window.
-    buf: &'a [E],
+    pub(super) buf: &'a [E],
     /// Per tap: (weight row of this source's channel 0 at that tap, buffer offset of pixel 0).
-    taps: &'a [(usize, usize)],
+    pub(super) taps: &'a [(usize, usize)],
     /// Added to every tap's buffer offset (the tile's first pixel within the strip).
-    pix0: usize,
+    pub(super) pix0: usize,
     /// Buffer elements from one pixel of the tile to the next.
-    pstep: usize,
+    pub(super) pstep: usize,
     /// Channel groups per buffer pixel (`groups * GROUP >= cin`).
-    groups: usize,
+    pub(super) groups: usize,
     /// Channels of this source.
-    cin: usize,
+    pub(super) cin: usize,
     /// The whole weight tensor `[K, K, Cin_total, Cout]`.
-    w: &'a [i8],
-    cout: usize,
-    co0: usize,
-    nco: usize,
-    np: usize,
+    pub(super) w: &'a [i8],
+    pub(super) cout: usize,
+    pub(super) co0: usize,
+    pub(super) nco: usize,
+    pub(super) np: usize,
 }
 
 /// Checks every memory access a micro-kernel makes for `t`: buffer reads `[off, off + groups *
 /// group)` for each tap and pixel, weight rows `wr .. wr + cin` bytes `co0 .. co0 + nco`.
-fn validate<E>(t: &Tile<'_, E>, group: usize, width: usize, max_np: usize) -> Result<(), ShapeError> {
+pub(super) fn validate<E>(t: &Tile<'_, E>, group: usize, width: usize, max_np: usize) -> Result<(), ShapeError> {
     ensure(t.np >= 1 && t.np <= max_np && t.np <= MAX_NP && t.nco >= 1 && t.nco <= width && width <= CO_BLOCK)?;
     ensure(t.cin >= 1 && t.groups.saturating_mul(group) >= t.cin && t.co0.saturating_add(t.nco) <= t.cout)?;
     let span = t.pix0.saturating_add((t.np - 1).saturating_mul(t.pstep)).saturating_add(t.groups.saturating_mul(group));
@@ -88,13 +91,20 @@ fn validate<E>(t: &Tile<'_, E>, group: usize, width: usize, max_np: usize) -> Re
 }
 
 /// A micro-kernel family: the buffer encoding and the tile computation of one ISA.
-trait Micro: Copy {
+pub(super) trait Micro: Copy {
     /// Buffer element.
     type E: bytemuck::Pod + Default;
     /// Channels per dot-product group.
     const GROUP: usize;
     /// What the encoding adds to every activation (the sums include `OFFSET * sum w`).
     const OFFSET: i64;
+    /// Buffer elements past the last window a micro-kernel may read (and multiply by zero weights).
+    const SLACK: usize = 0;
+    /// The output channels `lo .. hi` the driver computes (and emits) in this pass: all of them
+    /// unless the micro-kernel works on a part of the channels at a time.
+    fn co_range(self, cout: usize) -> (usize, usize) {
+        (0, cout)
+    }
     /// Encodes one activation.
     fn enc(x: i8) -> Self::E;
     /// (channels, pixels) of a tile when `remaining` output channels are left.
@@ -157,7 +167,7 @@ impl RqTable {
 
 /// The conv output step's parameters for one channel block: positive and negative (LeakyReLU)
 /// multipliers, the clamp. Loaded per block as the driver reaches it.
-struct ConvRq {
+pub(super) struct ConvRq {
     pos: RqTable,
     neg: RqTable,
     leaky: bool,
@@ -185,7 +195,7 @@ impl ConvRq {
 }
 
 /// The ConvLSTM gate step's parameters for one channel block: the x part and the h part.
-struct GateRq {
+pub(super) struct GateRq {
     x: RqTable,
     h: RqTable,
     co0: usize,
@@ -217,7 +227,7 @@ fn in_i32(v: i64) -> bool {
     v == v as i32 as i64
 }
 
-fn conv_out_scalar(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+pub(super) fn conv_out_scalar(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
     for (co, (y, &s)) in out.iter_mut().zip(sums).enumerate() {
         let acc = rq.pos.bias[co] as i64 + s as i64;
         if !in_i32(acc) {
@@ -293,7 +303,7 @@ unsafe fn conv_out_avx2(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> 
     true
 }
 
-fn gate_out_scalar(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+pub(super) fn gate_out_scalar(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
     for (co, ((y, &a), &b)) in out.iter_mut().zip(sx).zip(sh).enumerate() {
         let (ax, ah) = (rq.x.bias[co] as i64 + a as i64, rq.h.bias[co] as i64 + b as i64);
         if !in_i32(ax) || !in_i32(ah) {
@@ -335,7 +345,7 @@ unsafe fn ld8(a: &[i32; CO_BLOCK], co: usize, mask: u8) -> __m512i {
 /// # Safety
 /// The CPU runs AVX-512 F and VL; `out.len() <= CO_BLOCK`.
 #[target_feature(enable = "avx512f,avx512vl")]
-unsafe fn conv_out_avx512(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+pub(super) unsafe fn conv_out_avx512(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
     let nco = out.len();
     let (lo, hi, zp) = (_mm512_set1_epi64(rq.lo as i64), _mm512_set1_epi64(127), _mm512_set1_epi64(rq.zp as i64));
     let (imin, imax) = (_mm512_set1_epi64(i32::MIN as i64), _mm512_set1_epi64(i32::MAX as i64));
@@ -373,7 +383,7 @@ unsafe fn conv_out_avx512(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -
 /// # Safety
 /// As [`conv_out_avx512`].
 #[target_feature(enable = "avx512f,avx512vl")]
-unsafe fn gate_out_avx512(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+pub(super) unsafe fn gate_out_avx512(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
     let nco = out.len();
     let (lo, hi) = (_mm512_set1_epi64(-32768), _mm512_set1_epi64(32767));
     let (imin, imax) = (_mm512_set1_epi64(i32::MIN as i64), _mm512_set1_epi64(i32::MAX as i64));
@@ -455,7 +465,7 @@ const fn idx_nv1() -> [u8; 64] {
 }
 
 static IDX_NV2: [[u8; 64]; 2] = [idx_nv2(0), idx_nv2(1)];
-static IDX_NV1: [u8; 64] = idx_nv1();
+pub(super) static IDX_NV1: [u8; 64] = idx_nv1();
 
 /// Loads rows `q < nrows` of 4 consecutive weight rows (`p + q * cout`, `nco` bytes each, masked)
 /// and interleaves them into `NV` vectors of dword lanes `(w[4g], w[4g+1], w[4g+2], w[4g+3])` per
@@ -466,7 +476,7 @@ static IDX_NV1: [u8; 64] = idx_nv1();
 /// The CPU runs the enabled features; bytes `[p + q * cout, + nco)` are readable for `q < nrows`.
 #[inline]
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vbmi")]
-unsafe fn vnni_weights<const NV: usize>(p: *const i8, cout: usize, nrows: usize, mask: u64, idx: &[__m512i; 2]) -> [__m512i; NV] {
+pub(super) unsafe fn vnni_weights<const NV: usize>(p: *const i8, cout: usize, nrows: usize, mask: u64, idx: &[__m512i; 2]) -> [__m512i; NV] {
     let mut out = [_mm512_setzero_si512(); NV];
     // SAFETY (all loads below): masked loads read only the `nco` bytes the mask selects, which the
     // caller guarantees readable for every row `q < nrows`; other rows are not loaded.
@@ -766,12 +776,14 @@ fn conv_sums<M: Micro>(
     if srcs.iter().any(|x| 128u64 * 128 * (k * k) as u64 * x.channels as u64 >= 1 << 31) {
         return Ok(false);
     }
+    let (co_lo, co_hi) = m.co_range(cout);
+    let co_hi = co_hi.min(cout);
     let ncls = if transposed { s } else { 1 };
     if nsrc * ncls * ncls * cout > MAX_EXTRA {
         return Ok(false);
     }
     let Ok(buf) = bytemuck::try_cast_slice_mut::<u8, M::E>(&mut raw.0) else { return Ok(false) };
-    let cap = buf.len();
+    let cap = buf.len().saturating_sub(M::SLACK);
     let cpad: [usize; 2] = core::array::from_fn(|i| srcs.get(i).map_or(0, |x| x.channels.div_ceil(M::GROUP) * M::GROUP));
     let cpad_sum = cpad[0] + cpad[1];
     // Pixel step in the buffer's columns and the span of columns one pixel's taps read.
@@ -795,6 +807,13 @@ fn conv_sums<M: Micro>(
     for (si, x) in srcs.iter().enumerate() {
         for ky in 0..k {
             for kx in 0..k {
+                let coef = |cy: usize, cx: usize| {
+                    let listed = tap_index(transposed, cy, ky, s, p).is_some() && tap_index(transposed, cx, kx, s, p).is_some();
+                    if listed { -(M::OFFSET as i32) } else { x.zero_point }
+                };
+                if (0..ncls).all(|cy| (0..ncls).all(|cx| coef(cy, cx) == 0)) {
+                    continue; // this tap adds nothing to any class
+                }
                 let ts = &mut ts[..cout];
                 ts.fill(0);
                 let row0 = (ky * k + kx) * cin_total + ci_off;
@@ -805,8 +824,7 @@ fn conv_sums<M: Micro>(
                 }
                 for cy in 0..ncls {
                     for cx in 0..ncls {
-                        let listed = tap_index(transposed, cy, ky, s, p).is_some() && tap_index(transposed, cx, kx, s, p).is_some();
-                        let coef = if listed { -(M::OFFSET as i32) } else { x.zero_point };
+                        let coef = coef(cy, cx);
                         if coef == 0 {
                             continue;
                         }
@@ -914,10 +932,10 @@ fn conv_sums<M: Micro>(
                     base += nky * ncols * cp;
                     ci_off += x.channels;
                 }
-                let mut co0 = 0;
-                while co0 < cout {
-                    let (width, np) = M::shape(cout - co0);
-                    let nco = width.min(cout - co0);
+                let mut co0 = co_lo;
+                while co0 < co_hi {
+                    let (width, np) = M::shape(co_hi - co0);
+                    let nco = width.min(co_hi - co0);
                     let mut jt = 0;
                     while jt < nj {
                         let npt = np.min(nj - jt);
@@ -968,6 +986,17 @@ fn conv_sums<M: Micro>(
 
 #[allow(clippy::too_many_arguments)]
 fn conv2d_with<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
+    if conv2d_pass(m, src, g, transposed, weights, params, zp_out, y0, out)? {
+        Ok(())
+    } else {
+        int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out)
+    }
+}
+
+/// One pass of the driver over the channels `m.co_range(Cout)` of a conv band; `Ok(false)`, having
+/// written nothing, when the layer is outside the engine's limits (the caller runs the reference).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn conv2d_pass<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<bool, ShapeError> {
     ensure(params.len() == g.cout * CONV_PARAMS)?;
     ensure(!matches!(g.act, Activation::Sigmoid | Activation::Tanh))?;
     let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
@@ -984,15 +1013,21 @@ fn conv2d_with<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: b
             *y = int8::conv_output(row[0] as i64 + sv as i64, row, act, zp_out);
         }
     })?;
-    if done {
-        Ok(())
-    } else {
-        int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out)
-    }
+    Ok(done)
 }
 
 #[allow(clippy::too_many_arguments)]
 fn lstm_gates_with<M: Micro>(m: M, x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+    if lstm_gates_pass(m, x, h, hw, kernel, weights, params, y0, gates)? {
+        Ok(())
+    } else {
+        int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates)
+    }
+}
+
+/// As [`conv2d_pass`], for a band of a ConvLSTM's gate conv.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn lstm_gates_pass<M: Micro>(m: M, x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<bool, ShapeError> {
     let channels = h.channels;
     ensure(channels > 0 && params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
     let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 4 * channels, act: Activation::None };
@@ -1009,11 +1044,7 @@ fn lstm_gates_with<M: Micro>(m: M, x: QSource<'_>, h: QSource<'_>, hw: (usize, u
             *y = int8::lstm_gate(&params[co * LSTM_PARAMS..(co + 1) * LSTM_PARAMS], a as i64, b as i64);
         }
     })?;
-    if done {
-        Ok(())
-    } else {
-        int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates)
-    }
+    Ok(done)
 }
 
 #[allow(clippy::too_many_arguments)]

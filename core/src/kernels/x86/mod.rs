@@ -1,11 +1,16 @@
 //! x86-64 kernels: CPU feature detection and the int8 twins of [`super::int8`] for AVX2 and
-//! AVX-512 VNNI ([`int8`]). Everything here returns the bits of the scalar references.
+//! AVX-512 VNNI ([`int8`]) and AMX-INT8 ([`amx`]). Everything here returns the bits of the scalar
+//! references.
 //!
 //! Detection reads `cpuid` and, when the OS enables `xsave`, `xgetbv(0)` (XCR0), so a tier is only
-//! offered when both the CPU has the instructions and the OS saves the registers they use. The
-//! result is computed once and cached in an atomic (no locks; a race computes it twice, the same).
+//! offered when both the CPU has the instructions and the OS saves the registers they use. AMX also
+//! needs the process's permission for the tile data state, requested once from Linux with
+//! `arch_prctl(ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA)` (a raw syscall: the core has no libc); on
+//! other operating systems, or when the request fails, AMX is not offered. The result is computed
+//! once and cached in an atomic (no locks; a race computes it twice, the same).
 #![allow(unsafe_code)]
 
+pub mod amx;
 pub mod int8;
 pub mod peak;
 
@@ -19,11 +24,15 @@ pub struct CpuFeatures {
     pub avx2: bool,
     /// AVX-512 F, BW, VL, VBMI and VNNI with the OS saving the zmm and mask state.
     pub avx512vnni: bool,
+    /// AMX-TILE and AMX-INT8 with the OS saving the tile state, the process permitted to use it,
+    /// and everything `avx512vnni` needs.
+    pub amx: bool,
 }
 
 const KNOWN: u8 = 0x80;
 const AVX2: u8 = 1;
 const VNNI: u8 = 2;
+const AMX: u8 = 4;
 static CACHE: AtomicU8 = AtomicU8::new(0);
 
 /// XCR0, the state components the OS saves.
@@ -61,7 +70,44 @@ fn detect() -> u8 {
         && bit(l7.ebx, 31) // avx512vl
         && bit(l7.ecx, 1) // avx512vbmi
         && bit(l7.ecx, 11); // avx512vnni
-    (if avx2 { AVX2 } else { 0 }) | (if avx2 && avx512 { VNNI } else { 0 })
+    let vnni = avx2 && avx512;
+    let amx_cpu = bit(l7.edx, 24) // amx-tile
+        && bit(l7.edx, 25) // amx-int8
+        && xcr0 & (0b11 << 17) == 0b11 << 17; // XTILECFG, XTILEDATA
+    let amx = vnni && amx_cpu && request_tile_permission();
+    (if avx2 { AVX2 } else { 0 }) | (if vnni { VNNI } else { 0 }) | (if amx { AMX } else { 0 })
+}
+
+/// Asks Linux for the process's permission to use the AMX tile data state:
+/// `arch_prctl(ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA)`; `true` when it returned 0. Granting it
+/// again is harmless (it returns 0 again), so a detection race is fine.
+#[cfg(target_os = "linux")]
+fn request_tile_permission() -> bool {
+    const SYS_ARCH_PRCTL: u64 = 158;
+    const ARCH_REQ_XCOMP_PERM: u64 = 0x1023;
+    const XFEATURE_XTILEDATA: u64 = 18;
+    let ret: u64;
+    // SAFETY: `arch_prctl` with ARCH_REQ_XCOMP_PERM reads only its two integer arguments and
+    // changes only the process's permitted xsave features; it touches no memory of ours. The
+    // `syscall` instruction overwrites rcx and r11 (declared) and returns in rax.
+    unsafe {
+        core::arch::asm!(
+            "syscall",
+            inlateout("rax") SYS_ARCH_PRCTL => ret,
+            in("rdi") ARCH_REQ_XCOMP_PERM,
+            in("rsi") XFEATURE_XTILEDATA,
+            lateout("rcx") _,
+            lateout("r11") _,
+            options(nostack),
+        );
+    }
+    ret == 0
+}
+
+/// AMX is offered only where the permission request above exists.
+#[cfg(not(target_os = "linux"))]
+fn request_tile_permission() -> bool {
+    false
 }
 
 /// The CPU's features (detected on the first call, then cached).
@@ -71,5 +117,5 @@ pub fn cpu() -> CpuFeatures {
         v = detect() | KNOWN;
         CACHE.store(v, Ordering::Relaxed);
     }
-    CpuFeatures { avx2: v & AVX2 != 0, avx512vnni: v & VNNI != 0 }
+    CpuFeatures { avx2: v & AVX2 != 0, avx512vnni: v & VNNI != 0, amx: v & AMX != 0 }
 }

@@ -1,14 +1,17 @@
 //! Register-only throughput probes of the multiply-add instruction each x86 tier's int8 kernels are
 //! built on, so benchmarks can print a kernel's rate next to the machine's peak for that
 //! instruction: `vpdpbusd` on zmm (AVX-512 VNNI, 64 int8 MACs each) and `vpmaddwd` + `vpaddd` on
-//! ymm (AVX2, 16 MACs per pair). Many independent accumulators hide the latency; nothing touches
-//! memory inside the loop.
+//! ymm (AVX2, 16 MACs per pair), and `tdpbssd` on 16 x 64-byte tiles (AMX-INT8, 16 * 16 * 64 =
+//! 16384 MACs each). Many independent accumulators hide the latency; nothing touches memory inside
+//! the loop.
 #![allow(unsafe_code)]
 
 use core::hint::black_box;
 
 use crate::kernels::tier::Tier;
 
+/// Independent `tdpbssd` accumulator tiles in the AMX probe (tmm0..5; tmm6, tmm7 the operands).
+const AMX_CHAINS: u64 = 6;
 /// Independent `vpdpbusd` chains in the VNNI probe.
 const VNNI_CHAINS: u64 = 16;
 /// `vpmaddwd` + `vpaddd` pairs per iteration in the AVX2 probe.
@@ -48,6 +51,48 @@ unsafe fn vnni_loop(iters: u64) {
             out("zmm6") _, out("zmm7") _, out("zmm8") _, out("zmm9") _, out("zmm10") _, out("zmm11") _,
             out("zmm12") _, out("zmm13") _, out("zmm14") _, out("zmm15") _, out("zmm16") _, out("zmm17") _,
             options(nomem, nostack),
+        );
+    }
+}
+
+/// # Safety
+/// The CPU runs AMX-INT8 and the process has the tile data permission; `iters >= 1`.
+unsafe fn amx_loop(iters: u64) {
+    #[repr(C, align(64))]
+    struct Cfg([u8; 64]);
+    let mut cfg = Cfg([0; 64]);
+    cfg.0[0] = 1; // palette 1: every tile 16 rows of 64 bytes
+    for t in 0..8 {
+        cfg.0[16 + 2 * t] = 64;
+        cfg.0[48 + t] = 16;
+    }
+    // SAFETY: `cfg` is a valid palette-1 configuration; then register-only tile arithmetic on
+    // tmm0..7 (the compiler never allocates tile registers) and a counter, and the tile state is
+    // released. The caller guarantees AMX with permission and iters >= 1.
+    unsafe {
+        core::arch::asm!(
+            "ldtilecfg [{cfg}]",
+            "tilezero tmm0",
+            "tilezero tmm1",
+            "tilezero tmm2",
+            "tilezero tmm3",
+            "tilezero tmm4",
+            "tilezero tmm5",
+            "tilezero tmm6",
+            "tilezero tmm7",
+            "2:",
+            "tdpbssd tmm0, tmm6, tmm7",
+            "tdpbssd tmm1, tmm6, tmm7",
+            "tdpbssd tmm2, tmm6, tmm7",
+            "tdpbssd tmm3, tmm6, tmm7",
+            "tdpbssd tmm4, tmm6, tmm7",
+            "tdpbssd tmm5, tmm6, tmm7",
+            "dec {n}",
+            "jnz 2b",
+            "tilerelease",
+            cfg = in(reg) cfg.0.as_ptr(),
+            n = inout(reg) iters => _,
+            options(nostack, readonly),
         );
     }
 }
@@ -111,6 +156,12 @@ pub fn peak_macs(tier: Tier, iters: u64) -> Option<u64> {
             // SAFETY: `tier.available()` confirmed AVX-512 F and VNNI with the OS saving zmm state.
             unsafe { vnni_loop(iters) };
             Some(iters * VNNI_CHAINS * 64)
+        }
+        Tier::Amx => {
+            // SAFETY: `tier.available()` confirmed AMX-TILE and AMX-INT8 with the OS saving the
+            // tile state and the process's permission granted.
+            unsafe { amx_loop(iters) };
+            Some(iters * AMX_CHAINS * 16 * 16 * 64)
         }
         Tier::Avx2 => {
             // SAFETY: `tier.available()` confirmed AVX2 with the OS saving ymm state.
