@@ -373,7 +373,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                             return Err(ExecError::Internal("conv output size"));
                         }
                         let f = |y0: usize, [band]: [&mut [i8]; 1]| (kern.conv2d_rows)(src, &g, transposed, wt, params, zp, y0, band);
-                        for_bands(par, ho, [wo * cout], [out], &f, Ok(()), Result::and)?
+                        for_bands(par, ho, wo, [wo * cout], [out], &f, Ok(()), Result::and)?
                     }
                     Op::DisparityHead => {
                         let out = cast_mut::<i16>(yb)?;
@@ -381,7 +381,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                             return Err(ExecError::Internal("disparity size"));
                         }
                         let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.disparity_head_rows)(src, (h, w), g.kernel, wt, params, y0, band);
-                        for_bands(par, h, [w], [out], &f, Ok(()), Result::and)?
+                        for_bands(par, h, w, [w], [out], &f, Ok(()), Result::and)?
                     }
                     _ => (kern.pose_head)(src, h * w, wt, params, cast_mut::<i16>(yb)?)?,
                 }
@@ -421,7 +421,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                     }
                     let hsrc = QSource { data: &*hm, channels: ch, zero_point: hs.zero_point };
                     let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.lstm_gates_rows)(xsrc, hsrc, (h, w), kernel, wt, params, y0, band);
-                    for_bands(par, h, [w * 4 * ch], [&mut *gm], &f, Ok(()), Result::and)?;
+                    for_bands(par, h, w, [w * 4 * ch], [&mut *gm], &f, Ok(()), Result::and)?;
                     int8::lstm_finish(gm, hm, hs.zero_point, cm, ch, params)?
                 };
                 self.cell_saturations += stats.cell_saturations as u64;

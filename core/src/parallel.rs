@@ -8,6 +8,12 @@
 /// Most parts one layer is split into.
 pub const MAX_PARTS: usize = 16;
 
+/// Fewest output pixels one part of an int8 layer gets: a layer with fewer pixels per part runs in
+/// fewer parts. Every part reads (and on AMX repacks) all of the layer's weights, so a band of few
+/// pixels costs more in weight traffic and hand-over than it saves. Measured on the edge and paper
+/// presets at 2 threads (docs/benchmarks.md).
+pub const MIN_BAND_PIXELS: usize = 256;
+
 /// Runs the parts of a layer. Implementations decide where (the calling thread, worker threads);
 /// they must run every task exactly once and return only when all have finished.
 pub trait Parallel: Sync {
@@ -32,19 +38,23 @@ impl Parallel for Sequential {
     }
 }
 
-/// Splits `rows` rows (row `k` of buffer `i` is `row_lens[i]` elements of `bufs[i]`) into at most
-/// `par.parts()` bands and calls `f(y0, bands)` for each band `y0 .. y0 + n` through `par`, `bands`
-/// the band's parts of `bufs`. The results are folded with `merge`, starting from `init`.
+/// Splits `rows` rows of `width` pixels (row `k` of buffer `i` is `row_lens[i]` elements of
+/// `bufs[i]`) into at most `par.parts()` bands of at least [`MIN_BAND_PIXELS`] pixels each (one band
+/// when the layer has fewer) and calls `f(y0, bands)` for each band `y0 .. y0 + n` through `par`,
+/// `bands` the band's parts of `bufs`. The results are folded with `merge`, starting from `init`.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn for_bands<'b, T: Send, const N: usize, R: Send + Copy>(
     par: &dyn Parallel,
     rows: usize,
+    width: usize,
     row_lens: [usize; N],
     bufs: [&'b mut [T]; N],
     f: &(dyn Fn(usize, [&mut [T]; N]) -> R + Sync),
     init: R,
     merge: impl Fn(R, R) -> R,
 ) -> R {
-    let parts = par.parts().clamp(1, MAX_PARTS).min(rows.max(1));
+    let by_size = (rows.saturating_mul(width) / MIN_BAND_PIXELS).max(1);
+    let parts = par.parts().clamp(1, MAX_PARTS).min(rows.max(1)).min(by_size);
     if parts <= 1 {
         return f(0, bufs);
     }

@@ -44,3 +44,50 @@ fn observed_run_calls_back_per_layer_and_matches_run() {
         }
     }
 }
+
+/// A `Parallel` that runs the tasks on the calling thread and records how many each run had.
+struct Counting {
+    parts: usize,
+    runs: std::sync::Mutex<Vec<usize>>,
+}
+
+impl dsn_core::Parallel for Counting {
+    fn parts(&self) -> usize {
+        self.parts
+    }
+    fn run(&self, tasks: &mut [&mut (dyn FnMut() + Send)]) {
+        self.runs.lock().unwrap().push(tasks.len());
+        for t in tasks {
+            t();
+        }
+    }
+}
+
+/// Layers are split into at most `parts()` bands of at least `MIN_BAND_PIXELS` output pixels; a
+/// layer too small for two such bands is not split at all (and never reaches `Parallel::run`).
+#[test]
+fn bands_are_never_smaller_than_the_minimum() {
+    use dsn_core::parallel::MIN_BAND_PIXELS;
+    let (blob, len) = load("tiny-int8.dsn");
+    let model = Model::parse(&as_bytes(&blob)[..len]).unwrap();
+    let mut arena = vec![Block64::default(); blocks_for(model.arena_len())];
+    let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
+    for parts in [2usize, 4, 16] {
+        let expected: Vec<usize> = (0..model.layer_count())
+            .filter_map(|i| {
+                let l = model.layer(i).unwrap();
+                if !matches!(l.op, dsn_core::Op::Conv | dsn_core::Op::ConvTranspose | dsn_core::Op::ConvLstm | dsn_core::Op::DisparityHead) {
+                    return None;
+                }
+                let d = model.tensor(l.outputs[0] as usize).unwrap().dims;
+                let (rows, width) = (d[0] as usize, d[1] as usize);
+                let p = parts.min(rows).min((rows * width / MIN_BAND_PIXELS).max(1));
+                (p > 1).then_some(p)
+            })
+            .collect();
+        assert!(!expected.is_empty(), "the tiny model has layers large enough to split");
+        let par = Counting { parts, runs: Default::default() };
+        exec.run_with(&par).unwrap();
+        assert_eq!(*par.runs.lock().unwrap(), expected, "parts per split layer with {parts} parts");
+    }
+}

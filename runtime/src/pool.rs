@@ -44,6 +44,7 @@ use std::boxed::Box;
 use std::format;
 use std::io;
 use std::panic::{self, AssertUnwindSafe};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError, TryLockError};
 use std::thread::{self, JoinHandle};
 use std::vec::Vec;
@@ -73,7 +74,29 @@ struct Job {
     panic: Option<Box<dyn Any + Send + 'static>>,
 }
 
+/// Polls of an atomic (each followed by a `spin_loop` hint) a thread makes before it sleeps on a
+/// condition variable. Layers follow each other within microseconds and waking a sleeping thread
+/// costs more than that: with sleeping hand-overs only, edge int8 at 2 threads was no faster than
+/// at 1 (about 10 ms on the AMX tier); with them spinning first, 6.8 ms (docs/benchmarks.md). 2,000
+/// polls gave 6.9 to 8.8 ms. Between frames the threads spin this long, then sleep.
+const SPINS: u32 = 20_000;
+
+/// Polls `ready` up to [`SPINS`] times; whether it became true.
+fn spin_until(ready: impl Fn() -> bool) -> bool {
+    for _ in 0..SPINS {
+        if ready() {
+            return true;
+        }
+        std::hint::spin_loop();
+    }
+    ready()
+}
+
 struct Shared {
+    /// `Job::generation`, readable without the lock (for spinning workers).
+    generation: AtomicU64,
+    /// `Job::done`, readable without the lock (for the spinning caller).
+    done: AtomicUsize,
     job: Mutex<Job>,
     /// Workers wait here for a new generation (or `quit`).
     start: Condvar,
@@ -128,6 +151,8 @@ impl WorkerPool {
     pub fn try_new(parts: usize) -> io::Result<WorkerPool> {
         let parts = parts.clamp(1, MAX_PARTS);
         let shared = Arc::new(Shared {
+            generation: AtomicU64::new(0),
+            done: AtomicUsize::new(0),
             job: Mutex::new(Job {
                 tasks: 0,
                 n: 0,
@@ -184,6 +209,7 @@ fn drain<'s>(shared: &'s Shared, mut job: MutexGuard<'s, Job>) -> MutexGuard<'s,
             }
         }
         job.done += 1;
+        shared.done.store(job.done, Ordering::Release);
         if job.done == job.n {
             shared.finished.notify_all();
         }
@@ -193,8 +219,10 @@ fn drain<'s>(shared: &'s Shared, mut job: MutexGuard<'s, Job>) -> MutexGuard<'s,
 
 fn worker(shared: &Shared) {
     let mut seen = 0u64;
-    let mut job = shared.lock();
     loop {
+        // Spin first (without the lock): the next layer's run usually comes within microseconds.
+        spin_until(|| shared.generation.load(Ordering::Acquire) != seen);
+        let mut job = shared.lock();
         while job.generation == seen && !job.quit {
             job = shared.start.wait(job).unwrap_or_else(PoisonError::into_inner);
         }
@@ -202,7 +230,7 @@ fn worker(shared: &Shared) {
             return;
         }
         seen = job.generation;
-        job = drain(shared, job);
+        drop(drain(shared, job));
     }
 }
 
@@ -233,9 +261,18 @@ impl Parallel for WorkerPool {
         job.n = tasks.len();
         job.next = 0;
         job.done = 0;
+        shared.done.store(0, Ordering::Release);
         job.generation = job.generation.wrapping_add(1);
+        shared.generation.store(job.generation, Ordering::Release);
         shared.start.notify_all();
         job = drain(shared, job);
+        if job.done < job.n {
+            // The workers are finishing their last tasks: spin for them before sleeping.
+            let n = job.n;
+            drop(job);
+            spin_until(|| shared.done.load(Ordering::Acquire) >= n);
+            job = shared.lock();
+        }
         while job.done < job.n {
             job = shared.finished.wait(job).unwrap_or_else(PoisonError::into_inner);
         }
