@@ -206,10 +206,11 @@ def tract_time(path: Path, steps, warmup):
     return float(m.group(1))
 
 
-def dsn_times(threads: int, steps: int):
-    """{(preset, precision): median ms} from the core's network benchmark (f32 path and int8 avx512vnni)."""
+def dsn_times(threads: int, steps: int, tier: str):
+    """{(preset, precision): median ms} from the core's network benchmark (f32 path and int8 on `tier`:
+    a tier name, or best, the fastest this CPU runs)."""
     cmd = ["cargo", "bench", "-q", "-p", "dsn-core", "--bench", "network", "--",
-           str(steps), "--tier", "avx512vnni", "--threads", str(threads)]
+           str(steps), "--tier", tier, "--threads", str(threads)]
     env = dict(os.environ, CARGO_TARGET_DIR=str(TARGET))
     log("  $ " + " ".join(cmd))
     out = subprocess.run(cmd, cwd=ROOT, env=env, check=True, capture_output=True, text=True).stdout
@@ -223,6 +224,8 @@ def dsn_times(threads: int, steps: int):
         blob = m.group(1)
         preset, prec = (blob[:-5], "int8") if blob.endswith("-int8") else (blob, "f32")
         res[(preset, prec)] = float(m.group(4))
+        if prec == "int8":
+            res[(preset, "tier")] = m.group(2)
     return res
 
 
@@ -257,6 +260,7 @@ def main():
     ap.add_argument("--warmup", type=int, default=3)
     ap.add_argument("--calib-frames", type=int, default=32)
     ap.add_argument("--work", default="/tmp/dsn-peers")
+    ap.add_argument("--dsn-tier", default="best", help="dsn's int8 kernel tier: a name or best (the fastest this CPU runs)")
     a = ap.parse_args()
     work = Path(a.work)
     work.mkdir(parents=True, exist_ok=True)
@@ -310,12 +314,12 @@ def main():
         rows.append(("tract", "f32", 1, p, tract_time(path, a.steps, a.warmup), "single-threaded"))
 
     for t in threads:
-        d = dsn_times(t, a.steps)
+        d = dsn_times(t, a.steps, a.dsn_tier)
         for p in models:
             if (p, "int8") in d:
-                rows.append(("dsn", "int8 (avx512vnni)", t, p, d[(p, "int8")], ""))
+                rows.append(("dsn", f"int8 ({d[(p, 'tier')]})", t, p, d[(p, "int8")], ""))
             else:
-                rows.append(("dsn", "int8 (avx512vnni)", t, p, None, "no int8 blob of this preset"))
+                rows.append(("dsn", f"int8 ({a.dsn_tier})", t, p, None, "no int8 blob of this preset"))
             if (p, "f32") in d:
                 rows.append(("dsn", "f32 (reference loops)", t, p, d[(p, "f32")], "f32 path is single-threaded"))
 

@@ -6,7 +6,7 @@
 //! `--threads N` splits the int8 convolutions into N bands on a pool of N threads (the calling thread
 //! and N - 1 workers started once: `dsn_runtime::pool::WorkerPool`; `Executor::run_with`).
 //!
-//!     cargo bench -p dsn-core --bench network [-- FRAMES] [--tier NAME|all] [--int8-dir DIR] [--int8-only] [--threads N]
+//!     cargo bench -p dsn-core --bench network [-- FRAMES] [--tier NAME|best|all] [--int8-dir DIR] [--int8-only] [--threads N]
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -79,8 +79,9 @@ fn main() {
     let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
     let tiers: Vec<Tier> = match value("--tier").as_deref() {
         None | Some("all") => Tier::ALL.into_iter().filter(|t| t.available()).collect(),
+        Some("best") => vec![Tier::best()],
         Some(name) => {
-            let t = Tier::from_name(name).unwrap_or_else(|| panic!("unknown tier {name:?} (scalar, avx2, avx512vnni, all)"));
+            let t = Tier::from_name(name).unwrap_or_else(|| panic!("unknown tier {name:?} (scalar, neondot, avx2, avx512vnni, amx, best, all)"));
             assert!(t.available(), "tier {t} is not available on this CPU");
             vec![t]
         }
