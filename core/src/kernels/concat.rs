@@ -1,5 +1,5 @@
-//! Channel concat: a copy, the same for every precision (int8 inputs already share one scale and zero
-//! point, so no requantization happens here).
+//! Channel concat of float tensors: a copy, the same for f32 and f16. (int8 concat requantizes each
+//! input onto the output's grid: [`super::int8::concat_i8`].)
 
 /// `out[y, x, :] = [a[y, x, :], b[y, x, :]]` for `pixels` pixels, `a` with `ca` and `b` with `cb`
 /// channels, elements of any plain type (f32, f16, i8).
@@ -15,7 +15,7 @@ pub fn concat<T: Copy>(a: &[T], ca: usize, b: &[T], cb: usize, pixels: usize, ou
     Ok(())
 }
 
-/// [`concat`] on f32 tensors.
+/// [`concat()`] on f32 tensors.
 pub fn concat_f32(a: &[f32], ca: usize, b: &[f32], cb: usize, pixels: usize, out: &mut [f32]) -> Result<(), super::ShapeError> {
     concat(a, ca, b, cb, pixels, out)
 }
