@@ -7,7 +7,7 @@ use crate::arena::split_many;
 use crate::blob::Model;
 use crate::error::ExecError;
 use crate::kernels::int8::{self, QSource};
-use crate::kernels::tier::{Int8Kernels, Tier, TierUnavailable};
+use crate::kernels::tier::{FloatKernels, Int8Kernels, Tier, TierUnavailable};
 use crate::kernels::{activation, concat, conv, f16, heads, lstm, FloatElem, ShapeError};
 use crate::layer::{LayerDesc, Op, Precision};
 use crate::parallel::{for_bands, Parallel, Sequential};
@@ -15,13 +15,14 @@ use crate::tensor::{DType, Region, TensorDesc, TensorView};
 
 /// Runs a model. Holds the model (a cheap copy) and borrows the arena for its lifetime.
 ///
-/// int8 layers run on the kernel tier chosen at [`Executor::new`] ([`Tier::best`]: the fastest this
+/// int8 layers and the float convs run on the kernel tier chosen at [`Executor::new`] ([`Tier::best`]: the fastest this
 /// CPU runs); [`Executor::set_tier`] forces another. Every tier returns the same bits.
 pub struct Executor<'m, 'a> {
     model: Model<'m>,
     arena: &'a mut [u8],
     cell_saturations: u64,
     int8: Int8Kernels,
+    float: FloatKernels,
 }
 
 impl From<ShapeError> for ExecError {
@@ -63,7 +64,7 @@ impl<'m, 'a> Executor<'m, 'a> {
             return Err(ExecError::ArenaMisaligned);
         }
         let arena = &mut arena[..needed];
-        let mut exec = Executor { model: *model, arena, cell_saturations: 0, int8: Int8Kernels::best() };
+        let mut exec = Executor { model: *model, arena, cell_saturations: 0, int8: Int8Kernels::best(), float: FloatKernels::best() };
         exec.reset_state();
         Ok(exec)
     }
@@ -73,15 +74,18 @@ impl<'m, 'a> Executor<'m, 'a> {
         &self.model
     }
 
-    /// The kernel tier int8 layers run on.
+    /// The kernel tier int8 layers and the float convs run on.
     pub fn tier(&self) -> Tier {
         self.int8.tier()
     }
 
-    /// Makes int8 layers run on `tier` from the next [`Self::run`] on. A tier this CPU cannot run is
+    /// Makes int8 layers and the float convs run on `tier` from the next [`Self::run`] on
+    /// ([`Tier::Scalar`]: every layer on the references). A tier this CPU cannot run is
     /// refused with [`TierUnavailable`] and the current tier is kept. Outputs do not depend on the tier.
     pub fn set_tier(&mut self, tier: Tier) -> Result<(), TierUnavailable> {
-        self.int8 = Int8Kernels::for_tier(tier)?;
+        let (int8, float) = (Int8Kernels::for_tier(tier)?, FloatKernels::for_tier(tier)?);
+        self.int8 = int8;
+        self.float = float;
         Ok(())
     }
 
@@ -286,6 +290,7 @@ impl<'m, 'a> Executor<'m, 'a> {
     /// Runs one layer of a float precision whose arena tensors are all stored as `T` (the validator
     /// guarantees it).
     fn run_float<T: FloatElem>(&mut self, l: &LayerDesc) -> Result<(), ExecError> {
+        let fk = self.float;
         let x = self.desc(l.inputs[0])?;
         let (h, w, cin) = x.hwc();
         match l.op {
@@ -300,8 +305,8 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let g = layer_geometry(l, (h, w), (ho, wo), cout);
                 let src = conv::Source { data: xs, channels: cin };
                 match l.op {
-                    Op::Conv => conv::conv2d(&[src], &g, wt, bias, ys)?,
-                    Op::ConvTranspose => conv::conv_transpose2d(src, &g, wt, bias, ys)?,
+                    Op::Conv => T::conv2d_of(&fk)(&[src], &g, wt, bias, ys)?,
+                    Op::ConvTranspose => T::conv_transpose2d_of(&fk)(src, &g, wt, bias, ys)?,
                     Op::DisparityHead => heads::disparity_head(xs, cin, (h, w), g.kernel, wt, bias, meta.disp_a, meta.disp_b, ys)?,
                     _ => heads::pose_head(xs, cin, h * w, wt, bias, &meta.pose_scale, ys)?,
                 }
@@ -326,7 +331,8 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let (wt, bias) = self.weights::<T>(l)?;
                 let ranges = [self.range(&x)?, self.range(&hs)?, self.range(&cs)?, self.range(&gates)?];
                 let [xb, hb, cb, gb] = split_many(self.arena, ranges)?;
-                lstm::conv_lstm(
+                lstm::conv_lstm_with(
+                    T::conv2d_of(&fk),
                     cast::<T>(xb)?,
                     cin,
                     cast_mut::<T>(hb)?,

@@ -35,7 +35,7 @@ pub use arena::{as_bytes, as_bytes_mut, blocks_for, AlignedBytes, Block64};
 pub use blob::{Header, Intrinsics, Meta, Model};
 pub use error::{BlobError, ExecError};
 pub use exec::Executor;
-pub use kernels::tier::{Int8Kernels, Tier, TierUnavailable};
+pub use kernels::tier::{FloatKernels, Int8Kernels, Tier, TierUnavailable};
 pub use parallel::{Parallel, Sequential};
 pub use layer::{Activation, LayerDesc, Op, Precision, NO_TENSOR};
 pub use tensor::{DType, Region, TensorDesc, TensorView};

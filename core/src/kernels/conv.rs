@@ -42,7 +42,7 @@ pub struct ConvGeometry {
     pub act: Activation,
 }
 
-fn check<T>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], out_len: usize) -> Result<usize, ShapeError> {
+pub(crate) fn check<T>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], out_len: usize) -> Result<usize, ShapeError> {
     let (h, w) = g.in_hw;
     let (ho, wo) = g.out_hw;
     let cin: usize = srcs.iter().map(|s| s.channels).sum();

@@ -2,6 +2,7 @@
 //! (the forget bias is folded into the f bias).
 
 use super::conv::{conv2d, ConvGeometry, Source};
+use super::tier::Conv2dF;
 use super::{ensure, FloatElem, ShapeError};
 use crate::layer::Activation;
 
@@ -11,6 +12,24 @@ use crate::layer::Activation;
 /// `weights` is `[K, K, Cx + C, 4C]`, `bias` `[4C]` (f32).
 #[allow(clippy::too_many_arguments)]
 pub fn conv_lstm<T: FloatElem>(
+    x: &[T],
+    cx: usize,
+    h: &mut [T],
+    c: &mut [T],
+    channels: usize,
+    hw: (usize, usize),
+    kernel: usize,
+    weights: &[T],
+    bias: &[f32],
+    gates: &mut [T],
+) -> Result<(), ShapeError> {
+    conv_lstm_with(conv2d::<T>, x, cx, h, c, channels, hw, kernel, weights, bias, gates)
+}
+
+/// [`conv_lstm`] with the gate conv done by `conv` (a tier's [`conv2d`] twin, same bits).
+#[allow(clippy::too_many_arguments)]
+pub fn conv_lstm_with<T: FloatElem>(
+    conv: Conv2dF<T>,
     x: &[T],
     cx: usize,
     h: &mut [T],
@@ -33,7 +52,7 @@ pub fn conv_lstm<T: FloatElem>(
         cout: 4 * channels,
         act: Activation::None,
     };
-    conv2d(&[Source { data: x, channels: cx }, Source { data: &*h, channels }], &g, weights, bias, gates)?;
+    conv(&[Source { data: x, channels: cx }, Source { data: &*h, channels }], &g, weights, bias, gates)?;
     lstm_update(gates, h, c, channels)
 }
 

@@ -10,7 +10,8 @@
 //!
 //! Optimized int8 kernels live in per-ISA folders (`x86/` for AVX2 and AVX-512 VNNI, `aarch64/` for
 //! NEON with the dot-product extension) and are reached through a [`tier::Int8Kernels`] table chosen
-//! once by CPU feature ([`tier::Tier`]); they return the references' bits (docs/kernels.md).
+//! once by CPU feature ([`tier::Tier`]); they return the references' bits (docs/kernels.md). The
+//! float convs have an AVX-512 twin (`x86/float.rs`) reached the same way ([`tier::FloatKernels`]).
 
 pub mod activation;
 pub mod concat;
@@ -51,6 +52,10 @@ pub trait FloatElem: Copy + bytemuck::Pod + Default {
     fn sigmoid(x: f32) -> f32;
     /// tanh of this precision, evaluated in f32.
     fn tanh(x: f32) -> f32;
+    /// This precision's conv in a tier's float table.
+    fn conv2d_of(k: &tier::FloatKernels) -> tier::Conv2dF<Self>;
+    /// This precision's transposed conv in a tier's float table.
+    fn conv_transpose2d_of(k: &tier::FloatKernels) -> tier::ConvTranspose2dF<Self>;
 }
 
 impl FloatElem for f32 {
@@ -71,6 +76,12 @@ impl FloatElem for f32 {
     fn tanh(x: f32) -> f32 {
         activation::tanh_f32(x)
     }
+    fn conv2d_of(k: &tier::FloatKernels) -> tier::Conv2dF<f32> {
+        k.conv2d_f32
+    }
+    fn conv_transpose2d_of(k: &tier::FloatKernels) -> tier::ConvTranspose2dF<f32> {
+        k.conv_transpose2d_f32
+    }
 }
 
 impl FloatElem for f16 {
@@ -90,5 +101,11 @@ impl FloatElem for f16 {
     #[inline]
     fn tanh(x: f32) -> f32 {
         math::tanh(x)
+    }
+    fn conv2d_of(k: &tier::FloatKernels) -> tier::Conv2dF<f16> {
+        k.conv2d_f16
+    }
+    fn conv_transpose2d_of(k: &tier::FloatKernels) -> tier::ConvTranspose2dF<f16> {
+        k.conv_transpose2d_f16
     }
 }

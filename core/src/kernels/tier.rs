@@ -1,6 +1,8 @@
-//! Kernel tiers: which implementation of the int8 kernels runs, chosen once by CPU feature.
+//! Kernel tiers: which implementation of the int8 kernels (and of the float convs) runs, chosen
+//! once by CPU feature.
 //!
-//! A tier is a table of plain function pointers ([`Int8Kernels`]). The scalar table holds the
+//! A tier is a table of plain function pointers ([`Int8Kernels`], and [`FloatKernels`] for the f32
+//! and f16 convs). The scalar table holds the
 //! references of [`super::int8`]; the other tiers overlay optimized twins that return the same bits
 //! (docs/kernels.md). [`Tier::best`] picks the fastest tier the CPU runs; a caller can force any tier
 //! the CPU supports ([`Int8Kernels::for_tier`], [`crate::Executor::set_tier`]); asking for one it does
@@ -11,9 +13,9 @@
 
 use core::fmt;
 
-use super::conv::ConvGeometry;
+use super::conv::{self, ConvGeometry, Source};
 use super::int8::{self, LstmStats, QSource};
-use super::ShapeError;
+use super::{f16, ShapeError};
 
 /// A kernel tier. Every tier exists on every target (so names parse everywhere); only
 /// [`Tier::available`] ones can be selected.
@@ -234,6 +236,82 @@ impl Int8Kernels {
     }
 }
 
+/// Float conv with fused activation: the signature of [`conv::conv2d`] for storage type `T`.
+pub type Conv2dF<T> = fn(&[Source<'_, T>], &ConvGeometry, &[T], &[f32], &mut [T]) -> Result<(), ShapeError>;
+/// Float transposed conv: the signature of [`conv::conv_transpose2d`] for storage type `T`.
+pub type ConvTranspose2dF<T> = fn(Source<'_, T>, &ConvGeometry, &[T], &[f32], &mut [T]) -> Result<(), ShapeError>;
+
+/// The float (f32 and f16) convs of one tier. Every entry has the contract and the bits of
+/// [`conv::conv2d`] or [`conv::conv_transpose2d`]. The AVX-512 tiers ([`Tier::Avx512Vnni`],
+/// [`Tier::Amx`]) run the AVX-512 F + F16C kernels of `x86::float` when the CPU has F16C; every
+/// other tier runs the references. The ConvLSTM gate conv goes through `conv2d`; the heads and
+/// the elementwise layers always run the references.
+#[derive(Clone, Copy)]
+pub struct FloatKernels {
+    tier: Tier,
+    reference: bool,
+    /// Conv over one or more sources, f32.
+    pub conv2d_f32: Conv2dF<f32>,
+    /// Conv over one or more sources, f16 storage.
+    pub conv2d_f16: Conv2dF<f16>,
+    /// Transposed conv, f32.
+    pub conv_transpose2d_f32: ConvTranspose2dF<f32>,
+    /// Transposed conv, f16 storage.
+    pub conv_transpose2d_f16: ConvTranspose2dF<f16>,
+}
+
+impl fmt::Debug for FloatKernels {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("FloatKernels").field("tier", &self.tier).field("reference", &self.reference).finish_non_exhaustive()
+    }
+}
+
+impl FloatKernels {
+    /// The scalar references.
+    pub const SCALAR: FloatKernels = FloatKernels {
+        tier: Tier::Scalar,
+        reference: true,
+        conv2d_f32: conv::conv2d::<f32>,
+        conv2d_f16: conv::conv2d::<f16>,
+        conv_transpose2d_f32: conv::conv_transpose2d::<f32>,
+        conv_transpose2d_f16: conv::conv_transpose2d::<f16>,
+    };
+
+    /// The table of `tier`, or [`TierUnavailable`] when this CPU cannot run it.
+    pub fn for_tier(tier: Tier) -> Result<FloatKernels, TierUnavailable> {
+        if !tier.available() {
+            return Err(TierUnavailable(tier));
+        }
+        Ok(match tier {
+            #[cfg(target_arch = "x86_64")]
+            Tier::Avx512Vnni | Tier::Amx if super::x86::cpu().avx512_f16c => FloatKernels {
+                tier,
+                reference: false,
+                conv2d_f32: super::x86::float::conv2d_f32_avx512,
+                conv2d_f16: super::x86::float::conv2d_f16_avx512,
+                conv_transpose2d_f32: super::x86::float::conv_transpose2d_f32_avx512,
+                conv_transpose2d_f16: super::x86::float::conv_transpose2d_f16_avx512,
+            },
+            _ => FloatKernels { tier, ..Self::SCALAR },
+        })
+    }
+
+    /// The table of [`Tier::best`].
+    pub fn best() -> FloatKernels {
+        Self::for_tier(Tier::best()).unwrap_or(Self::SCALAR)
+    }
+
+    /// The tier this table belongs to.
+    pub fn tier(&self) -> Tier {
+        self.tier
+    }
+
+    /// Whether the convs here are the references (the tier has no float kernels of its own).
+    pub fn is_reference(&self) -> bool {
+        self.reference
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -254,6 +332,10 @@ mod tests {
     fn unavailable_is_an_error() {
         for t in Tier::ALL {
             match Int8Kernels::for_tier(t) {
+                Ok(k) => assert!(t.available() && k.tier() == t),
+                Err(e) => assert!(!t.available() && e == TierUnavailable(t)),
+            }
+            match FloatKernels::for_tier(t) {
                 Ok(k) => assert!(t.available() && k.tier() == t),
                 Err(e) => assert!(!t.available() && e == TierUnavailable(t)),
             }

@@ -1,5 +1,6 @@
-//! x86-64 kernels: CPU feature detection and the int8 twins of [`super::int8`] for AVX2 and
-//! AVX-512 VNNI ([`int8`]) and AMX-INT8 ([`amx`]). Everything here returns the bits of the scalar
+//! x86-64 kernels: CPU feature detection, the int8 twins of [`super::int8`] for AVX2 and
+//! AVX-512 VNNI ([`int8`]) and AMX-INT8 ([`amx`]), and the float convs for AVX-512 F with F16C
+//! ([`float`]). Everything here returns the bits of the scalar
 //! references.
 //!
 //! Detection reads `cpuid` and, when the OS enables `xsave`, `xgetbv(0)` (XCR0), so a tier is only
@@ -11,6 +12,7 @@
 #![allow(unsafe_code)]
 
 pub mod amx;
+pub mod float;
 pub mod int8;
 pub mod peak;
 
@@ -27,12 +29,16 @@ pub struct CpuFeatures {
     /// AMX-TILE and AMX-INT8 with the OS saving the tile state, the process permitted to use it,
     /// and everything `avx512vnni` needs.
     pub amx: bool,
+    /// AVX-512 F, BW and VL with the OS saving the zmm and mask state, and F16C (`vcvtph2ps`): the
+    /// float kernels of [`float`].
+    pub avx512_f16c: bool,
 }
 
 const KNOWN: u8 = 0x80;
 const AVX2: u8 = 1;
 const VNNI: u8 = 2;
 const AMX: u8 = 4;
+const F16C: u8 = 8;
 static CACHE: AtomicU8 = AtomicU8::new(0);
 
 /// XCR0, the state components the OS saves.
@@ -71,11 +77,16 @@ fn detect() -> u8 {
         && bit(l7.ecx, 1) // avx512vbmi
         && bit(l7.ecx, 11); // avx512vnni
     let vnni = avx2 && avx512;
+    let f16c = zmm_os
+        && bit(l1.ecx, 29) // f16c
+        && bit(l7.ebx, 16) // avx512f
+        && bit(l7.ebx, 30) // avx512bw
+        && bit(l7.ebx, 31); // avx512vl
     let amx_cpu = bit(l7.edx, 24) // amx-tile
         && bit(l7.edx, 25) // amx-int8
         && xcr0 & (0b11 << 17) == 0b11 << 17; // XTILECFG, XTILEDATA
     let amx = vnni && amx_cpu && request_tile_permission();
-    (if avx2 { AVX2 } else { 0 }) | (if vnni { VNNI } else { 0 }) | (if amx { AMX } else { 0 })
+    (if avx2 { AVX2 } else { 0 }) | (if vnni { VNNI } else { 0 }) | (if amx { AMX } else { 0 }) | (if f16c { F16C } else { 0 })
 }
 
 /// Asks Linux for the process's permission to use the AMX tile data state:
@@ -117,5 +128,5 @@ pub fn cpu() -> CpuFeatures {
         v = detect() | KNOWN;
         CACHE.store(v, Ordering::Relaxed);
     }
-    CpuFeatures { avx2: v & AVX2 != 0, avx512vnni: v & VNNI != 0, amx: v & AMX != 0 }
+    CpuFeatures { avx2: v & AVX2 != 0, avx512vnni: v & VNNI != 0, amx: v & AMX != 0, avx512_f16c: v & F16C != 0 }
 }
