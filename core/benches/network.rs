@@ -2,7 +2,9 @@
 //! `reference/make_paper.sh` has made it): median over repeated steps after a warm-up, one thread.
 //! int8 blobs (`tests/data/{tiny,edge}-int8.dsn` and, when made, `paper-int8.dsn`; or `--int8-dir DIR`)
 //! run on every kernel tier given by `--tier` (a name, or `all`, the default: every tier this CPU
-//! runs); the bench also checks that every tier leaves the same output and state bytes.
+//! runs); the bench also checks that every tier leaves the same output and state bytes. f32 blobs
+//! run on the float reference (row `-`) and on the best of those tiers with float kernels (the
+//! AVX-512 convs of `x86/float.rs`), when one is asked for; their bytes are compared too.
 //! `--threads N` splits the int8 convolutions into N bands on a pool of N threads (the calling thread
 //! and N - 1 workers started once: `dsn_runtime::pool::WorkerPool`; `Executor::run_with`).
 //!
@@ -11,7 +13,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, DType, Executor, Model, Parallel, Tier};
+use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, DType, Executor, FloatKernels, Model, Parallel, Tier};
 use dsn_runtime::pool::WorkerPool;
 
 /// Reads a file into 64-byte aligned blocks; returns them with the file's length.
@@ -118,8 +120,18 @@ fn main() {
         let mut arena = vec![Block64::default(); blocks_for(model.arena_len())];
         let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
         let gmac = model.macs() as f64 / 1e9;
-        let run_tiers = if int8 { tiers.clone() } else { vec![exec.tier()] };
+        // Float blobs: the reference (a tier without float kernels, row "-") and the last tier asked
+        // for that has float kernels (row named by it); the other tiers run one of those two.
+        let run_tiers = if int8 {
+            tiers.clone()
+        } else {
+            let float_fast = |t: &Tier| FloatKernels::for_tier(*t).is_ok_and(|k| !k.is_reference());
+            let mut v: Vec<Tier> = tiers.iter().copied().filter(|t| !float_fast(t)).take(1).collect();
+            v.extend(tiers.iter().rev().copied().find(float_fast));
+            v
+        };
         let mut first: Option<(Tier, Vec<u8>)> = None;
+        let n_run = run_tiers.len();
         for t in run_tiers {
             exec.set_tier(t).unwrap();
             // Bits: three steps from a reset state on the same inputs, for every tier.
@@ -134,10 +146,10 @@ fn main() {
                 Some((t0, b0)) => assert!(b0 == &bytes, "{name}: tier {t} leaves other bytes than tier {t0}"),
             }
             let (median, min) = time_steps(&mut exec, &pool, frames);
-            let label = if int8 { t.name() } else { "-" };
+            let label = if int8 || FloatKernels::for_tier(t).is_ok_and(|k| !k.is_reference()) { t.name() } else { "-" };
             println!("{name:<12} {label:<11} {gmac:>8.3} {median:>10.2} {min:>10.2} {:>8.2}", gmac / (median / 1e3));
         }
-        if int8 && tiers.len() > 1 {
+        if n_run > 1 {
             println!("{name:<12} output, pose and state bytes identical on every tier above (3 steps)");
         }
     }

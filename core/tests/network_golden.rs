@@ -84,9 +84,7 @@ fn tiny_int8_and_f16_give_the_recorded_bits_on_every_tier() {
         let tiers: Vec<Tier> = Tier::ALL.into_iter().filter(|t| t.available()).collect();
         let reference = digests(blob, frames, Tier::Scalar);
         for &t in &tiers[1..] {
-            if blob.contains("int8") {
-                assert_eq!(digests(blob, frames, t), reference, "{blob}: tier {} differs from scalar", t.name());
-            }
+            assert_eq!(digests(blob, frames, t), reference, "{blob}: tier {} differs from scalar", t.name());
         }
         record.push_str(&format!("{blob} {}\n", reference.iter().map(|d| format!("{d:016x}")).collect::<Vec<_>>().join(" ")));
         if std::env::var_os("DSN_BLESS").is_none() {
