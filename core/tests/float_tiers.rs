@@ -14,7 +14,9 @@ use dsn_core::kernels::f16;
 use dsn_core::kernels::lstm;
 use dsn_core::kernels::tier::{Conv2dF, ConvTranspose2dF};
 use dsn_core::kernels::FloatElem;
-use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Activation, Block64, Executor, FloatKernels, Model, Tier};
+use dsn_core::{Activation, FloatKernels, Tier};
+
+mod support;
 
 struct Rng(u64);
 
@@ -77,20 +79,10 @@ impl Rng {
     }
 }
 
-fn cpuinfo_flags() -> Vec<String> {
-    if !cfg!(target_arch = "x86_64") {
-        return vec![];
-    }
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("flags")).map(|l| l.split_whitespace().map(str::to_owned).collect()))
-        .unwrap_or_default()
-}
-
 /// The float tables of every available tier but the reference; fails when the CPU has AVX-512 and
 /// F16C but an AVX-512 tier lacks the fast float kernels.
 fn tiers() -> Vec<FloatKernels> {
-    let flags = cpuinfo_flags();
+    let flags = support::cpuinfo_flags();
     let has = |f: &str| flags.iter().any(|x| x == f);
     let fast_expected = ["avx512f", "avx512bw", "avx512vl", "avx512vbmi", "avx512_vnni", "f16c"].iter().all(|f| has(f));
     if fast_expected {
@@ -281,55 +273,13 @@ fn conv_lstm_with_tier_gate_conv_matches() {
     }
 }
 
-fn data(name: &str) -> std::path::PathBuf {
-    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data").join(name)
-}
-
-/// Per frame: disparity, pose and state bytes of `blob` on `tier`.
-fn frames(blob: &str, n: usize, tier: Tier) -> Vec<Vec<u8>> {
-    let bytes = std::fs::read(data(blob)).unwrap_or_else(|e| panic!("tests/data/{blob}: {e}"));
-    let mut blocks = vec![Block64::default(); blocks_for(bytes.len())];
-    as_bytes_mut(&mut blocks)[..bytes.len()].copy_from_slice(&bytes);
-    let model = Model::parse(&as_bytes(&blocks)[..bytes.len()]).expect("valid blob");
-    let mut arena = vec![Block64::default(); blocks_for(model.arena_len())];
-    let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
-    exec.set_tier(tier).unwrap();
-    let (h, w) = (model.meta().input_height as usize, model.meta().input_width as usize);
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut row = vec![0u8; 3 * w];
-    let mut out = vec![];
-    for t in 0..n {
-        for y in 0..h {
-            for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                let base = ((x + 5 * t) * 255 / w) as u8 / 2 + (y * 255 / h) as u8 / 3;
-                for (c, v) in px.iter_mut().enumerate() {
-                    *v = base.wrapping_add((state >> (8 * c)) as u8 & 31);
-                }
-            }
-            exec.write_input_row(y, &row).unwrap();
-        }
-        exec.run().unwrap();
-        let meta = *exec.model().meta();
-        let mut bytes = exec.tensor_bytes(meta.disparity_tensor as usize).unwrap().to_vec();
-        bytes.extend_from_slice(exec.tensor_bytes(meta.pose_tensor as usize).unwrap());
-        let mut snap = vec![0u8; exec.state_len()];
-        exec.snapshot_state(&mut snap).unwrap();
-        bytes.extend_from_slice(&snap);
-        out.push(bytes);
-    }
-    out
-}
-
 #[test]
 fn tiny_f32_and_f16_networks_match_scalar_on_every_tier() {
     let _ = tiers();
     for blob in ["tiny.dsn", "tiny-f16.dsn"] {
-        let want = frames(blob, 5, Tier::Scalar);
+        let want = support::run_frames(blob, 5, Tier::Scalar);
         for t in Tier::ALL.into_iter().filter(|t| t.available() && *t != Tier::Scalar) {
-            let got = frames(blob, 5, t);
+            let got = support::run_frames(blob, 5, t);
             for (f, (a, b)) in got.iter().zip(&want).enumerate() {
                 assert!(a == b, "{blob}: tier {t} differs from scalar at frame {f}");
             }

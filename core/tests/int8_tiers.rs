@@ -12,6 +12,8 @@ use dsn_core::kernels::conv::ConvGeometry;
 use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS, LSTM_PARAMS};
 use dsn_core::{Activation, Int8Kernels, Tier};
 
+mod support;
+
 struct Rng(u64);
 
 impl Rng {
@@ -64,20 +66,9 @@ impl Rng {
     }
 }
 
-/// The x86 flags of `/proc/cpuinfo` (none on other targets: under qemu-user the file is the host's).
-fn cpuinfo_flags() -> Vec<String> {
-    if !cfg!(target_arch = "x86_64") {
-        return vec![];
-    }
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("flags")).map(|l| l.split_whitespace().map(str::to_owned).collect()))
-        .unwrap_or_default()
-}
-
 /// The tiers this host must run: from `/proc/cpuinfo` and `DSN_EXPECT_TIERS`.
 fn expected_tiers() -> Vec<Tier> {
-    let flags = cpuinfo_flags();
+    let flags = support::cpuinfo_flags();
     let has = |f: &str| flags.iter().any(|x| x == f);
     let mut out = vec![Tier::Scalar];
     if has("avx2") {

@@ -7,14 +7,13 @@
 //! After a deliberate change of the numerics (and the bit-exact suite against numpy passing),
 //! re-record with `DSN_BLESS=1 cargo test -p dsn-core --test network_golden`.
 
-use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, Executor, Model, Tier};
+mod support;
+
+use dsn_core::Tier;
+use support::data;
 
 const INT8_FRAMES: usize = 5;
 const F16_FRAMES: usize = 2;
-
-fn data(name: &str) -> std::path::PathBuf {
-    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data").join(name)
-}
 
 fn fnv(mut h: u64, bytes: &[u8]) -> u64 {
     for &b in bytes {
@@ -24,43 +23,9 @@ fn fnv(mut h: u64, bytes: &[u8]) -> u64 {
     h
 }
 
-/// Per frame: the digest of disparity, pose and state bytes, for `blob` on `tier`.
+/// Per frame: the FNV-1a digest of disparity, pose and state bytes, for `blob` on `tier`.
 fn digests(blob: &str, frames: usize, tier: Tier) -> Vec<u64> {
-    let bytes = std::fs::read(data(blob)).unwrap_or_else(|e| panic!("tests/data/{blob}: {e}"));
-    let mut blocks = vec![Block64::default(); blocks_for(bytes.len())];
-    as_bytes_mut(&mut blocks)[..bytes.len()].copy_from_slice(&bytes);
-    let model = Model::parse(&as_bytes(&blocks)[..bytes.len()]).expect("valid blob");
-    let mut arena = vec![Block64::default(); blocks_for(model.arena_len())];
-    let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
-    exec.set_tier(tier).unwrap();
-    let (h, w) = (model.meta().input_height as usize, model.meta().input_width as usize);
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
-    let mut row = vec![0u8; 3 * w];
-    let mut out = vec![];
-    for t in 0..frames {
-        for y in 0..h {
-            for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                // A moving gradient plus noise: structure for the network, different every frame.
-                let base = ((x + 3 * t) * 255 / w) as u8 / 2 + (y * 255 / h) as u8 / 3;
-                for (c, v) in px.iter_mut().enumerate() {
-                    *v = base.wrapping_add((state >> (8 * c)) as u8 & 31);
-                }
-            }
-            exec.write_input_row(y, &row).unwrap();
-        }
-        exec.run().unwrap();
-        let disp = exec.model().tensor(exec.model().meta().disparity_tensor as usize).unwrap();
-        let mut d = fnv(0xcbf2_9ce4_8422_2325, exec.tensor_bytes(exec.model().meta().disparity_tensor as usize).unwrap());
-        assert!(disp.len > 0);
-        d = fnv(d, exec.tensor_bytes(exec.model().meta().pose_tensor as usize).unwrap());
-        let mut snap = vec![0u8; exec.state_len()];
-        exec.snapshot_state(&mut snap).unwrap();
-        out.push(fnv(d, &snap));
-    }
-    out
+    support::run_frames(blob, frames, tier).iter().map(|b| fnv(0xcbf2_9ce4_8422_2325, b)).collect()
 }
 
 fn golden() -> Vec<(String, Vec<u64>)> {

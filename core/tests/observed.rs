@@ -2,23 +2,9 @@
 
 use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, Executor, Model, Sequential};
 
-fn load(name: &str) -> (Vec<Block64>, usize) {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data").join(name);
-    let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut blocks = vec![Block64::default(); blocks_for(bytes.len())];
-    as_bytes_mut(&mut blocks)[..bytes.len()].copy_from_slice(&bytes);
-    (blocks, bytes.len())
-}
+mod support;
+use support::{load, outputs};
 
-fn outputs(exec: &Executor<'_, '_>) -> Vec<u8> {
-    let meta = *exec.model().meta();
-    let mut out = exec.tensor_bytes(meta.disparity_tensor as usize).unwrap().to_vec();
-    out.extend_from_slice(exec.tensor_bytes(meta.pose_tensor as usize).unwrap());
-    let mut state = vec![0u8; exec.state_len()];
-    exec.snapshot_state(&mut state).unwrap();
-    out.extend_from_slice(&state);
-    out
-}
 
 #[test]
 fn observed_run_calls_back_per_layer_and_matches_run() {
