@@ -9,8 +9,8 @@ use crate::error::ExecError;
 use crate::kernels::int8::{self, QSource};
 use crate::kernels::tier::{FloatKernels, Int8Kernels, Tier, TierUnavailable};
 use crate::kernels::{activation, concat, conv, f16, heads, lstm, FloatElem, ShapeError};
-use crate::layer::{LayerDesc, Op, Precision};
-use crate::parallel::{for_bands, Parallel, Sequential};
+use crate::layer::{LayerDesc, Op, Precision, NO_TENSOR};
+use crate::parallel::{for_bands, Parallel, Sequential, MIN_BAND_PIXELS, MIN_BAND_PIXELS_PACKED};
 use crate::tensor::{DType, Region, TensorDesc, TensorView};
 
 /// Runs a model. Holds the model (a cheap copy) and borrows the arena for its lifetime.
@@ -378,8 +378,14 @@ impl<'m, 'a> Executor<'m, 'a> {
                         if out.len() != ho * wo * cout {
                             return Err(ExecError::Internal("conv output size"));
                         }
-                        let f = |y0: usize, [band]: [&mut [i8]; 1]| (kern.conv2d_rows)(src, &g, transposed, wt, params, zp, y0, band);
-                        for_bands(par, ho, wo, [wo * cout], [out], &f, Ok(()), Result::and)?
+                        if l.packed != NO_TENSOR {
+                            let pk = weights(l.packed)?;
+                            let f = |y0: usize, [band]: [&mut [i8]; 1]| (kern.conv2d_rows_packed)(src, &g, transposed, wt, pk, params, zp, y0, band);
+                            for_bands(par, ho, wo, MIN_BAND_PIXELS_PACKED, [wo * cout], [out], &f, Ok(()), Result::and)?
+                        } else {
+                            let f = |y0: usize, [band]: [&mut [i8]; 1]| (kern.conv2d_rows)(src, &g, transposed, wt, params, zp, y0, band);
+                            for_bands(par, ho, wo, MIN_BAND_PIXELS, [wo * cout], [out], &f, Ok(()), Result::and)?
+                        }
                     }
                     Op::DisparityHead => {
                         let out = cast_mut::<i16>(yb)?;
@@ -387,7 +393,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                             return Err(ExecError::Internal("disparity size"));
                         }
                         let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.disparity_head_rows)(src, (h, w), g.kernel, wt, params, y0, band);
-                        for_bands(par, h, w, [w], [out], &f, Ok(()), Result::and)?
+                        for_bands(par, h, w, MIN_BAND_PIXELS, [w], [out], &f, Ok(()), Result::and)?
                     }
                     _ => (kern.pose_head)(src, h * w, wt, params, cast_mut::<i16>(yb)?)?,
                 }
@@ -417,7 +423,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let xsrc = QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point };
                 let (hm, cm, gm) = (cast_mut::<i8>(hb)?, cast_mut::<i16>(cb)?, cast_mut::<i16>(gb)?);
                 let (ch, kernel) = (hs.dims[2] as usize, l.kernel as usize);
-                let stats = if par.parts() <= 1 {
+                let stats = if par.parts() <= 1 && l.packed == NO_TENSOR {
                     (kern.conv_lstm)(xsrc, hm, hs.zero_point, cm, ch, (h, w), kernel, wt, params, gm)?
                 } else {
                     // The gate conv in bands (it reads all of h), then the elementwise update.
@@ -426,8 +432,14 @@ impl<'m, 'a> Executor<'m, 'a> {
                         return Err(ExecError::Internal("ConvLSTM sizes"));
                     }
                     let hsrc = QSource { data: &*hm, channels: ch, zero_point: hs.zero_point };
-                    let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.lstm_gates_rows)(xsrc, hsrc, (h, w), kernel, wt, params, y0, band);
-                    for_bands(par, h, w, [w * 4 * ch], [&mut *gm], &f, Ok(()), Result::and)?;
+                    if l.packed != NO_TENSOR {
+                        let pk = weights(l.packed)?;
+                        let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.lstm_gates_rows_packed)(xsrc, hsrc, (h, w), kernel, wt, pk, params, y0, band);
+                        for_bands(par, h, w, MIN_BAND_PIXELS_PACKED, [w * 4 * ch], [&mut *gm], &f, Ok(()), Result::and)?;
+                    } else {
+                        let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.lstm_gates_rows)(xsrc, hsrc, (h, w), kernel, wt, params, y0, band);
+                        for_bands(par, h, w, MIN_BAND_PIXELS, [w * 4 * ch], [&mut *gm], &f, Ok(()), Result::and)?;
+                    }
                     int8::lstm_finish(gm, hm, hs.zero_point, cm, ch, params)?
                 };
                 self.cell_saturations += stats.cell_saturations as u64;

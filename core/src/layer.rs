@@ -7,6 +7,8 @@ pub const NO_TENSOR: u16 = 0xFFFF;
 
 /// Size of one layer record in the blob, bytes.
 pub const LAYER_RECORD_LEN: usize = 40;
+/// Layer record byte 6, bit 0: the record's bytes 34..36 name a packed weight tensor.
+pub const FLAG_PACKED: u8 = 1;
 
 /// What a layer computes. Slots: `inputs[..]`, `outputs[..]`, `weight`, `bias` of [`LayerDesc`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -193,6 +195,10 @@ pub struct LayerDesc {
     pub name_offset: u32,
     /// Length of the name in bytes (UTF-8).
     pub name_len: u16,
+    /// The int8 weights again in the packed tile layout ([`crate::kernels::packed`]), a tensor
+    /// index, or [`NO_TENSOR`] when the layer has none (record byte 6 bit 0 says it is present; the
+    /// index is at byte 34).
+    pub packed: u16,
 }
 
 impl LayerDesc {
@@ -216,6 +222,10 @@ impl LayerDesc {
         out[24..28].copy_from_slice(&self.act.slope().to_le_bytes());
         out[28..32].copy_from_slice(&self.name_offset.to_le_bytes());
         out[32..34].copy_from_slice(&self.name_len.to_le_bytes());
+        if self.packed != NO_TENSOR {
+            out[6] = FLAG_PACKED;
+            out[34..36].copy_from_slice(&self.packed.to_le_bytes());
+        }
     }
 
     /// Reads a record; `index` is only used to name the record in errors.
@@ -230,6 +240,10 @@ impl LayerDesc {
         let slope = f32::from_bits(u32_at(24));
         let act = Activation::from_code(rec[2], slope)
             .ok_or(BlobError::BadLayer { index, why: "unknown activation" })?;
+        if rec[6] & !FLAG_PACKED != 0 || rec[7] != 0 {
+            return Err(BlobError::BadLayer { index, why: "unknown flags" });
+        }
+        let packed = if rec[6] & FLAG_PACKED != 0 { u16_at(34) } else { NO_TENSOR };
         Ok(LayerDesc {
             op,
             precision,
@@ -243,6 +257,7 @@ impl LayerDesc {
             bias: u16_at(22),
             name_offset: u32_at(28),
             name_len: u16_at(32),
+            packed,
         })
     }
 }

@@ -14,6 +14,11 @@ pub const MAX_PARTS: usize = 16;
 /// presets at 2 threads (docs/benchmarks.md).
 pub const MIN_BAND_PIXELS: usize = 256;
 
+/// [`MIN_BAND_PIXELS`] for a layer whose weights are packed in the blob (docs/kernels.md section
+/// 8): no part repacks them, so the small, deep layers (a 6 x 8 or 12 x 16 output) split too. One
+/// AMX tile row of pixels.
+pub const MIN_BAND_PIXELS_PACKED: usize = 16;
+
 /// Runs the parts of a layer. Implementations decide where (the calling thread, worker threads);
 /// they must run every task exactly once and return only when all have finished.
 pub trait Parallel: Sync {
@@ -39,7 +44,7 @@ impl Parallel for Sequential {
 }
 
 /// Splits `rows` rows of `width` pixels (row `k` of buffer `i` is `row_lens[i]` elements of
-/// `bufs[i]`) into at most `par.parts()` bands of at least [`MIN_BAND_PIXELS`] pixels each (one band
+/// `bufs[i]`) into at most `par.parts()` bands of at least `min_pixels` pixels each (one band
 /// when the layer has fewer) and calls `f(y0, bands)` for each band `y0 .. y0 + n` through `par`,
 /// `bands` the band's parts of `bufs`. The results are folded with `merge`, starting from `init`.
 #[allow(clippy::too_many_arguments)]
@@ -47,13 +52,14 @@ pub(crate) fn for_bands<'b, T: Send, const N: usize, R: Send + Copy>(
     par: &dyn Parallel,
     rows: usize,
     width: usize,
+    min_pixels: usize,
     row_lens: [usize; N],
     bufs: [&'b mut [T]; N],
     f: &(dyn Fn(usize, [&mut [T]; N]) -> R + Sync),
     init: R,
     merge: impl Fn(R, R) -> R,
 ) -> R {
-    let by_size = (rows.saturating_mul(width) / MIN_BAND_PIXELS).max(1);
+    let by_size = (rows.saturating_mul(width) / min_pixels.max(1)).max(1);
     let parts = par.parts().clamp(1, MAX_PARTS).min(rows.max(1)).min(by_size);
     if parts <= 1 {
         return f(0, bufs);

@@ -3,6 +3,7 @@
 
 use crate::blob::{fusable, supported, Model, ALIGN};
 use crate::error::BlobError;
+use crate::kernels::packed::PackShape;
 use crate::layer::{Activation, LayerDesc, Op, Precision, NO_TENSOR};
 use crate::tensor::{DType, Region, TensorDesc};
 
@@ -199,6 +200,9 @@ fn check_layer(m: &Model<'_>, index: usize) -> Result<(), BlobError> {
     let (ho, wo, cout) = out.hwc();
     if out.dims[3] != 1 {
         return Err(bad("activations are [H, W, C, 1]"));
+    }
+    if l.packed != NO_TENSOR {
+        check_packed(m, index, &l, cin, cout)?;
     }
     let check_weights = |k: usize, cin_w: usize, cout_w: usize| -> Result<(), BlobError> {
         let wt = slot(m, index, l.weight)?;
@@ -439,6 +443,29 @@ fn check_aliasing(m: &Model<'_>) -> Result<(), BlobError> {
                 }
             }
         }
+    }
+    Ok(())
+}
+
+/// A layer's packed weights (docs/blob-format.md, "Packed weights"): an int8 conv, transposed conv
+/// or ConvLSTM, an i8 weight-region tensor `[64, 16, tiles, 1]` with the tile count of the layer's
+/// kernel, sources and output channels.
+fn check_packed(m: &Model<'_>, index: usize, l: &LayerDesc, cin: usize, cout: usize) -> Result<(), BlobError> {
+    let bad = |why| BlobError::BadLayer { index, why };
+    if l.precision != Precision::I8 || !matches!(l.op, Op::Conv | Op::ConvTranspose | Op::ConvLstm) {
+        return Err(bad("packed weights only on int8 convs, transposed convs and ConvLSTMs"));
+    }
+    let k = l.kernel as usize;
+    let shape = if l.op == Op::ConvLstm {
+        let ch = slot(m, index, l.inputs[1])?.dims[2] as usize;
+        PackShape::new(k, 4 * ch, &[cin, ch])
+    } else {
+        PackShape::new(k, cout, &[cin])
+    };
+    let t = slot(m, index, l.packed)?;
+    let tiles = shape.and_then(|s| s.tiles()).filter(|&n| n <= u16::MAX as usize).ok_or(bad("packed weights of this shape cannot exist"))?;
+    if t.region != Region::Weights || t.dtype != DType::I8 || t.dims != [64, 16, tiles as u16, 1] {
+        return Err(bad("packed weights must be an i8 weight tensor [64, 16, tiles, 1] of the layer's shape"));
     }
     Ok(())
 }

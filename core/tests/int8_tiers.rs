@@ -10,6 +10,7 @@
 
 use dsn_core::kernels::conv::ConvGeometry;
 use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS, LSTM_PARAMS};
+use dsn_core::kernels::packed::{pack_into, PackShape};
 use dsn_core::{Activation, Int8Kernels, Tier};
 
 mod support;
@@ -158,6 +159,27 @@ fn run_conv_case(rng: &mut Rng, c: &ConvCase, tiers: &[Int8Kernels], label: &str
     let n = c.out_hw.0 * c.out_hw.1 * c.cout;
     let mut want = vec![0i8; n];
     (Int8Kernels::SCALAR.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut want).unwrap();
+    // The packed weights, and the packed entry run in two bands of rows (the first `r` rows, then
+    // the rest); a packed tensor of the wrong length must be ignored.
+    let shape = PackShape::new(c.k, c.cout, &[c.cin]).unwrap();
+    let mut packed = vec![0i8; shape.bytes().unwrap()];
+    pack_into(&shape, &wt, &mut packed).unwrap();
+    let bad_len = rng.below(8) == 0;
+    if bad_len {
+        packed.pop();
+    }
+    let r = rng.below(c.out_hw.0 + 1);
+    let row = c.out_hw.1 * c.cout;
+    for t in std::iter::once(&Int8Kernels::SCALAR).chain(tiers) {
+        let mut got = vec![0x55u8 as i8; n];
+        let (a, b) = got.split_at_mut(r * row);
+        (t.conv2d_rows_packed)(src, &g, c.transposed, &wt, &packed, &params, zp_y, 0, a).unwrap();
+        (t.conv2d_rows_packed)(src, &g, c.transposed, &wt, &packed, &params, zp_y, r, b).unwrap();
+        if got != want {
+            let i = got.iter().zip(&want).position(|(a, b)| a != b).unwrap();
+            panic!("{label}: tier {} with packed weights (bands 0..{r}, {r}.., bad length {bad_len}) differs from scalar at element {i}; {}x{}x{} -> {:?}x{} k{} s{} p{} transposed {}", t.tier(), c.h, c.w, c.cin, c.out_hw, c.cout, c.k, c.s, c.p, c.transposed);
+        }
+    }
     for t in tiers {
         let mut got = vec![0x55u8 as i8; n];
         (t.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
@@ -230,11 +252,15 @@ fn conv_tiers_match_scalar_on_wide_rows_and_past_limits() {
 fn lstm_tiers_match_scalar() {
     let tiers = tiers();
     let mut rng = Rng(0xD1B5_4A32_D192_ED03);
-    for case in 0..200 {
-        let (h, w) = (rng.range(1, 9) as usize, rng.pick(&[1usize, 2, 3, 6, 8, 11]));
-        let cx = rng.pick(&[1usize, 3, 4, 5, 8, 16, 17, 33, 64]);
-        let ch = rng.pick(&[1usize, 2, 3, 4, 5, 8, 9, 16, 17, 32]);
-        let k = rng.pick(&[1usize, 3, 3, 5]);
+    for case in 0..202 {
+        let (mut h, mut w) = (rng.range(1, 9) as usize, rng.pick(&[1usize, 2, 3, 6, 8, 11]));
+        let mut cx = rng.pick(&[1usize, 3, 4, 5, 8, 16, 17, 33, 64]);
+        let mut ch = rng.pick(&[1usize, 2, 3, 4, 5, 8, 9, 16, 17, 32]);
+        let mut k = rng.pick(&[1usize, 3, 3, 5]);
+        if case >= 200 {
+            // Wide gates: the packed weights run in several passes of output channels.
+            (h, w, cx, ch, k) = if case == 200 { (3, 5, 96, 130, 3) } else { (2, 3, 64, 200, 3) };
+        }
         let x = rng.acts(h * w * cx);
         let h0 = rng.acts(h * w * ch);
         let c0: Vec<i16> = (0..h * w * ch).map(|_| rng.next() as i16 >> rng.below(8)).collect();
@@ -261,6 +287,21 @@ fn lstm_tiers_match_scalar() {
         for t in &tiers {
             let got = run(t);
             assert!(got == want, "case {case}: tier {} differs from scalar: {h}x{w} x {cx} + h {ch}, k {k}, zp {zp_x}/{zp_h}", t.tier());
+        }
+        // The gate conv with packed weights, in two bands of rows, on every tier.
+        let shape = PackShape::new(k, 4 * ch, &[cx, ch]).unwrap();
+        let mut packed = vec![0i8; shape.bytes().unwrap()];
+        pack_into(&shape, &wt, &mut packed).unwrap();
+        let hsrc = QSource { data: &h0, channels: ch, zero_point: zp_h };
+        let mut want_g = vec![0i16; 4 * h * w * ch];
+        (Int8Kernels::SCALAR.lstm_gates_rows)(src, hsrc, (h, w), k, &wt, &params, 0, &mut want_g).unwrap();
+        let r = rng.below(h + 1);
+        for t in std::iter::once(&Int8Kernels::SCALAR).chain(&tiers) {
+            let mut got = vec![0x5555i16; 4 * h * w * ch];
+            let (a, b) = got.split_at_mut(r * w * 4 * ch);
+            (t.lstm_gates_rows_packed)(src, hsrc, (h, w), k, &wt, &packed, &params, 0, a).unwrap();
+            (t.lstm_gates_rows_packed)(src, hsrc, (h, w), k, &wt, &packed, &params, r, b).unwrap();
+            assert!(got == want_g, "case {case}: tier {} with packed weights differs from scalar: {h}x{w} x {cx} + h {ch}, k {k}, bands at {r}", t.tier());
         }
     }
 }

@@ -49,11 +49,12 @@ impl dsn_core::Parallel for Counting {
     }
 }
 
-/// Layers are split into at most `parts()` bands of at least `MIN_BAND_PIXELS` output pixels; a
-/// layer too small for two such bands is not split at all (and never reaches `Parallel::run`).
+/// Layers are split into at most `parts()` bands of at least `MIN_BAND_PIXELS` output pixels
+/// (`MIN_BAND_PIXELS_PACKED` for a layer with packed weights); a layer too small for two such bands
+/// is not split at all (and never reaches `Parallel::run`).
 #[test]
 fn bands_are_never_smaller_than_the_minimum() {
-    use dsn_core::parallel::MIN_BAND_PIXELS;
+    use dsn_core::parallel::{MIN_BAND_PIXELS, MIN_BAND_PIXELS_PACKED};
     let (blob, len) = load("tiny-int8.dsn");
     let model = Model::parse(&as_bytes(&blob)[..len]).unwrap();
     let mut arena = vec![Block64::default(); blocks_for(model.arena_len())];
@@ -67,7 +68,8 @@ fn bands_are_never_smaller_than_the_minimum() {
                 }
                 let d = model.tensor(l.outputs[0] as usize).unwrap().dims;
                 let (rows, width) = (d[0] as usize, d[1] as usize);
-                let p = parts.min(rows).min((rows * width / MIN_BAND_PIXELS).max(1));
+                let min = if l.packed != dsn_core::NO_TENSOR { MIN_BAND_PIXELS_PACKED } else { MIN_BAND_PIXELS };
+                let p = parts.min(rows).min((rows * width / min).max(1));
                 (p > 1).then_some(p)
             })
             .collect();

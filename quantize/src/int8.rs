@@ -477,7 +477,7 @@ pub fn quantize(g: &Graph, ranges: &Ranges) -> Result<Int8Parts> {
         };
         layers.push(Some((q, table, dims)));
     }
-    Ok(Int8Parts { tensors: tq, layers })
+    Ok(Int8Parts { tensors: tq, layers, pack: true })
 }
 
 /// The disparity head's bias correction (docs/numerics.md section 6): runs float and the quantized
@@ -620,9 +620,11 @@ pub struct Int8Output {
 
 /// Calibrates `g` over `sequences` with `estimator`, quantizes it, and measures every layer
 /// output's SQNR against float over the first `report_frames` frames (0: all) of the sequences.
-pub fn convert_int8_with(g: &Graph, sequences: &[Sequence], estimator: Estimator, report_frames: usize, progress: bool) -> Result<Int8Output> {
+/// `pack`: add the packed weights of the fast kernels (docs/kernels.md section 8).
+pub fn convert_int8_with(g: &Graph, sequences: &[Sequence], estimator: Estimator, report_frames: usize, pack: bool, progress: bool) -> Result<Int8Output> {
     let cal = calibrate_with(g, sequences, estimator, progress)?;
-    let parts = quantize_corrected(g, &cal, sequences, progress)?;
+    let mut parts = quantize_corrected(g, &cal, sequences, progress)?;
+    parts.pack = pack;
     let blob = write_parts(g, &parts, false)?;
     // SQNR: float and int8 engines side by side on the same frames.
     let limit = if report_frames == 0 { usize::MAX } else { report_frames };

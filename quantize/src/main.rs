@@ -42,6 +42,11 @@ enum Command {
         /// int8: frames the SQNR is measured on (0: every calibration frame).
         #[arg(long, default_value_t = 60)]
         report_frames: usize,
+        /// int8: leave out the packed copy of the wide layers' weights that the x86 fast kernels
+        /// read (docs/kernels.md section 8): for targets without them, e.g. microcontrollers, where
+        /// it would only cost flash. Results are the same bits either way.
+        #[arg(long)]
+        no_pack: bool,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -86,7 +91,7 @@ enum Command {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Convert { model, out, precision, intrinsics, calib, estimator, report, report_frames, quiet } => {
+        Command::Convert { model, out, precision, intrinsics, calib, estimator, report, report_frames, no_pack, quiet } => {
             let intrinsics = intrinsics.map(|s| onnx_import::parse_intrinsics(&s)).transpose().map_err(anyhow::Error::msg)?;
             let bytes = match (precision, calib) {
                 (TargetPrecision::Int8, Some(dir)) => {
@@ -98,7 +103,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                         "calibration: {} sequences, {} frames, {} runs between state resets",
                         summary.sequences, summary.frames, summary.runs
                     );
-                    let q = dsn_quantize::int8::convert_int8_with(&graph, &seqs, estimator, report_frames, !quiet)?;
+                    let q = dsn_quantize::int8::convert_int8_with(&graph, &seqs, estimator, report_frames, !no_pack, !quiet)?;
                     print!("{}", q.report.table());
                     if let Some(path) = report {
                         let json = serde_json::to_vec_pretty(&q.report)?;

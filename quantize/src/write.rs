@@ -2,7 +2,8 @@
 //! back with dsn-core.
 
 use dsn_core::blob::{align_up, Header, Meta, HEADER_LEN, META_LEN, VERSION};
-use dsn_core::layer::LAYER_RECORD_LEN;
+use dsn_core::kernels::packed::{pack_into, PackShape, PACK_MIN_CIN};
+use dsn_core::layer::{Op, LAYER_RECORD_LEN};
 use dsn_core::tensor::TENSOR_RECORD_LEN;
 use dsn_core::{DType, Intrinsics, LayerDesc, Precision, Region, TensorDesc, NO_TENSOR};
 
@@ -100,6 +101,21 @@ pub fn write_float(g: &Graph, plan: &Plan, precision: Precision) -> Result<Vec<u
     write_impl(g, plan, precision, None)
 }
 
+/// Whether an int8 layer gets packed weights (docs/kernels.md section 8), and their shape: convs,
+/// transposed convs and ConvLSTM gate convs whose every source has at least
+/// [`PACK_MIN_CIN`] channels (narrower layers read every weight many times per frame, and the
+/// kernels' own re-layout, which merges a kernel row's taps, serves them better) and whose tile
+/// count fits the tensor record's u16 dims.
+pub fn packing_of(op: Op, kernel: usize, cin: usize, cout: usize) -> Option<PackShape> {
+    let shape = match op {
+        Op::Conv | Op::ConvTranspose => PackShape::new(kernel, cout, &[cin])?,
+        Op::ConvLstm if cout.is_multiple_of(4) && cin > cout / 4 => PackShape::new(kernel, cout, &[cin - cout / 4, cout / 4])?,
+        _ => return None,
+    };
+    let wide = shape.channels[..shape.sources].iter().all(|&c| c >= PACK_MIN_CIN);
+    (wide && shape.tiles()? <= u16::MAX as usize).then_some(shape)
+}
+
 /// What an int8 blob stores beyond the graph: per IR tensor its `(dtype, scale, zero_point)`, per
 /// layer its int8 weight `[K, K, Cin, Cout]` and i32 parameter table with the table's dims
 /// (docs/numerics.md 4.7).
@@ -109,6 +125,9 @@ pub struct Int8Parts {
     pub tensors: Vec<(DType, f32, i32)>,
     /// Per layer (None for layers without weights): weight, parameter table, table dims.
     pub layers: Vec<Option<Int8Layer>>,
+    /// Whether to add packed weights for the fast kernels ([`packing_of`] decides which layers).
+    /// `false` for targets without them (microcontrollers), where they would only cost flash.
+    pub pack: bool,
 }
 
 /// One int8 layer's weight-region data: the int8 weight `[K, K, Cin, Cout]`, the i32 parameter
@@ -215,6 +234,19 @@ fn write_impl(g: &Graph, plan: &Plan, precision: Precision, int8: Option<&Int8Pa
             }
             (None, None) => (NO_TENSOR, NO_TENSOR),
         };
+        // The packed copy of the int8 weights for the fast kernels, where it pays (packing_of).
+        let packed = match (&l.weights, quant) {
+            (Some(w), Some((qw, _, _))) if int8.is_some_and(|p| p.pack) => match packing_of(l.op, w.kernel, w.cin, w.cout) {
+                Some(shape) => {
+                    let tiles = shape.tiles().ok_or(WriteError::TooLarge("packed weights"))?;
+                    let mut buf = vec![0i8; shape.bytes().ok_or(WriteError::TooLarge("packed weights"))?];
+                    pack_into(&shape, qw, &mut buf).map_err(|_| WriteError::TooLarge("packed weights (shape)"))?;
+                    add_weight(&mut tensors, &mut strings, &format!("{}.packed", l.name), [64, 16, tiles, 1], &Payload::I8(&buf), DType::I8)?
+                }
+                None => NO_TENSOR,
+            },
+            _ => NO_TENSOR,
+        };
         let mut inputs = [NO_TENSOR; 4];
         for (s, &t) in inputs.iter_mut().zip(&l.inputs) {
             *s = index_of[t];
@@ -238,6 +270,7 @@ fn write_impl(g: &Graph, plan: &Plan, precision: Precision, int8: Option<&Int8Pa
             bias,
             name_offset,
             name_len,
+            packed,
         });
     }
     let meta = Meta {

@@ -285,3 +285,58 @@ fn random_table_damage_never_panics() {
     assert!(parsed > 0, "no damaged blob parsed at all; the damage is not random enough");
     println!("{parsed} of 500 damaged blobs still parsed; {ran} were run");
 }
+
+/// The packed weights of an int8 blob (docs/blob-format.md, "Packed weights"): each way of
+/// damaging their record is a typed error for that layer; cleared flags leave a blob that parses
+/// (the packed copy is optional).
+#[test]
+fn packed_weight_records() {
+    let path = dsn_tests::data_dir().join("tiny-int8.dsn");
+    let b = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    parse(&b).unwrap();
+    let layers = u32_at(&b, 44) as usize;
+    let packed: Vec<usize> = (0..layers).filter(|&i| b[layer_rec(&b, i) + 6] & 1 != 0).collect();
+    assert!(!packed.is_empty(), "tests/data/tiny-int8.dsn has no packed layer");
+    let unpacked = (0..layers).find(|i| !packed.contains(i)).unwrap();
+    let i = packed[0];
+    let edited = |edit: &dyn Fn(&mut Vec<u8>)| {
+        let mut t = b.clone();
+        edit(&mut t);
+        fix_crc(&mut t);
+        parse(&t)
+    };
+    let r = layer_rec(&b, i);
+    let pk = u16::from_le_bytes([b[r + 34], b[r + 35]]);
+    let wt = u16::from_le_bytes([b[r + 20], b[r + 21]]);
+    type Edit = Box<dyn Fn(&mut Vec<u8>)>;
+    let cases: Vec<(&str, usize, Edit)> = vec![
+        ("unknown flag bit", i, Box::new(move |t: &mut Vec<u8>| t[r + 6] |= 2)),
+        ("byte 7 set", i, Box::new(move |t: &mut Vec<u8>| t[r + 7] = 1)),
+        ("packed index out of range", i, Box::new(move |t: &mut Vec<u8>| put_u16(t, r + 34, 60000))),
+        ("packed index at the plain weights", i, Box::new(move |t: &mut Vec<u8>| put_u16(t, r + 34, wt))),
+        ("tile count off by one", i, Box::new(move |t: &mut Vec<u8>| {
+            let tr = tensor_rec(t, pk as usize);
+            let n = u16::from_le_bytes([t[tr + 8], t[tr + 9]]);
+            put_u16(t, tr + 8, n - 1);
+            let len = u32_at(t, tr + 16);
+            put_u32(t, tr + 16, len - 1024);
+        })),
+        ("packed weights on another layer", unpacked, Box::new(move |t: &mut Vec<u8>| {
+            let ru = layer_rec(t, unpacked);
+            t[ru + 6] = 1;
+            put_u16(t, ru + 34, pk);
+        })),
+    ];
+    for (what, index, edit) in cases {
+        let e = edited(&*edit).unwrap_err();
+        assert!(matches!(e, BlobError::BadLayer { index: j, .. } if j == index) || matches!(e, BlobError::BadTensor { .. }), "{what}: {e:?}");
+    }
+    // Without the flags the blob still parses and reads only the plain weights.
+    edited(&|t| {
+        for &j in &packed {
+            let rj = layer_rec(t, j);
+            t[rj + 6] = 0;
+        }
+    })
+    .unwrap();
+}

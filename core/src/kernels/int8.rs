@@ -349,6 +349,20 @@ pub fn conv_lstm_i8_using(
     lstm_finish(gates, h, zp_h, c, channels, params)
 }
 
+/// [`conv2d_i8_rows`] given also the layer's packed weights (`packed`, the layout of
+/// [`crate::kernels::packed`]); the reference reads only `weights`, so the bits never depend on
+/// `packed`. The fast tiers' twins read `packed` where it helps and fall back to `weights`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv2d_i8_rows_packed(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], _packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
+    conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out)
+}
+
+/// [`lstm_gates_i8_rows`] given also the layer's packed weights (as [`conv2d_i8_rows_packed`]).
+#[allow(clippy::too_many_arguments)]
+pub fn lstm_gates_i8_rows_packed(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], _packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+    lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates)
+}
+
 /// The gate conv of [`conv_lstm_i8`] for the band of rows `y0 .. y0 + gates.len() / (W * 4C)`:
 /// `gates` is the band of the `[H, W, 4C]` Q3.12 gates, `h` the whole state `[H, W, C]` (read only)
 /// with its zero point. Bands may run in any order or at the same time.

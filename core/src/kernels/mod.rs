@@ -20,6 +20,7 @@ pub mod heads;
 pub mod int8;
 pub mod lstm;
 pub mod math;
+pub mod packed;
 pub mod tier;
 #[cfg(target_arch = "aarch64")]
 pub mod aarch64;

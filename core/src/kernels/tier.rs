@@ -114,6 +114,13 @@ pub type DisparityHeadI8 = fn(QSource<'_>, (usize, usize), usize, &[i8], &[i32],
 pub type Conv2dRowsI8 = fn(QSource<'_>, &ConvGeometry, bool, &[i8], &[i32], i32, usize, &mut [i8]) -> Result<(), ShapeError>;
 /// A band of rows of an int8 ConvLSTM's gate conv: the signature of [`int8::lstm_gates_i8_rows`].
 pub type LstmGatesRowsI8 = fn(QSource<'_>, QSource<'_>, (usize, usize), usize, &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
+/// A band of output rows of an int8 conv with its packed weights too: the signature of
+/// [`int8::conv2d_i8_rows_packed`].
+pub type Conv2dRowsPackedI8 = fn(QSource<'_>, &ConvGeometry, bool, &[i8], &[i8], &[i32], i32, usize, &mut [i8]) -> Result<(), ShapeError>;
+/// A band of rows of an int8 ConvLSTM's gate conv with its packed weights too: the signature of
+/// [`int8::lstm_gates_i8_rows_packed`].
+pub type LstmGatesRowsPackedI8 =
+    fn(QSource<'_>, QSource<'_>, (usize, usize), usize, &[i8], &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
 /// A band of rows of the int8 disparity head: the signature of [`int8::disparity_head_i8_rows`].
 pub type DisparityHeadRowsI8 = fn(QSource<'_>, (usize, usize), usize, &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
 /// int8 concat with requantization: the signature of [`int8::concat_i8`].
@@ -142,6 +149,10 @@ pub struct Int8Kernels {
     pub lstm_gates_rows: LstmGatesRowsI8,
     /// A band of the disparity head's rows ([`int8::disparity_head_i8_rows`]).
     pub disparity_head_rows: DisparityHeadRowsI8,
+    /// A band of a conv's output rows, packed weights given ([`int8::conv2d_i8_rows_packed`]).
+    pub conv2d_rows_packed: Conv2dRowsPackedI8,
+    /// A band of a ConvLSTM's gate rows, packed weights given ([`int8::lstm_gates_i8_rows_packed`]).
+    pub lstm_gates_rows_packed: LstmGatesRowsPackedI8,
 }
 
 impl fmt::Debug for Int8Kernels {
@@ -162,6 +173,8 @@ impl Int8Kernels {
         conv2d_rows: int8::conv2d_i8_rows,
         lstm_gates_rows: int8::lstm_gates_i8_rows,
         disparity_head_rows: int8::disparity_head_i8_rows,
+        conv2d_rows_packed: int8::conv2d_i8_rows_packed,
+        lstm_gates_rows_packed: int8::lstm_gates_i8_rows_packed,
     };
 
     /// The table of `tier`, or [`TierUnavailable`] when this CPU cannot run it.
@@ -180,6 +193,8 @@ impl Int8Kernels {
                 conv2d_rows: super::x86::int8::conv2d_rows_avx2,
                 lstm_gates_rows: super::x86::int8::lstm_gates_rows_avx2,
                 disparity_head_rows: super::x86::int8::disparity_head_rows_avx2,
+                conv2d_rows_packed: super::x86::int8::conv2d_rows_packed_avx2,
+                lstm_gates_rows_packed: super::x86::int8::lstm_gates_rows_packed_avx2,
                 concat: super::x86::int8::concat_i8_table,
                 ..Self::SCALAR
             },
@@ -192,6 +207,8 @@ impl Int8Kernels {
                 conv2d_rows: super::x86::int8::conv2d_rows_avx512vnni,
                 lstm_gates_rows: super::x86::int8::lstm_gates_rows_avx512vnni,
                 disparity_head_rows: super::x86::int8::disparity_head_rows_avx512vnni,
+                conv2d_rows_packed: super::x86::int8::conv2d_rows_packed_avx512vnni,
+                lstm_gates_rows_packed: super::x86::int8::lstm_gates_rows_packed_avx512vnni,
                 concat: super::x86::int8::concat_i8_table,
                 ..Self::SCALAR
             },
@@ -204,6 +221,8 @@ impl Int8Kernels {
                 conv2d_rows: super::x86::amx::conv2d_rows_amx,
                 lstm_gates_rows: super::x86::amx::lstm_gates_rows_amx,
                 disparity_head_rows: super::x86::int8::disparity_head_rows_avx512vnni,
+                conv2d_rows_packed: super::x86::amx::conv2d_rows_packed_amx,
+                lstm_gates_rows_packed: super::x86::amx::lstm_gates_rows_packed_amx,
                 concat: super::x86::int8::concat_i8_table,
                 ..Self::SCALAR
             },
@@ -216,6 +235,8 @@ impl Int8Kernels {
                 conv2d_rows: super::aarch64::int8::conv2d_rows_neondot,
                 lstm_gates_rows: super::aarch64::int8::lstm_gates_rows_neondot,
                 disparity_head_rows: super::aarch64::int8::disparity_head_rows_neondot,
+                conv2d_rows_packed: super::aarch64::int8::conv2d_rows_packed_neondot,
+                lstm_gates_rows_packed: super::aarch64::int8::lstm_gates_rows_packed_neondot,
                 ..Self::SCALAR
             },
             #[cfg(not(target_arch = "aarch64"))]

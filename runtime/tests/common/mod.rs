@@ -161,6 +161,7 @@ impl TinyNet {
             bias,
             name_offset: 0,
             name_len: 0,
+            packed: NO_TENSOR,
         };
         let n = NO_TENSOR;
         let layers = [

@@ -29,6 +29,7 @@ use core::arch::asm;
 use super::cpu;
 use crate::kernels::conv::ConvGeometry;
 use crate::kernels::int8::{self, LstmStats, QSource, CONV_PARAMS, LSTM_PARAMS};
+use crate::kernels::packed::{PackShape, TILE_BYTES};
 use crate::kernels::{ensure, ShapeError};
 use crate::layer::Activation;
 
@@ -180,7 +181,85 @@ unsafe fn sdot_tile<const FULL: bool>(t: &Tile<'_>, out: &mut Sums) {
     }
 }
 
+/// A layer's packed weights (`crate::kernels::packed`) with their shape.
+#[derive(Clone, Copy)]
+struct Packed<'a> {
+    shape: PackShape,
+    data: &'a [i8],
+}
+
+impl<'a> Packed<'a> {
+    /// `data` as the packed weights of a layer with `kernel`, `cout` and sources of `channels`;
+    /// `None` when the length does not match (the plain weights are used).
+    fn new(kernel: usize, cout: usize, channels: &[usize], data: &'a [i8]) -> Option<Packed<'a>> {
+        let shape = PackShape::new(kernel, cout, channels)?;
+        (shape.bytes() == Some(data.len())).then_some(Packed { shape, data })
+    }
+
+    /// Each tap's first byte (output block `co0 / 16`, group 0) for tile `t`, every read of
+    /// `sdot_packed_tile` checked.
+    fn check(&self, t: &Tile<'_>, first: &mut [usize; MAX_TAPS]) -> Result<(), ShapeError> {
+        validate(t)?;
+        let sh = &self.shape;
+        let cin_total: usize = sh.channels[..sh.sources].iter().sum();
+        let kk = sh.kernel * sh.kernel;
+        ensure(t.taps.len() <= MAX_TAPS && t.cout == sh.cout && t.co0.is_multiple_of(CO_BLOCK) && cin_total > 0)?;
+        for (&(wr, _), f) in t.taps.iter().zip(first.iter_mut()) {
+            let (q, off) = (wr / cin_total, wr % cin_total);
+            let s = if off == 0 && sh.channels[0] == t.cin { 0 } else if sh.sources == 2 && off == sh.channels[0] && sh.channels[1] == t.cin { 1 } else { return Err(ShapeError) };
+            ensure(q < kk && t.groups <= 16 * sh.cin_blocks(s))?;
+            *f = sh.tile(s, t.co0 / CO_BLOCK, q, 0) * TILE_BYTES;
+            ensure(*f + 64 * t.groups <= self.data.len())?;
+        }
+        Ok(())
+    }
+}
+
+/// The tile on packed weights: as [`sdot_tile`], but each group's 4 weight vectors are the 64
+/// bytes of one packed row (vector `v` = output channels `4v .. 4v + 4`, 4 input channels each),
+/// loaded as they are: no copies, no `zip`s. `first[i]`: tap `i`'s byte of group 0.
+///
+/// # Safety
+/// The CPU runs the dot-product extension and `Packed::check` returned `first` for `t`.
+#[target_feature(enable = "neon,dotprod")]
+unsafe fn sdot_packed_tile(t: &Tile<'_>, packed: &[i8], first: &[usize], out: &mut Sums) {
+    let mut acc = [[vdupq_n_s32(0); 4]; NP];
+    let (bp, wp) = (t.buf.as_ptr(), packed.as_ptr());
+    for (&(_, bo), &f) in t.taps.iter().zip(first) {
+        // SAFETY: `validate` (inside `check`) bounds every pixel read as in `sdot_tile`; `check`
+        // verified `f + 64 * groups <= packed.len()`, so each group's 64 bytes are inside `packed`.
+        unsafe {
+            let px: [*const i8; NP] = core::array::from_fn(|j| bp.add(bo + t.pix0 + if j < t.np { j * t.pstep } else { 0 }));
+            for g in 0..t.groups {
+                let row = wp.add(f + 64 * g);
+                let wv = [vld1q_s8(row), vld1q_s8(row.add(16)), vld1q_s8(row.add(32)), vld1q_s8(row.add(48))];
+                for (a, &p) in acc.iter_mut().zip(&px) {
+                    let b = vreinterpretq_s8_s32(vdupq_n_s32(p.add(GROUP * g).cast::<i32>().read_unaligned()));
+                    for (av, &w) in a.iter_mut().zip(&wv) {
+                        *av = sdot(*av, w, b);
+                    }
+                }
+            }
+        }
+    }
+    for (row, a) in out.iter_mut().zip(&acc).take(t.np) {
+        for (v, &x) in a.iter().enumerate() {
+            // SAFETY: `row` holds 16 i32; lanes `4v .. 4v + 4` with v < 4 are inside it.
+            unsafe { vst1q_s32(row.as_mut_ptr().add(4 * v), x) };
+        }
+    }
+}
+
 impl Dot {
+    /// [`Dot::tile`] reading the weights from `p`.
+    fn tile_packed(self, t: &Tile<'_>, p: &Packed<'_>, out: &mut Sums) -> Result<(), ShapeError> {
+        let mut first = [0usize; MAX_TAPS];
+        p.check(t, &mut first)?;
+        // SAFETY: `self` proves the dot-product extension; `check` just verified every access.
+        unsafe { sdot_packed_tile(t, p.data, &first[..t.taps.len()], out) };
+        Ok(())
+    }
+
     /// Writes `out[j][c]` (`j < np`, `c < nco`) = `sum over taps and ci of x * w` modulo 2^32.
     fn tile(self, t: &Tile<'_>, out: &mut Sums) -> Result<(), ShapeError> {
         validate(t)?;
@@ -222,6 +301,7 @@ fn tap_index(transposed: bool, o: usize, kk: usize, s: usize, p: usize) -> Optio
 #[allow(clippy::too_many_arguments)]
 fn conv_sums(
     d: Dot,
+    packed: Option<Packed<'_>>,
     srcs: &[QSource<'_>],
     g: &ConvGeometry,
     transposed: bool,
@@ -392,7 +472,10 @@ fn conv_sums(
                                     nco,
                                     np: npt,
                                 };
-                                d.tile(&t, sm)?;
+                                match &packed {
+                                    Some(p) => d.tile_packed(&t, p, sm)?,
+                                    None => d.tile(&t, sm)?,
+                                }
                             } else {
                                 for row in sm.iter_mut().take(npt) {
                                     row[..nco].fill(0);
@@ -424,13 +507,13 @@ fn conv_sums(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn conv2d_dot(d: Dot, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
+fn conv2d_dot(d: Dot, packed: Option<Packed<'_>>, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
     ensure(params.len() == g.cout * CONV_PARAMS)?;
     ensure(!matches!(g.act, Activation::Sigmoid | Activation::Tanh))?;
     let (mut buf, mut ext) = ([0i8; BUF_BYTES], [0i32; MAX_EXTRA]);
     let n = out.len();
     let act = g.act;
-    let done = conv_sums(d, &[src], g, transposed, weights, y0, n, &mut buf, &mut ext, |obase, co0, nco, s0, _| {
+    let done = conv_sums(d, packed, &[src], g, transposed, weights, y0, n, &mut buf, &mut ext, |obase, co0, nco, s0, _| {
         let o = &mut out[obase + co0..obase + co0 + nco];
         let rows = params[co0 * CONV_PARAMS..(co0 + nco) * CONV_PARAMS].chunks_exact(CONV_PARAMS);
         for ((y, &sv), row) in o.iter_mut().zip(s0).zip(rows) {
@@ -445,13 +528,13 @@ fn conv2d_dot(d: Dot, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weig
 }
 
 #[allow(clippy::too_many_arguments)]
-fn lstm_gates_dot(d: Dot, x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+fn lstm_gates_dot(d: Dot, packed: Option<Packed<'_>>, x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
     let channels = h.channels;
     ensure(channels > 0 && params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
     let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 4 * channels, act: Activation::None };
     let (mut buf, mut ext) = ([0i8; BUF_BYTES], [0i32; MAX_EXTRA]);
     let n = gates.len();
-    let done = conv_sums(d, &[x, h], &g, false, weights, y0, n, &mut buf, &mut ext, |obase, co0, nco, s0, s1| {
+    let done = conv_sums(d, packed, &[x, h], &g, false, weights, y0, n, &mut buf, &mut ext, |obase, co0, nco, s0, s1| {
         let o = &mut gates[obase + co0..obase + co0 + nco];
         let rows = params[co0 * LSTM_PARAMS..(co0 + nco) * LSTM_PARAMS].chunks_exact(LSTM_PARAMS);
         for (((y, &a), &b), row) in o.iter_mut().zip(s0).zip(s1).zip(rows) {
@@ -471,7 +554,7 @@ fn disparity_head_dot(d: Dot, x: QSource<'_>, hw: (usize, usize), kernel: usize,
     let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 1, act: Activation::None };
     let (mut buf, mut ext) = ([0i8; BUF_BYTES], [0i32; MAX_EXTRA]);
     let n = out.len();
-    let done = conv_sums(d, &[x], &g, false, weights, y0, n, &mut buf, &mut ext, |obase, _, _, s0, _| {
+    let done = conv_sums(d, None, &[x], &g, false, weights, y0, n, &mut buf, &mut ext, |obase, _, _, s0, _| {
         out[obase] = int8::disparity_output(params, s0[0] as i64);
     })?;
     if done {
@@ -492,7 +575,7 @@ pub fn conv2d_neondot(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weig
 #[allow(clippy::too_many_arguments)]
 pub fn conv2d_rows_neondot(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
     match Dot::new() {
-        Some(d) => conv2d_dot(d, src, g, transposed, weights, params, zp_out, y0, out),
+        Some(d) => conv2d_dot(d, None, src, g, transposed, weights, params, zp_out, y0, out),
         None => int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out),
     }
 }
@@ -520,7 +603,26 @@ pub fn conv_lstm_neondot(
 #[allow(clippy::too_many_arguments)]
 pub fn lstm_gates_rows_neondot(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
     match Dot::new() {
-        Some(d) => lstm_gates_dot(d, x, h, hw, kernel, weights, params, y0, gates),
+        Some(d) => lstm_gates_dot(d, None, x, h, hw, kernel, weights, params, y0, gates),
+        None => int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates),
+    }
+}
+
+/// [`int8::conv2d_i8_rows_packed`] on NEON with `sdot`: each group's weight vectors are loaded
+/// from `packed` as they are (the plain weights when `packed` does not fit the layer).
+#[allow(clippy::too_many_arguments)]
+pub fn conv2d_rows_packed_neondot(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
+    match Dot::new() {
+        Some(d) => conv2d_dot(d, Packed::new(g.kernel, g.cout, &[src.channels], packed), src, g, transposed, weights, params, zp_out, y0, out),
+        None => int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out),
+    }
+}
+
+/// [`int8::lstm_gates_i8_rows_packed`] on NEON with `sdot` (as [`conv2d_rows_packed_neondot`]).
+#[allow(clippy::too_many_arguments)]
+pub fn lstm_gates_rows_packed_neondot(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+    match Dot::new() {
+        Some(d) => lstm_gates_dot(d, Packed::new(kernel, 4 * h.channels, &[x.channels, h.channels], packed), x, h, hw, kernel, weights, params, y0, gates),
         None => int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates),
     }
 }
@@ -550,7 +652,7 @@ mod tests {
         let (mut buf, mut ext) = ([0i8; BUF_BYTES], [0i32; MAX_EXTRA]);
         let (mut n, mut at) = (0, 0);
         let len = g.out_hw.0 * g.out_hw.1 * g.cout;
-        let ok = conv_sums(d, srcs, g, transposed, weights, 0, len, &mut buf, &mut ext, |obase, co0, nco, s0, _| {
+        let ok = conv_sums(d, None, srcs, g, transposed, weights, 0, len, &mut buf, &mut ext, |obase, co0, nco, s0, _| {
             n += nco;
             if (obase + co0..obase + co0 + nco).contains(&probe) {
                 at = s0[probe - obase - co0];

@@ -32,6 +32,7 @@ use super::cpu;
 use super::int8::{self as vnni, ConvRq, GateRq, Micro, Sums, Tile, CO_BLOCK, IDX_NV1, MAX_NP};
 use crate::kernels::conv::ConvGeometry;
 use crate::kernels::int8::{LstmStats, QSource};
+use crate::kernels::packed::PackShape;
 use crate::kernels::{ensure, ShapeError};
 
 /// Fewest channels of every source for a layer to run on AMX (otherwise: the VNNI kernels).
@@ -42,6 +43,9 @@ pub const MIN_CIN: usize = 16;
 pub const MIN_CLASS_PIXELS: usize = 64;
 /// B tiles (1 KiB each) of the stack cache of repacked weights: 192 KiB.
 pub const PACK_TILES: usize = 192;
+/// Most B tiles of one pass over the blob's packed weights (512 KiB, so a pass's weights stay in
+/// L2 while it runs over every output row).
+pub const PACKED_PASS_TILES: usize = 512;
 /// Most taps of one tile (7 x 7).
 const MAX_TAPS: usize = 49;
 
@@ -57,11 +61,12 @@ impl AmxCpu {
 }
 
 /// The AMX micro-kernel of one pass: the loaded tile configuration and the weights of the pass's
-/// output channels, repacked.
+/// output channels as B tiles (`bytes`: the pack's cache, or the blob's packed weights).
 #[derive(Clone, Copy)]
 pub(super) struct Amx<'a> {
     _tiles: &'a Tiles,
     pack: &'a Pack,
+    bytes: &'a [u8],
 }
 
 /// The tile configuration, loaded (palette 1: tmm0..7 all 16 rows of 64 bytes; tmm0..3 the
@@ -101,11 +106,33 @@ impl Drop for Tiles {
 #[repr(C, align(64))]
 struct BTile([[u8; 64]; 16]);
 
+/// Bytes of one B tile.
+const BTILE: usize = 1024;
+
+/// The stack cache of repacked B tiles.
+#[repr(C, align(64))]
+struct Cache([u8; PACK_TILES * BTILE]);
+
+/// Where the B tiles of a pass are.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Store {
+    /// Repacked into the stack cache by `Pack::fill`.
+    Cache,
+    /// The blob's packed weights (`crate::kernels::packed`), `Pack::use_packed`.
+    Packed,
+}
+
 /// A layer's weights for the output channels `co_lo .. co_hi` of one pass, as B tiles:
-/// tile `base_s + ((q * ncb + cb) * kbs_s + kb)` holds source `s`, tap `q`, output channels
-/// `co_lo + 16 cb ..` and input channels `64 kb ..` of that source.
+/// tile `base_s + q * tap_s + cb * blk_s + kb` holds source `s`, tap `q`, output channels
+/// `co_lo + 16 cb ..` and input channels `64 kb ..` of that source (in the cache `tap_s = ncb *
+/// kbs_s`, `blk_s = kbs_s`; in the blob's packed layout `tap_s = kbs_s`, `blk_s = K * K * kbs_s`).
 pub(super) struct Pack {
-    tiles: [BTile; PACK_TILES],
+    cache: Cache,
+    store: Store,
+    /// Per source: (tap stride, block stride) in tiles.
+    strides: [(usize, usize); 2],
+    /// Tiles the pass's store holds.
+    ntiles: usize,
     /// Input channels of the weight tensor (all sources), taps, output channels.
     cin_total: usize,
     kk: usize,
@@ -126,7 +153,7 @@ impl Pack {
     /// The pack of a layer with `srcs` and a `kernel` x `kernel` kernel; `rows`: merge the taps of
     /// each kernel row (one source only).
     fn new(kernel: usize, cout: usize, srcs: &[QSource<'_>], rows: bool) -> Pack {
-        let mut p = Pack { tiles: [BTile([[0; 64]; 16]); PACK_TILES], cin_total: 0, kk: kernel * kernel, cout, srcs: [(0, 0, 0, 0); 2], nsrc: srcs.len().min(2), co_lo: 0, co_hi: 0, ncb: 0, run: 1 };
+        let mut p = Pack { cache: Cache([0; PACK_TILES * BTILE]), store: Store::Cache, strides: [(0, 0); 2], ntiles: 0, cin_total: 0, kk: kernel * kernel, cout, srcs: [(0, 0, 0, 0); 2], nsrc: srcs.len().min(2), co_lo: 0, co_hi: 0, ncb: 0, run: 1 };
         let run = if rows && srcs.len() == 1 { kernel.max(1) } else { 1 };
         for (i, x) in srcs.iter().take(2).enumerate() {
             let c = run.saturating_mul(x.channels);
@@ -168,7 +195,10 @@ impl Pack {
         if base > PACK_TILES {
             return false;
         }
-        (self.co_lo, self.co_hi, self.ncb) = (lo, hi, ncb);
+        (self.co_lo, self.co_hi, self.ncb, self.store, self.ntiles) = (lo, hi, ncb, Store::Cache, PACK_TILES);
+        for i in 0..self.nsrc {
+            self.strides[i] = (ncb * self.srcs[i].3, self.srcs[i].3);
+        }
         // SAFETY: the table is 64 bytes; unaligned load.
         let idx = unsafe { _mm512_loadu_si512(IDX_NV1.as_ptr().cast()) };
         for si in 0..self.nsrc {
@@ -179,7 +209,8 @@ impl Pack {
                     let co = lo + 16 * cb;
                     let n = (hi - co).min(16);
                     for kb in 0..kbs {
-                        let tile = &mut self.tiles[base + (q * ncb + cb) * kbs + kb];
+                        let t = base + (q * ncb + cb) * kbs + kb;
+                        let Ok(tile) = bytemuck::try_from_bytes_mut::<[u8; BTILE]>(&mut self.cache.0[t * BTILE..][..BTILE]) else { return false };
                         // SAFETY: `_cpu` proves AVX-512 F, BW, VL, VBMI. Rows `wr .. wr + cin` end at
                         // `(q + 1) * cin_total` at most, so with `kk * cin_total * cout <=
                         // weights.len()` (checked above) every row is inside `weights` at channels
@@ -189,6 +220,30 @@ impl Pack {
                 }
             }
         }
+        true
+    }
+
+    /// Points the pass for output channels `lo .. hi` (`lo` a multiple of 16) at the blob's packed
+    /// weights `packed` of `shape`; `false`, having changed nothing the kernels read, when they do
+    /// not match this layer (merged taps, another shape or length).
+    fn use_packed(&mut self, shape: &PackShape, packed: &[i8], lo: usize, hi: usize) -> bool {
+        let ok = self.run == 1
+            && shape.sources == self.nsrc
+            && shape.kernel * shape.kernel == self.kk
+            && shape.cout == self.cout
+            && (0..self.nsrc).all(|i| shape.channels[i] == self.srcs[i].1 && shape.cin_blocks(i) == self.srcs[i].3)
+            && shape.bytes() == Some(packed.len())
+            && lo.is_multiple_of(16)
+            && lo < hi
+            && hi <= self.cout;
+        let Some(ntiles) = shape.tiles().filter(|_| ok) else { return false };
+        let ncb = (hi - lo).div_ceil(16);
+        for i in 0..self.nsrc {
+            let kbs = self.srcs[i].3;
+            self.srcs[i].2 = shape.tile(i, lo / 16, 0, 0);
+            self.strides[i] = (kbs, self.kk * kbs);
+        }
+        (self.co_lo, self.co_hi, self.ncb, self.store, self.ntiles) = (lo, hi, ncb, Store::Packed, ntiles);
         true
     }
 }
@@ -202,10 +257,10 @@ impl Pack {
 /// of a tensor with `cout` channels per row, and that row and the next `cin - 1` are readable at
 /// channels `co .. co + n`; `n <= 16`; `64 kb < cin`.
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vbmi")]
-unsafe fn pack_b(wrow: *const i8, cout: usize, cin: usize, kb: usize, n: usize, idx: __m512i, out: &mut BTile) {
+unsafe fn pack_b(wrow: *const i8, cout: usize, cin: usize, kb: usize, n: usize, idx: __m512i, out: &mut [u8; BTILE]) {
     let ngroups = (cin - 64 * kb).div_ceil(4).min(16);
     let mask: u64 = (1u64 << n) - 1;
-    for (r, row) in out.0.iter_mut().enumerate() {
+    for (r, row) in out.chunks_exact_mut(64).enumerate() {
         let v = if r < ngroups {
             let g = 16 * kb + r;
             let nrows = (cin - 4 * g).min(4);
@@ -215,23 +270,23 @@ unsafe fn pack_b(wrow: *const i8, cout: usize, cin: usize, kb: usize, n: usize, 
         } else {
             _mm512_setzero_si512()
         };
-        // SAFETY: `row` is 64 bytes, 64-byte aligned (the tile's alignment and row size).
-        unsafe { _mm512_store_si512(row.as_mut_ptr().cast(), v) };
+        // SAFETY: `row` is 64 bytes (unaligned store).
+        unsafe { _mm512_storeu_si512(row.as_mut_ptr().cast(), v) };
     }
 }
 
 /// The AMX tile: `np` pixels by `nco` output channels over the tile's taps, into rows `0 .. np`
-/// of `out` (rows `np .. 16` get values of no meaning). `bt[i]`: the pack's tile of tap `i`, this
-/// tile's first block of 16 output channels and input block 0; the tile of block `cb` and input
-/// block `kb` is `bt[i] + cb * kbs + kb`. With fewer than 16 pixels the activation rows are copied
+/// of `out` (rows `np .. 16` get values of no meaning). `bt[i]`: the B tile (index into `bytes`) of
+/// tap `i`, this tile's first block of 16 output channels and input block 0; the tile of block `cb`
+/// and input block `kb` is `bt[i] + cb * blk + kb`. With fewer than 16 pixels the activation rows are copied
 /// to a 16-row staging tile first, so no row past the window is read.
 ///
 /// # Safety
 /// The tile configuration of `Tiles` is loaded; `check` returned these `bt` for `t`.
-unsafe fn amx_tile(t: &Tile<'_, u8>, pack: &Pack, bt: &[usize], out: &mut Sums) {
+unsafe fn amx_tile(t: &Tile<'_, u8>, bytes: &[u8], bt: &[usize], blk: usize, out: &mut Sums) {
     let ncb = t.nco.div_ceil(16);
     let kbs = t.cin.div_ceil(64);
-    let tiles = pack.tiles.as_ptr();
+    let tiles = bytes.as_ptr();
     let mut stage = BTile([[0; 64]; 16]);
     // SAFETY: the configuration is loaded (the contract); register-only.
     unsafe { asm!("tilezero tmm0", "tilezero tmm1", "tilezero tmm2", "tilezero tmm3", options(nostack, nomem, preserves_flags)) };
@@ -248,11 +303,11 @@ unsafe fn amx_tile(t: &Tile<'_, u8>, pack: &Pack, bt: &[usize], out: &mut Sums) 
             };
             // SAFETY: with 16 pixels, `check` verified that for every pixel `j < 16` the 64 bytes
             // at `a + j * pstep` are inside `buf` (tmm4: 16 rows of 64 bytes); otherwise tmm4 reads
-            // the 16 rows of `stage`. The pack's tiles `b0 + cb * kbs + kb` (`cb < ncb`) exist
+            // the 16 rows of `stage`. The tiles `b0 + cb * blk + kb` (`cb < ncb`) are inside `bytes`
             // (`check`; each 16 rows of 64 bytes, stride 64). The products accumulate in tmm0..3.
             unsafe {
                 asm!("tileloadd tmm4, [{a} + {s} * 1]", a = in(reg) ap, s = in(reg) stride, options(nostack, readonly, preserves_flags));
-                let b = |cb: usize| tiles.add(b0 + cb * kbs + kb).cast::<u8>();
+                let b = |cb: usize| tiles.add((b0 + cb * blk + kb) * BTILE);
                 asm!("tileloadd tmm5, [{b} + {s} * 1]", "tdpbssd tmm0, tmm4, tmm5", b = in(reg) b(0), s = in(reg) 64usize, options(nostack, readonly, preserves_flags));
                 if ncb > 1 {
                     asm!("tileloadd tmm6, [{b} + {s} * 1]", "tdpbssd tmm1, tmm4, tmm6", b = in(reg) b(1), s = in(reg) 64usize, options(nostack, readonly, preserves_flags));
@@ -285,9 +340,10 @@ unsafe fn amx_tile(t: &Tile<'_, u8>, pack: &Pack, bt: &[usize], out: &mut Sums) 
 }
 
 /// Checks every access of `amx_tile` for `t`: `vnni::validate`'s (tile shape, buffer and
-/// weight bounds), the activation rows (whole blocks of 64 bytes), and that the pack holds every
-/// tap's weights for the tile's channels; returns each tap's first pack tile in `bt`.
-fn check(t: &Tile<'_, u8>, pack: &Pack, bt: &mut [usize; MAX_TAPS]) -> Result<(), ShapeError> {
+/// weight bounds), the activation rows (whole blocks of 64 bytes), and that `bytes` holds every
+/// tap's B tiles for the tile's channels; returns each tap's first tile in `bt` and the stride of
+/// output blocks.
+fn check(t: &Tile<'_, u8>, pack: &Pack, bytes: &[u8], bt: &mut [usize; MAX_TAPS]) -> Result<usize, ShapeError> {
     vnni::validate(t, 1, CO_BLOCK, MAX_NP)?;
     ensure(t.taps.len() <= MAX_TAPS && pack.cin_total > 0 && t.cout == pack.cout)?;
     let kbs = t.cin.div_ceil(64);
@@ -296,17 +352,21 @@ fn check(t: &Tile<'_, u8>, pack: &Pack, bt: &mut [usize; MAX_TAPS]) -> Result<()
     ensure(t.co0 >= pack.co_lo && (t.co0 - pack.co_lo).is_multiple_of(16) && t.co0 + t.nco <= pack.co_hi)?;
     let cb0 = (t.co0 - pack.co_lo) / 16;
     let ncb = t.nco.div_ceil(16);
-    ensure(cb0 + ncb <= pack.ncb)?;
+    ensure(cb0 + ncb <= pack.ncb && pack.ntiles.checked_mul(BTILE).is_some_and(|n| n <= bytes.len()))?;
+    let mut blk = 0;
     for (&(wr, bo), b) in t.taps.iter().zip(bt.iter_mut()) {
         ensure(bo.saturating_add(span) <= t.buf.len())?;
         let (q, off) = (wr / pack.cin_total, wr % pack.cin_total);
-        let Some(&(_, _, base, skbs)) = pack.srcs[..pack.nsrc].iter().find(|s| s.0 == off && s.1 == t.cin) else { return Err(ShapeError) };
-        ensure(q < pack.kk && skbs == kbs)?;
-        *b = base + (q * pack.ncb + cb0) * kbs;
+        let Some(si) = pack.srcs[..pack.nsrc].iter().position(|s| s.0 == off && s.1 == t.cin) else { return Err(ShapeError) };
+        let (base, skbs) = (pack.srcs[si].2, pack.srcs[si].3);
+        let (tap, sblk) = pack.strides[si];
+        ensure(q < pack.kk && skbs == kbs && (blk == 0 || blk == sblk))?;
+        blk = sblk;
+        *b = base + q * tap + cb0 * blk;
         // The last tile read: block cb0 + ncb - 1, input block kbs - 1.
-        ensure(*b + (ncb - 1) * kbs + kbs <= PACK_TILES)?;
+        ensure(*b + (ncb - 1) * blk + kbs <= pack.ntiles)?;
     }
-    Ok(())
+    Ok(blk)
 }
 
 impl Micro for Amx<'_> {
@@ -323,6 +383,24 @@ impl Micro for Amx<'_> {
     }
     fn co_range(self, _cout: usize) -> (usize, usize) {
         (self.pack.co_lo, self.pack.co_hi)
+    }
+    fn tap_sums(self, src: usize, q: usize, ts: &mut [i32]) -> bool {
+        // From the pass's B tiles (cache or blob), unless the taps are merged.
+        let p = self.pack;
+        if p.run != 1 || src >= p.nsrc || q >= p.kk || ts.len() != p.co_hi - p.co_lo {
+            return false;
+        }
+        let (base, kbs) = (p.srcs[src].2, p.srcs[src].3);
+        let (tap, blk) = p.strides[src];
+        for (cb, chunk) in ts.chunks_mut(16).enumerate() {
+            let t = base + q * tap + cb * blk;
+            if t + kbs > p.ntiles {
+                return false;
+            }
+            let Some(v) = vnni::column_sums(self.bytes, t * BTILE, 16 * kbs) else { return false };
+            chunk.copy_from_slice(&v[..chunk.len()]);
+        }
+        true
     }
     fn tile(self, t: &Tile<'_, u8>, out: &mut Sums) -> Result<(), ShapeError> {
         let mut bt = [0usize; MAX_TAPS];
@@ -341,15 +419,15 @@ impl Micro for Amx<'_> {
             }
             let c = run * t.cin;
             let t = Tile { buf: t.buf, taps: &merged[..t.taps.len() / run], pix0: t.pix0, pstep: t.pstep, groups: c, cin: c, w: t.w, cout: t.cout, co0: t.co0, nco: t.nco, np: t.np };
-            check(&t, self.pack, &mut bt)?;
+            let blk = check(&t, self.pack, self.bytes, &mut bt)?;
             // SAFETY: as below, for the merged tile.
-            unsafe { amx_tile(&t, self.pack, &bt[..t.taps.len()], out) };
+            unsafe { amx_tile(&t, self.bytes, &bt[..t.taps.len()], blk, out) };
             return Ok(());
         }
-        check(t, self.pack, &mut bt)?;
+        let blk = check(t, self.pack, self.bytes, &mut bt)?;
         // SAFETY: `self` holds a `Tiles`, so the configuration is loaded; `check` just verified
         // every access the tile makes and computed `bt`.
-        unsafe { amx_tile(t, self.pack, &bt[..t.taps.len()], out) };
+        unsafe { amx_tile(t, self.bytes, &bt[..t.taps.len()], blk, out) };
         Ok(())
     }
     fn conv_out(self, rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
@@ -372,7 +450,46 @@ impl Micro for Amx<'_> {
 /// Runs `pass` once per group of output channels whose repacked weights fit the cache; `false`
 /// (the caller runs another kernel) when not even 16 channels fit, the weights do not match the
 /// layer, or a pass found the layer outside the driver's limits.
-fn passes(cpu: AmxCpu, kernel: usize, cout: usize, srcs: &[QSource<'_>], rows: bool, weights: &[i8], mut pass: impl FnMut(Amx<'_>) -> Result<bool, ShapeError>) -> Result<bool, ShapeError> {
+///
+/// With `packed` (the blob's packed weights, when they match the layer) the tiles are read from
+/// there instead, in passes of at most [`PACKED_PASS_TILES`] tiles (which stay in L2 while the
+/// pass runs over every output row).
+#[allow(clippy::too_many_arguments)]
+fn passes(
+    cpu: AmxCpu,
+    kernel: usize,
+    cout: usize,
+    srcs: &[QSource<'_>],
+    rows: bool,
+    weights: &[i8],
+    packed: Option<&[i8]>,
+    mut pass: impl FnMut(Amx<'_>) -> Result<bool, ShapeError>,
+) -> Result<bool, ShapeError> {
+    let channels: [usize; 2] = core::array::from_fn(|i| srcs.get(i).map_or(0, |x| x.channels));
+    let shape = packed.and_then(|_| PackShape::new(kernel, cout, &channels[..srcs.len().min(2)]));
+    if let (Some(p), Some(shape)) = (packed, shape) {
+        let mut pack = Pack::new(kernel, cout, srcs, false);
+        let per_block: usize = (0..shape.sources).map(|i| kernel * kernel * shape.cin_blocks(i)).sum();
+        let n = (PACKED_PASS_TILES / per_block.max(1)).clamp(1, shape.cout_blocks());
+        let per_pass = 16 * if n >= 4 { n - n % 4 } else { n };
+        let bytes: &[u8] = bytemuck::cast_slice(p);
+        if pack.use_packed(&shape, p, 0, cout.min(per_pass)) {
+            let mut lo = 0;
+            while lo < cout {
+                let hi = cout.min(lo + per_pass);
+                if !pack.use_packed(&shape, p, lo, hi) {
+                    return Ok(false);
+                }
+                let tiles = Tiles::load(cpu);
+                if !pass(Amx { _tiles: &tiles, pack: &pack, bytes })? {
+                    return Ok(false);
+                }
+                drop(tiles);
+                lo = hi;
+            }
+            return Ok(true);
+        }
+    }
     let mut pack = Pack::new(kernel, cout, srcs, rows);
     let per_pass = 16 * pack.blocks_per_pass();
     if per_pass == 0 || cout == 0 {
@@ -385,7 +502,7 @@ fn passes(cpu: AmxCpu, kernel: usize, cout: usize, srcs: &[QSource<'_>], rows: b
             return Ok(false);
         }
         let tiles = Tiles::load(cpu);
-        if !pass(Amx { _tiles: &tiles, pack: &pack })? {
+        if !pass(Amx { _tiles: &tiles, pack: &pack, bytes: &pack.cache.0 })? {
             return Ok(false);
         }
         drop(tiles);
@@ -404,6 +521,18 @@ pub fn conv2d_amx(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights:
 /// [`MIN_CIN`] input channels or weights too large for the cache).
 #[allow(clippy::too_many_arguments)]
 pub fn conv2d_rows_amx(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
+    conv2d_rows_amx_with(src, g, transposed, weights, None, params, zp_out, y0, out)
+}
+
+/// [`crate::kernels::int8::conv2d_i8_rows_packed`] on AMX-INT8: the B tiles come straight from
+/// `packed` when it matches the layer (otherwise as [`conv2d_rows_amx`]).
+#[allow(clippy::too_many_arguments)]
+pub fn conv2d_rows_packed_amx(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
+    conv2d_rows_amx_with(src, g, transposed, weights, Some(packed), params, zp_out, y0, out)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn conv2d_rows_amx_with(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: Option<&[i8]>, params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
     // A conv's taps of one kernel row are merged (their window bytes are contiguous); a transposed
     // conv's are not (a class's taps are `s` columns apart in the kernel).
     let rows = !transposed;
@@ -413,7 +542,7 @@ pub fn conv2d_rows_amx(src: QSource<'_>, g: &ConvGeometry, transposed: bool, wei
     let class_pixels = (out.len() / g.cout.max(1)) / g.stride.saturating_mul(g.stride).max(1);
     let small_transposed = transposed && class_pixels < MIN_CLASS_PIXELS;
     if let Some(cpu) = AmxCpu::new().filter(|_| k_eff >= MIN_CIN && !small_transposed) {
-        if passes(cpu, g.kernel, g.cout, &[src], rows, weights, |m| vnni::conv2d_pass(m, src, g, transposed, weights, params, zp_out, y0, out))? {
+        if passes(cpu, g.kernel, g.cout, &[src], rows, weights, packed, |m| vnni::conv2d_pass(m, src, g, transposed, weights, params, zp_out, y0, out))? {
             return Ok(());
         }
     }
@@ -441,8 +570,20 @@ pub fn conv_lstm_amx(
 /// channels in x or h or weights too large for the cache).
 #[allow(clippy::too_many_arguments)]
 pub fn lstm_gates_rows_amx(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+    lstm_gates_rows_amx_with(x, h, hw, kernel, weights, None, params, y0, gates)
+}
+
+/// [`crate::kernels::int8::lstm_gates_i8_rows_packed`] on AMX-INT8: the B tiles come straight from
+/// `packed` when it matches the layer (otherwise as [`lstm_gates_rows_amx`]).
+#[allow(clippy::too_many_arguments)]
+pub fn lstm_gates_rows_packed_amx(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+    lstm_gates_rows_amx_with(x, h, hw, kernel, weights, Some(packed), params, y0, gates)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn lstm_gates_rows_amx_with(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], packed: Option<&[i8]>, params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
     if let Some(cpu) = AmxCpu::new().filter(|_| x.channels >= MIN_CIN && h.channels >= MIN_CIN) {
-        if passes(cpu, kernel, 4 * h.channels, &[x, h], false, weights, |m| vnni::lstm_gates_pass(m, x, h, hw, kernel, weights, params, y0, gates))? {
+        if passes(cpu, kernel, 4 * h.channels, &[x, h], false, weights, packed, |m| vnni::lstm_gates_pass(m, x, h, hw, kernel, weights, params, y0, gates))? {
             return Ok(());
         }
     }

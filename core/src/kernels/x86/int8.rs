@@ -33,6 +33,7 @@ use core::arch::x86_64::*;
 use super::cpu;
 use crate::kernels::conv::ConvGeometry;
 use crate::kernels::int8::{self, LstmStats, QSource, CONV_PARAMS, LSTM_PARAMS};
+use crate::kernels::packed::{PackShape, TILE_BYTES};
 use crate::kernels::{ensure, ShapeError};
 use crate::layer::Activation;
 
@@ -104,6 +105,12 @@ pub(super) trait Micro: Copy {
     /// unless the micro-kernel works on a part of the channels at a time.
     fn co_range(self, cout: usize) -> (usize, usize) {
         (0, cout)
+    }
+    /// Writes `ts[c] = sum over ci of w[q, ci, co_lo + c]` for source `src` (its channels), tap `q`
+    /// and the pass's channels `co_lo .. co_lo + ts.len()` from the micro-kernel's own weight store,
+    /// or returns `false` (the driver then sums the plain weights, the same integers).
+    fn tap_sums(self, _src: usize, _q: usize, _ts: &mut [i32]) -> bool {
+        false
     }
     /// Encodes one activation.
     fn enc(x: i8) -> Self::E;
@@ -778,6 +785,7 @@ fn conv_sums<M: Micro>(
     }
     let (co_lo, co_hi) = m.co_range(cout);
     let co_hi = co_hi.min(cout);
+    let co_lo = co_lo.min(co_hi);
     let ncls = if transposed { s } else { 1 };
     if nsrc * ncls * ncls * cout > MAX_EXTRA {
         return Ok(false);
@@ -814,12 +822,15 @@ fn conv_sums<M: Micro>(
                 if (0..ncls).all(|cy| (0..ncls).all(|cx| coef(cy, cx) == 0)) {
                     continue; // this tap adds nothing to any class
                 }
-                let ts = &mut ts[..cout];
-                ts.fill(0);
-                let row0 = (ky * k + kx) * cin_total + ci_off;
-                for r in weights[row0 * cout..(row0 + x.channels) * cout].chunks_exact(cout) {
-                    for (a, &wv) in ts.iter_mut().zip(r) {
-                        *a += wv as i32; // |sum| <= 128 * Cin: no overflow
+                // Only the pass's channels: a pass reads no other.
+                let ts = &mut ts[co_lo..co_hi];
+                if !m.tap_sums(si, ky * k + kx, ts) {
+                    ts.fill(0);
+                    let row0 = (ky * k + kx) * cin_total + ci_off;
+                    for r in weights[row0 * cout..(row0 + x.channels) * cout].chunks_exact(cout) {
+                        for (a, &wv) in ts.iter_mut().zip(&r[co_lo..co_hi]) {
+                            *a += wv as i32; // |sum| <= 128 * Cin: no overflow
+                        }
                     }
                 }
                 for cy in 0..ncls {
@@ -828,7 +839,7 @@ fn conv_sums<M: Micro>(
                         if coef == 0 {
                             continue;
                         }
-                        let e = &mut ext[((si * ncls + cy) * ncls + cx) * cout..][..cout];
+                        let e = &mut ext[((si * ncls + cy) * ncls + cx) * cout + co_lo..][..co_hi - co_lo];
                         for (a, &t) in e.iter_mut().zip(ts.iter()) {
                             *a = a.wrapping_add(coef.wrapping_mul(t));
                         }
@@ -1175,3 +1186,228 @@ macro_rules! entry_points {
 
 entry_points!(Vnni, "AVX-512 VNNI", conv2d_avx512vnni, conv2d_rows_avx512vnni, conv_lstm_avx512vnni, lstm_gates_rows_avx512vnni, disparity_head_avx512vnni, disparity_head_rows_avx512vnni);
 entry_points!(Avx2, "AVX2", conv2d_avx2, conv2d_rows_avx2, conv_lstm_avx2, lstm_gates_rows_avx2, disparity_head_avx2, disparity_head_rows_avx2);
+
+/// [`int8::conv2d_i8_rows_packed`] on AVX2 (reads the plain weights: its `vpmaddwd` operands are
+/// pairs of i16, not the packed groups of 4 bytes).
+#[allow(clippy::too_many_arguments)]
+pub fn conv2d_rows_packed_avx2(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], _packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
+    conv2d_rows_avx2(src, g, transposed, weights, params, zp_out, y0, out)
+}
+
+/// [`int8::lstm_gates_i8_rows_packed`] on AVX2 (reads the plain weights, as
+/// [`conv2d_rows_packed_avx2`]).
+#[allow(clippy::too_many_arguments)]
+pub fn lstm_gates_rows_packed_avx2(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], _packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+    lstm_gates_rows_avx2(x, h, hw, kernel, weights, params, y0, gates)
+}
+
+/// [`int8::conv2d_i8_rows_packed`] on AVX-512 VNNI: the weight operands are loaded from `packed`
+/// as they are, in passes over groups of output channels ([`packed_passes`]); without matching
+/// packed weights, [`conv2d_rows_avx512vnni`].
+#[allow(clippy::too_many_arguments)]
+pub fn conv2d_rows_packed_avx512vnni(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
+    if let (Some(v), Some(shape)) = (Vnni::new(), PackShape::new(g.kernel, g.cout, &[src.channels])) {
+        if packed_passes(v, &shape, packed, |m| conv2d_pass(m, src, g, transposed, weights, params, zp_out, y0, out))? {
+            return Ok(());
+        }
+    }
+    conv2d_rows_avx512vnni(src, g, transposed, weights, params, zp_out, y0, out)
+}
+
+/// [`int8::lstm_gates_i8_rows_packed`] on AVX-512 VNNI (as [`conv2d_rows_packed_avx512vnni`]).
+#[allow(clippy::too_many_arguments)]
+pub fn lstm_gates_rows_packed_avx512vnni(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
+    if let (Some(v), Some(shape)) = (Vnni::new(), PackShape::new(kernel, 4 * h.channels, &[x.channels, h.channels])) {
+        if packed_passes(v, &shape, packed, |m| lstm_gates_pass(m, x, h, hw, kernel, weights, params, y0, gates))? {
+            return Ok(());
+        }
+    }
+    lstm_gates_rows_avx512vnni(x, h, hw, kernel, weights, params, y0, gates)
+}
+
+/// Most packed tiles (1 KiB each) of one pass of [`VnniPacked`]: 512 KiB, so a pass's weights stay
+/// in L2 while the driver runs over every output row of the band.
+pub const VNNI_PACKED_PASS_TILES: usize = 512;
+
+/// Runs `pass` once per group of output channels (multiples of 64 where at least 64 fit
+/// [`VNNI_PACKED_PASS_TILES`]); `Ok(false)` (nothing written) when `packed` does not have the
+/// shape's length or a pass found the layer outside the driver's limits.
+fn packed_passes(v: Vnni, shape: &PackShape, packed: &[i8], mut pass: impl FnMut(VnniPacked<'_>) -> Result<bool, ShapeError>) -> Result<bool, ShapeError> {
+    if shape.bytes() != Some(packed.len()) {
+        return Ok(false);
+    }
+    let per_block: usize = (0..shape.sources).map(|i| shape.kernel * shape.kernel * shape.cin_blocks(i)).sum();
+    let n = (VNNI_PACKED_PASS_TILES / per_block.max(1)).clamp(1, shape.cout_blocks());
+    let per_pass = 16 * if n >= 4 { n - n % 4 } else { n };
+    let mut lo = 0;
+    while lo < shape.cout {
+        let hi = shape.cout.min(lo + per_pass);
+        if !pass(VnniPacked { _v: v, shape: *shape, packed, lo, hi })? {
+            return Ok(false);
+        }
+        lo = hi;
+    }
+    Ok(true)
+}
+
+/// The VNNI micro-kernel reading the blob's packed weights (`crate::kernels::packed`) for the output
+/// channels `lo .. hi` of one pass: each 64-byte row of a tile is one `vpdpbusd` weight operand (16
+/// output channels x 4 input channels), so no interleave runs. Buffer, encoding and output steps
+/// are [`Vnni`]'s.
+#[derive(Clone, Copy)]
+struct VnniPacked<'a> {
+    _v: Vnni,
+    shape: PackShape,
+    packed: &'a [i8],
+    lo: usize,
+    hi: usize,
+}
+
+impl VnniPacked<'_> {
+    /// Checks every access of `vnni_packed_tile` for `t` with `NV` vectors and returns each tap's
+    /// first packed byte (output block `co0 / 16`, input group 0) and the bytes from one output block
+    /// to the next.
+    fn check(&self, t: &Tile<'_, u8>, nv: usize, np: usize, first: &mut [usize; MAX_TAPS]) -> Result<usize, ShapeError> {
+        validate(t, 4, 16 * nv, np)?;
+        let sh = &self.shape;
+        let cin_total: usize = sh.channels[..sh.sources].iter().sum();
+        let kk = sh.kernel * sh.kernel;
+        ensure(t.taps.len() <= MAX_TAPS && t.cout == sh.cout && t.co0.is_multiple_of(16) && t.nco.div_ceil(16) == nv && cin_total > 0)?;
+        let b0 = t.co0 / 16;
+        ensure(b0 + nv <= sh.cout_blocks())?;
+        let mut blk = 0;
+        for (&(wr, _), f) in t.taps.iter().zip(first.iter_mut()) {
+            let (q, off) = (wr / cin_total, wr % cin_total);
+            let s = if off == 0 && sh.channels[0] == t.cin { 0 } else if sh.sources == 2 && off == sh.channels[0] && sh.channels[1] == t.cin { 1 } else { return Err(ShapeError) };
+            let kbs = sh.cin_blocks(s);
+            ensure(q < kk && t.groups <= 16 * kbs)?;
+            blk = kk * kbs * TILE_BYTES;
+            *f = sh.tile(s, b0, q, 0) * TILE_BYTES;
+            // The last byte read: block b0 + nv - 1, group groups - 1.
+            ensure(*f + (nv - 1) * blk + t.groups * 64 <= self.packed.len())?;
+        }
+        Ok(blk)
+    }
+}
+
+/// Per lane `c`, the sum of the 4 signed bytes `4c .. 4c + 4` over `rows` consecutive 64-byte rows
+/// of `bytes` starting at byte `at` (a packed tile's column sums: 16 output channels); `None` when
+/// the rows are not inside `bytes` or the CPU lacks AVX-512 VNNI.
+pub(super) fn column_sums(bytes: &[u8], at: usize, rows: usize) -> Option<[i32; 16]> {
+    if !cpu().avx512vnni || at.checked_add(rows.checked_mul(64)?)? > bytes.len() {
+        return None;
+    }
+    /// # Safety
+    /// The CPU runs AVX-512 F and VNNI; `rows` rows of 64 bytes from `p` are readable.
+    #[target_feature(enable = "avx512f,avx512vnni")]
+    unsafe fn sums(p: *const u8, rows: usize) -> [i32; 16] {
+        let (mut acc, ones) = (_mm512_setzero_si512(), _mm512_set1_epi8(1));
+        for r in 0..rows {
+            // SAFETY: row `r < rows` is readable (the contract); unaligned load.
+            acc = _mm512_dpbusd_epi32(acc, ones, unsafe { _mm512_loadu_si512(p.add(64 * r).cast()) });
+        }
+        let mut out = [0i32; 16];
+        // SAFETY: `out` is 64 bytes; unaligned store.
+        unsafe { _mm512_storeu_si512(out.as_mut_ptr().cast(), acc) };
+        out
+    }
+    // SAFETY: the features were detected and the bounds checked just above.
+    Some(unsafe { sums(bytes[at..].as_ptr(), rows) })
+}
+
+/// The VNNI tile on packed weights: `NV` vectors of 16 channels by `NP` pixels of accumulators;
+/// vector `v` lane `c` is output channel `co0 + 16 v + c`. `first[i]`: tap `i`'s packed byte of
+/// output block `co0 / 16`, group 0; block `v` is `blk` bytes further, group `g` `64 g` bytes.
+///
+/// # Safety
+/// The CPU runs the enabled features and `VnniPacked::check` returned `blk` and `first` for `t`.
+#[target_feature(enable = "avx512f,avx512bw,avx512vl,avx512vnni")]
+unsafe fn vnni_packed_tile<const NV: usize, const NP: usize>(t: &Tile<'_, u8>, packed: &[i8], first: &[usize], blk: usize, out: &mut Sums) {
+    let mut acc = [[_mm512_setzero_si512(); NV]; NP];
+    let (bp, wp) = (t.buf.as_ptr(), packed.as_ptr());
+    for (&(_, bo), &f) in t.taps.iter().zip(first) {
+        // SAFETY: `validate` checked `bo + pix0 + (np - 1) * pstep + 4 * groups <= buf.len()`, so every
+        // pixel pointer (pixels past `np` repeat pixel 0) and each 4-byte read at group `g < groups`
+        // stays inside `buf`; `check` verified `f + (NV - 1) * blk + 64 * groups <= packed.len()`.
+        unsafe {
+            let px: [*const u8; NP] = core::array::from_fn(|j| bp.add(bo + t.pix0 + if j < t.np { j * t.pstep } else { 0 }));
+            let w0 = wp.add(f);
+            for g in 0..t.groups {
+                let wv: [__m512i; NV] = core::array::from_fn(|v| _mm512_loadu_si512(w0.add(v * blk + 64 * g).cast()));
+                for j in 0..NP {
+                    let b = _mm512_set1_epi32(px[j].add(4 * g).cast::<i32>().read_unaligned());
+                    for v in 0..NV {
+                        acc[j][v] = _mm512_dpbusd_epi32(acc[j][v], b, wv[v]);
+                    }
+                }
+            }
+        }
+    }
+    for (j, row) in acc.iter().enumerate().take(t.np) {
+        for (v, &a) in row.iter().enumerate() {
+            // SAFETY: `out[j]` holds 64 i32 and `16 v + 16 <= 64`; unaligned store.
+            unsafe { _mm512_storeu_si512(out[j][16 * v..16 * v + 16].as_mut_ptr().cast(), a) };
+        }
+    }
+}
+
+impl Micro for VnniPacked<'_> {
+    type E = u8;
+    const GROUP: usize = 4;
+    const OFFSET: i64 = 128;
+    #[inline]
+    fn enc(x: i8) -> u8 {
+        (x as u8) ^ 0x80
+    }
+    fn co_range(self, _cout: usize) -> (usize, usize) {
+        (self.lo, self.hi)
+    }
+    fn tap_sums(self, src: usize, q: usize, ts: &mut [i32]) -> bool {
+        let sh = &self.shape;
+        if src >= sh.sources || q >= sh.kernel * sh.kernel || !self.lo.is_multiple_of(16) || self.lo + ts.len() > sh.cout {
+            return false;
+        }
+        let bytes: &[u8] = bytemuck::cast_slice(self.packed);
+        for (i, chunk) in ts.chunks_mut(16).enumerate() {
+            let at = sh.tile(src, self.lo / 16 + i, q, 0) * TILE_BYTES;
+            let Some(v) = column_sums(bytes, at, 16 * sh.cin_blocks(src)) else { return false };
+            chunk.copy_from_slice(&v[..chunk.len()]);
+        }
+        true
+    }
+    fn shape(remaining: usize) -> (usize, usize) {
+        if remaining > 48 {
+            (64, 6)
+        } else if remaining > 32 {
+            (48, 8)
+        } else if remaining > 16 {
+            (32, 12)
+        } else {
+            (16, 16)
+        }
+    }
+    fn tile(self, t: &Tile<'_, u8>, out: &mut Sums) -> Result<(), ShapeError> {
+        let (width, np) = Self::shape(t.nco);
+        let nv = width / 16;
+        let mut first = [0usize; MAX_TAPS];
+        let blk = self.check(t, nv, np, &mut first)?;
+        let f = &first[..t.taps.len()];
+        // SAFETY: `self` holds a `Vnni` (the CPU features, made only after detection) and `check`
+        // just verified every access the tile makes.
+        unsafe {
+            match nv {
+                4 => vnni_packed_tile::<4, 6>(t, self.packed, f, blk, out),
+                3 => vnni_packed_tile::<3, 8>(t, self.packed, f, blk, out),
+                2 => vnni_packed_tile::<2, 12>(t, self.packed, f, blk, out),
+                _ => vnni_packed_tile::<1, 16>(t, self.packed, f, blk, out),
+            }
+        }
+        Ok(())
+    }
+    fn conv_out(self, rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> bool {
+        self._v.conv_out(rq, sums, out)
+    }
+    fn gate_out(self, rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+        self._v.gate_out(rq, sx, sh, out)
+    }
+}
