@@ -93,6 +93,9 @@ fn tiers() -> Vec<FloatKernels> {
         if fast_expected && matches!(k.tier(), Tier::Avx512Vnni | Tier::Amx) {
             assert!(!k.is_reference(), "tier {} should carry the AVX-512 float kernels", k.tier());
         }
+        if k.tier() == Tier::NeonDot {
+            assert!(!k.is_reference(), "tier neondot should carry the NEON float kernels");
+        }
     }
     assert!(FloatKernels::for_tier(Tier::Scalar).unwrap().is_reference());
     println!("float tiers compared with scalar: {:?}", out.iter().map(|k| (k.tier().name(), !k.is_reference())).collect::<Vec<_>>());

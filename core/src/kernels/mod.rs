@@ -15,6 +15,7 @@
 
 pub mod activation;
 pub mod concat;
+pub mod float_tiles;
 pub mod conv;
 pub mod heads;
 pub mod int8;

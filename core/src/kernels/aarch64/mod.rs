@@ -10,6 +10,7 @@
 //! in an atomic (no locks; a race computes it twice, the same).
 #![allow(unsafe_code)]
 
+pub mod float;
 pub mod int8;
 pub mod peak;
 

@@ -23,35 +23,14 @@
 use core::arch::x86_64::*;
 
 use super::cpu;
-use crate::kernels::activation::apply_f32;
-use crate::kernels::conv::{self, ConvGeometry, Source};
-use crate::kernels::{ensure, f16, FloatElem, ShapeError};
+use crate::kernels::conv::{ConvGeometry, Source};
+use crate::kernels::float_tiles::{self as ft, Acc, Elem, FloatMicro, Tile};
+use crate::kernels::{ensure, f16, ShapeError};
 
-/// Most sources of one conv on the fast path (the ConvLSTM gate conv has two).
-pub const MAX_SRCS: usize = 2;
-/// Most taps (7 x 7) on the fast path.
-pub const MAX_TAPS: usize = 49;
 /// Output pixels sharing one weight load.
 pub const NP: usize = 6;
 /// Output channels of one tile (four zmm registers).
 const CO_BLOCK: usize = 64;
-
-/// The two storage types the kernels read. Sealed: only f32 and f16.
-pub trait Elem: FloatElem + private::Sealed {
-    /// Whether the storage is f16 (else f32).
-    const HALF: bool;
-}
-impl Elem for f32 {
-    const HALF: bool = false;
-}
-impl Elem for f16 {
-    const HALF: bool = true;
-}
-mod private {
-    pub trait Sealed {}
-    impl Sealed for f32 {}
-    impl Sealed for super::f16 {}
-}
 
 /// Whether this CPU runs the kernels here.
 fn usable() -> bool {
@@ -95,51 +74,13 @@ unsafe fn bcast<T: Elem>(p: *const T) -> __m512 {
     }
 }
 
-/// One tile: `np` output pixels by `n` output channels starting at `co0`. Validated by
-/// [`Tile::valid`] before [`micro`] reads memory through it.
-struct Tile<'a, T> {
-    srcs: &'a [Source<'a, T>],
-    /// Input pixels (`H * W`).
-    pixels: usize,
-    w: &'a [T],
-    bias: &'a [f32],
-    cin: usize,
-    cout: usize,
-    co0: usize,
-    n: usize,
-    /// Per tap: (weight offset of `[ky, kx, 0, 0]`, input pixel index of the tile's pixel 0).
-    taps: &'a [(usize, usize)],
-    /// Input pixels from one tile pixel to the next.
-    istep: usize,
-    np: usize,
-}
-
-impl<T> Tile<'_, T> {
-    /// Every read [`micro`] makes is in bounds: each source has `pixels` pixels, every tap's last
-    /// pixel is inside, every tap's weights `[cin, cout]` and the bias channels exist.
-    fn valid(&self) -> bool {
-        let Some(cc) = self.cin.checked_mul(self.cout) else { return false };
-        let srcs_ok = self.srcs.iter().all(|s| self.pixels.checked_mul(s.channels) == Some(s.data.len()))
-            && self.srcs.iter().map(|s| s.channels).sum::<usize>() == self.cin;
-        let taps_ok = self.taps.iter().all(|&(wt, pix)| {
-            let last = (self.np - 1).checked_mul(self.istep).and_then(|d| d.checked_add(pix));
-            matches!(last, Some(l) if l < self.pixels) && wt.checked_add(cc).is_some_and(|e| e <= self.w.len())
-        });
-        srcs_ok
-            && taps_ok
-            && self.np >= 1
-            && self.n >= 1
-            && self.co0.checked_add(self.n).is_some_and(|e| e <= self.cout && e <= self.bias.len())
-    }
-}
-
 /// The sums of one tile into `acc[p][0..n]`: `bias + sum_{taps, ci} x * w`, in the reference's order,
 /// `vmulps` then `vaddps`.
 ///
 /// # Safety
 /// AVX-512 F/BW/VL and F16C are present; `t.valid()`, `t.np == NP_`, `16 * (NV - 1) < t.n <= 16 * NV`.
 #[target_feature(enable = "avx512f,avx512bw,avx512vl,f16c")]
-unsafe fn micro<T: Elem, const NV: usize, const NP_: usize>(t: &Tile<'_, T>, acc: &mut [[f32; CO_BLOCK]; NP]) {
+unsafe fn micro<T: Elem, const NV: usize, const NP_: usize>(t: &Tile<'_, T>, acc: &mut Acc) {
     let last = t.n - 16 * (NV - 1);
     let last_mask: __mmask16 = if last >= 16 { 0xFFFF } else { (1u16 << last) - 1 };
     let mask = |v: usize| if v == NV - 1 { last_mask } else { 0xFFFF };
@@ -186,7 +127,7 @@ unsafe fn micro<T: Elem, const NV: usize, const NP_: usize>(t: &Tile<'_, T>, acc
 }
 
 /// Runs [`micro`] for `t` (validated here), choosing the instance by `t.n` and `t.np`.
-fn run_tile<T: Elem>(t: &Tile<'_, T>, acc: &mut [[f32; CO_BLOCK]; NP]) -> Result<(), ShapeError> {
+fn run_tile<T: Elem>(t: &Tile<'_, T>, acc: &mut Acc) -> Result<(), ShapeError> {
     ensure(usable() && t.valid() && t.n <= CO_BLOCK && (t.np == 1 || t.np == NP))?;
     let nv = t.n.div_ceil(16);
     // SAFETY: the features are present (`usable`), `t.valid()`, `np` is the instance's and
@@ -206,105 +147,30 @@ fn run_tile<T: Elem>(t: &Tile<'_, T>, acc: &mut [[f32; CO_BLOCK]; NP]) -> Result
     Ok(())
 }
 
-/// The shared driver of conv and transposed conv. `axis(o, kk, n)` is the input index output index
-/// `o` reads at kernel index `kk` (`None` for a skipped tap); `ostep` is the output step between a
-/// tile's pixels and `istep` the input step (conv: 1 and `s`; transposed: `s` and 1).
-#[allow(clippy::too_many_arguments)]
-fn drive<T: Elem>(
-    srcs: &[Source<'_, T>],
-    g: &ConvGeometry,
-    cin: usize,
-    weights: &[T],
-    bias: &[f32],
-    out: &mut [T],
-    axis: impl Fn(usize, usize, usize) -> Option<usize>,
-    ostep: usize,
-    istep: usize,
-) -> Result<(), ShapeError> {
-    let (h, w) = g.in_hw;
-    let (ho, wo) = g.out_hw;
-    let (k, cout) = (g.kernel, g.cout);
-    let pixels = h.checked_mul(w).ok_or(ShapeError)?;
-    let cc = cin.checked_mul(cout).ok_or(ShapeError)?;
-    // The checked sizes bound every index below (the products cannot wrap).
-    ensure(ho.checked_mul(wo).and_then(|v| v.checked_mul(cout)) == Some(out.len()))?;
-    ensure(k.checked_mul(k).and_then(|v| v.checked_mul(cc)) == Some(weights.len()))?;
-    ensure(ostep >= 1)?;
-    let mut taps = [(0usize, 0usize); MAX_TAPS];
-    let mut acc = [[0f32; CO_BLOCK]; NP];
-    for oy in 0..ho {
-        for r in 0..ostep.min(wo) {
-            let mut ox = r;
-            while ox < wo {
-                // A full tile when its NP pixels exist and read the same taps at consecutive steps.
-                let np_full = ox.checked_add((NP - 1) * ostep).is_some_and(|e| e < wo)
-                    && (0..k).all(|kx| {
-                        let i0 = axis(ox, kx, w);
-                        (1..NP).all(|j| axis(ox + j * ostep, kx, w) == i0.map(|i| i + j * istep))
-                    });
-                let np = if np_full { NP } else { 1 };
-                let mut nt = 0;
-                for ky in 0..k {
-                    let Some(iy) = axis(oy, ky, h) else { continue };
-                    for kx in 0..k {
-                        let Some(ix) = axis(ox, kx, w) else { continue };
-                        let slot = taps.get_mut(nt).ok_or(ShapeError)?;
-                        *slot = ((ky * k + kx) * cc, iy * w + ix);
-                        nt += 1;
-                    }
-                }
-                let mut co0 = 0;
-                while co0 < cout {
-                    let n = CO_BLOCK.min(cout - co0);
-                    let tile = Tile { srcs, pixels, w: weights, bias, cin, cout, co0, n, taps: &taps[..nt], istep, np };
-                    run_tile(&tile, &mut acc)?;
-                    for (p, ap) in acc.iter().take(np).enumerate() {
-                        let o = (oy * wo + ox + p * ostep) * cout + co0;
-                        let dst = out.get_mut(o..o + n).ok_or(ShapeError)?;
-                        for (d, &a) in dst.iter_mut().zip(&ap[..n]) {
-                            *d = T::narrow(apply_f32(g.act, a));
-                        }
-                    }
-                    co0 += n;
-                }
-                ox += np * ostep;
-            }
-        }
+/// The AVX-512 F + F16C micro-kernel (64 output channels by [`NP`] pixels).
+pub struct Avx512Float;
+
+impl FloatMicro for Avx512Float {
+    const CO: usize = CO_BLOCK;
+    const NP: usize = NP;
+    fn usable() -> bool {
+        usable()
     }
-    Ok(())
+    fn run_tile<T: Elem>(t: &Tile<'_, T>, acc: &mut Acc) -> Result<(), ShapeError> {
+        run_tile(t, acc)
+    }
 }
 
-/// Whether the fast path takes a conv with these sources and geometry.
-fn fast_ok<T>(srcs: &[Source<'_, T>], g: &ConvGeometry) -> bool {
-    usable() && srcs.len() <= MAX_SRCS && g.kernel.checked_mul(g.kernel).is_some_and(|t| t <= MAX_TAPS)
-}
-
-/// [`conv::conv2d`] (same contract and bits) on AVX-512 F with F16C; the reference where the fast
-/// path does not apply.
+/// [`crate::kernels::conv::conv2d`] (same contract and bits) on AVX-512 F with F16C; the reference
+/// where the fast path does not apply.
 pub fn conv2d_avx512<T: Elem>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
-    if !fast_ok(srcs, g) {
-        return conv::conv2d(srcs, g, weights, bias, out);
-    }
-    let cin = conv::check(srcs, g, weights, bias, out.len())?;
-    let (s, p) = (g.stride, g.pad);
-    let axis = move |o: usize, kk: usize, n: usize| o.checked_mul(s)?.checked_add(kk)?.checked_sub(p).filter(|&v| v < n);
-    drive(srcs, g, cin, weights, bias, out, axis, 1, s)
+    ft::conv2d_with::<Avx512Float, T>(srcs, g, weights, bias, out)
 }
 
-/// [`conv::conv_transpose2d`] (same contract and bits) on AVX-512 F with F16C; the reference where
-/// the fast path does not apply.
+/// [`crate::kernels::conv::conv_transpose2d`] (same contract and bits) on AVX-512 F with F16C; the
+/// reference where the fast path does not apply.
 pub fn conv_transpose2d_avx512<T: Elem>(src: Source<'_, T>, g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
-    let srcs = [src];
-    if !fast_ok(&srcs, g) {
-        return conv::conv_transpose2d(src, g, weights, bias, out);
-    }
-    let cin = conv::check(&srcs, g, weights, bias, out.len())?;
-    let (s, p) = (g.stride, g.pad);
-    let axis = move |o: usize, kk: usize, n: usize| {
-        let t = o.checked_add(p)?.checked_sub(kk)?;
-        (t % s == 0 && t / s < n).then_some(t / s)
-    };
-    drive(&srcs, g, cin, weights, bias, out, axis, s, 1)
+    ft::conv_transpose2d_with::<Avx512Float, T>(src, g, weights, bias, out)
 }
 
 /// [`conv2d_avx512`] on f32 (a table entry).
