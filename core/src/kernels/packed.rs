@@ -90,6 +90,24 @@ impl PackShape {
     }
 }
 
+impl PackShape {
+    /// The source and tap of plain weight row `wr` (`q * Cin + off_s`, the first row of source `s`
+    /// at tap `q`) for a source of `cin` channels; `None` when no source of that many channels
+    /// starts there or the tap is past `K * K`.
+    pub fn locate(&self, wr: usize, cin: usize) -> Option<(usize, usize)> {
+        let total: usize = self.channels[..self.sources].iter().sum();
+        let (q, off) = (wr.checked_div(total)?, wr % total);
+        let s = if off == 0 && self.channels[0] == cin {
+            0
+        } else if self.sources == 2 && off == self.channels[0] && self.channels[1] == cin {
+            1
+        } else {
+            return None;
+        };
+        (q < self.kernel * self.kernel).then_some((s, q))
+    }
+}
+
 /// Writes `weights` (`[K, K, Cin, Cout]`, `Cin` the sum of the sources' channels) into `out` in the
 /// packed layout of `shape`. Fails, having written nothing, when a length disagrees.
 pub fn pack_into(shape: &PackShape, weights: &[i8], out: &mut [i8]) -> Result<(), ShapeError> {
@@ -141,6 +159,11 @@ mod tests {
         assert_eq!(at(0, 0, 8, 0, 0, 5, 2), w[(8 * cin + 2) * 20 + 5]);
         // Wrong lengths are errors.
         assert_eq!(pack_into(&shape, &w[1..], &mut out), Err(ShapeError));
+        // Row 4 * 73 + 3 is h's first row at tap 4; row 3 at tap 0 is not a source of 3 channels.
+        assert_eq!(shape.locate(4 * cin + 3, 70), Some((1, 4)));
+        assert_eq!(shape.locate(2 * cin, 3), Some((0, 2)));
+        assert_eq!(shape.locate(3, 3), None);
+        assert_eq!(shape.locate(9 * cin, 3), None);
         assert!(PackShape::new(3, 20, &[]).is_none() && PackShape::new(3, 20, &[1, 2, 3]).is_none());
         assert!(PackShape::new(3, 0, &[4]).is_none());
     }

@@ -117,6 +117,37 @@ unsafe fn sdot(acc: int32x4_t, w: int8x16_t, x: int8x16_t) -> int32x4_t {
     a
 }
 
+/// Adds one group of 4 input channels into every pixel's accumulators: pixel `j`'s 4 channels at
+/// `px[j] + 4 g` broadcast, times the 4 weight vectors `wv` (vector `v`: output channels `4v ..
+/// 4v + 4`).
+///
+/// # Safety
+/// The CPU runs the dot-product extension; 4 bytes at `px[j] + 4 g` are readable for every `j`.
+#[inline]
+#[target_feature(enable = "neon,dotprod")]
+unsafe fn dot_group(acc: &mut [[int32x4_t; 4]; NP], px: &[*const i8; NP], g: usize, wv: &[int8x16_t; 4]) {
+    for (a, &p) in acc.iter_mut().zip(px) {
+        // SAFETY: the 4 bytes at `p + 4 g` are readable (the contract).
+        let b = unsafe { vreinterpretq_s8_s32(vdupq_n_s32(p.add(GROUP * g).cast::<i32>().read_unaligned())) };
+        for (av, &w) in a.iter_mut().zip(wv) {
+            // SAFETY: the dot-product extension is present (the contract).
+            *av = unsafe { sdot(*av, w, b) };
+        }
+    }
+}
+
+/// Stores the accumulators of pixels `0 .. np` into `out` (lane `c` of vector `v` is channel
+/// `4v + c`).
+fn store_sums(acc: &[[int32x4_t; 4]; NP], np: usize, out: &mut Sums) {
+    for (row, a) in out.iter_mut().zip(acc).take(np) {
+        for (v, &x) in a.iter().enumerate() {
+            // SAFETY: `row` holds 16 i32; lanes `4v .. 4v + 4` with v < 4 are inside it; NEON is
+            // part of every aarch64 CPU.
+            unsafe { vst1q_s32(row.as_mut_ptr().add(4 * v), x) };
+        }
+    }
+}
+
 /// The tile: 4 vectors of 4 channels by [`NP`] pixels of accumulators. `FULL`: all 16 channels
 /// exist (`co0 + 16 <= cout`), so 16-byte weight loads stay inside each row; otherwise each row's
 /// `nco` bytes are copied into a zero-padded array first.
@@ -164,21 +195,11 @@ unsafe fn sdot_tile<const FULL: bool>(t: &Tile<'_>, out: &mut Sums) {
                     vreinterpretq_s8_s16(vzip1q_s16(t1, t3)),
                     vreinterpretq_s8_s16(vzip2q_s16(t1, t3)),
                 ];
-                for (a, &p) in acc.iter_mut().zip(&px) {
-                    let b = vreinterpretq_s8_s32(vdupq_n_s32(p.add(GROUP * g).cast::<i32>().read_unaligned()));
-                    for (av, &w) in a.iter_mut().zip(&wv) {
-                        *av = sdot(*av, w, b);
-                    }
-                }
+                dot_group(&mut acc, &px, g, &wv);
             }
         }
     }
-    for (row, a) in out.iter_mut().zip(&acc).take(t.np) {
-        for (v, &x) in a.iter().enumerate() {
-            // SAFETY: `row` holds 16 i32; lanes `4v .. 4v + 4` with v < 4 are inside it.
-            unsafe { vst1q_s32(row.as_mut_ptr().add(4 * v), x) };
-        }
-    }
+    store_sums(&acc, t.np, out);
 }
 
 /// A layer's packed weights (`crate::kernels::packed`) with their shape.
@@ -201,13 +222,10 @@ impl<'a> Packed<'a> {
     fn check(&self, t: &Tile<'_>, first: &mut [usize; MAX_TAPS]) -> Result<(), ShapeError> {
         validate(t)?;
         let sh = &self.shape;
-        let cin_total: usize = sh.channels[..sh.sources].iter().sum();
-        let kk = sh.kernel * sh.kernel;
-        ensure(t.taps.len() <= MAX_TAPS && t.cout == sh.cout && t.co0.is_multiple_of(CO_BLOCK) && cin_total > 0)?;
+        ensure(t.taps.len() <= MAX_TAPS && t.cout == sh.cout && t.co0.is_multiple_of(CO_BLOCK))?;
         for (&(wr, _), f) in t.taps.iter().zip(first.iter_mut()) {
-            let (q, off) = (wr / cin_total, wr % cin_total);
-            let s = if off == 0 && sh.channels[0] == t.cin { 0 } else if sh.sources == 2 && off == sh.channels[0] && sh.channels[1] == t.cin { 1 } else { return Err(ShapeError) };
-            ensure(q < kk && t.groups <= 16 * sh.cin_blocks(s))?;
+            let (s, q) = sh.locate(wr, t.cin).ok_or(ShapeError)?;
+            ensure(t.groups <= 16 * sh.cin_blocks(s))?;
             *f = sh.tile(s, t.co0 / CO_BLOCK, q, 0) * TILE_BYTES;
             ensure(*f + 64 * t.groups <= self.data.len())?;
         }
@@ -233,21 +251,11 @@ unsafe fn sdot_packed_tile(t: &Tile<'_>, packed: &[i8], first: &[usize], out: &m
             for g in 0..t.groups {
                 let row = wp.add(f + 64 * g);
                 let wv = [vld1q_s8(row), vld1q_s8(row.add(16)), vld1q_s8(row.add(32)), vld1q_s8(row.add(48))];
-                for (a, &p) in acc.iter_mut().zip(&px) {
-                    let b = vreinterpretq_s8_s32(vdupq_n_s32(p.add(GROUP * g).cast::<i32>().read_unaligned()));
-                    for (av, &w) in a.iter_mut().zip(&wv) {
-                        *av = sdot(*av, w, b);
-                    }
-                }
+                dot_group(&mut acc, &px, g, &wv);
             }
         }
     }
-    for (row, a) in out.iter_mut().zip(&acc).take(t.np) {
-        for (v, &x) in a.iter().enumerate() {
-            // SAFETY: `row` holds 16 i32; lanes `4v .. 4v + 4` with v < 4 are inside it.
-            unsafe { vst1q_s32(row.as_mut_ptr().add(4 * v), x) };
-        }
-    }
+    store_sums(&acc, t.np, out);
 }
 
 impl Dot {

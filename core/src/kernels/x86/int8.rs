@@ -1270,17 +1270,15 @@ impl VnniPacked<'_> {
     fn check(&self, t: &Tile<'_, u8>, nv: usize, np: usize, first: &mut [usize; MAX_TAPS]) -> Result<usize, ShapeError> {
         validate(t, 4, 16 * nv, np)?;
         let sh = &self.shape;
-        let cin_total: usize = sh.channels[..sh.sources].iter().sum();
         let kk = sh.kernel * sh.kernel;
-        ensure(t.taps.len() <= MAX_TAPS && t.cout == sh.cout && t.co0.is_multiple_of(16) && t.nco.div_ceil(16) == nv && cin_total > 0)?;
+        ensure(t.taps.len() <= MAX_TAPS && t.cout == sh.cout && t.co0.is_multiple_of(16) && t.nco.div_ceil(16) == nv)?;
         let b0 = t.co0 / 16;
         ensure(b0 + nv <= sh.cout_blocks())?;
         let mut blk = 0;
         for (&(wr, _), f) in t.taps.iter().zip(first.iter_mut()) {
-            let (q, off) = (wr / cin_total, wr % cin_total);
-            let s = if off == 0 && sh.channels[0] == t.cin { 0 } else if sh.sources == 2 && off == sh.channels[0] && sh.channels[1] == t.cin { 1 } else { return Err(ShapeError) };
+            let (s, q) = sh.locate(wr, t.cin).ok_or(ShapeError)?;
             let kbs = sh.cin_blocks(s);
-            ensure(q < kk && t.groups <= 16 * kbs)?;
+            ensure(t.groups <= 16 * kbs)?;
             blk = kk * kbs * TILE_BYTES;
             *f = sh.tile(s, b0, q, 0) * TILE_BYTES;
             // The last byte read: block b0 + nv - 1, group groups - 1.
