@@ -6,6 +6,9 @@
 #[path = "../../runtime/tests/common/mod.rs"]
 mod tinynet;
 
+#[path = "../../runtime/tests/common/counting_alloc.rs"]
+mod counting_alloc;
+
 use dsn_board::app::{run, RunOptions};
 use dsn_board::capture::pattern::PatternSource;
 use dsn_board::capture::FrameSource;
@@ -19,40 +22,10 @@ use dsn_board::sinks::{Sink, SinkError};
 use dsn_board::stats::Counters;
 use dsn_board::telemetry::Telemetry;
 use dsn_runtime::PolicyConfig;
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering::SeqCst};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-// SAFETY: forwards every call unchanged to the system allocator; the counter is an atomic.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 /// A framebuffer in memory, written the way the fbdev sink writes the real one.
 struct MemoryFb {
@@ -84,7 +57,7 @@ fn allocations_in_steady_state(
     let probe_marks = marks.clone();
     let probe = Box::new(move |shown: u64| {
         if shown == WARMUP || shown == WARMUP + measured {
-            let now = ALLOCATIONS.load(SeqCst);
+            let now = counting_alloc::allocations();
             // Locking a std Mutex does not allocate.
             let mut m = probe_marks.lock().unwrap();
             if shown == WARMUP {
@@ -129,9 +102,9 @@ fn allocations_in_steady_state(
 #[test]
 fn steady_state_allocates_nothing_over_1000_frames() {
     // The counter sees allocations at all.
-    let before = ALLOCATIONS.load(SeqCst);
+    let before = counting_alloc::allocations();
     let v = std::hint::black_box(vec![1u8; 16]);
-    assert!(ALLOCATIONS.load(SeqCst) > before);
+    assert!(counting_alloc::allocations() > before);
     drop(v);
 
     // Passthrough; skipped sequence numbers exercise the drop accounting.

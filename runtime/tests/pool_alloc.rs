@@ -6,43 +6,16 @@
 
 mod common;
 
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+
 use common::arena;
 use dsn_core::{as_bytes, as_bytes_mut, Model};
 use dsn_runtime::pool::WorkerPool;
 use dsn_runtime::{Config, Frame, Intrinsics, Parallel, Pipeline, PixelFormat, StdClock};
 use dsn_sim::{SimConfig, Simulator, Size};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering::SeqCst};
+use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-// SAFETY: forwards every call unchanged to the system allocator; the counter is an atomic.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 /// Names of this process's threads that are pool workers.
 fn worker_threads() -> Vec<String> {
@@ -86,7 +59,7 @@ fn pool_runs_and_pipeline_frames_allocate_nothing_after_warm_up() {
         })
         .collect();
     let clock = StdClock::default();
-    assert!(ALLOCATIONS.load(SeqCst) > 0, "the counting allocator is not in use");
+    assert!(counting_alloc::allocations() > 0, "the counting allocator is not in use");
 
     for parts in [2usize, 3] {
         let pool = WorkerPool::new(parts);
@@ -97,7 +70,7 @@ fn pool_runs_and_pipeline_frames_allocate_nothing_after_warm_up() {
         let mut valid = 0;
         for (i, rgb) in frames.iter().enumerate() {
             if i == WARMUP {
-                before = ALLOCATIONS.load(SeqCst);
+                before = counting_alloc::allocations();
             }
             let f = Frame::new(PixelFormat::Rgb24, fw as u32, fh as u32, 3 * fw, rgb)
                 .unwrap()
@@ -118,7 +91,7 @@ fn pool_runs_and_pipeline_frames_allocate_nothing_after_warm_up() {
             let mut refs = t.each_mut().map(|f| f as &mut (dyn FnMut() + Send));
             pool.run(&mut refs);
         }
-        let counted = ALLOCATIONS.load(SeqCst) - before;
+        let counted = counting_alloc::allocations() - before;
         assert_eq!(
             counted, 0,
             "{parts} parts: {counted} allocations in {MEASURED} frames and pool runs"
