@@ -12,6 +12,9 @@
 //!   tap, block of 16 output channels and block of 64 input channels, row `r` holds for each output
 //!   channel the weights of input channels `4r .. 4r + 4`. When a layer's tiles exceed the cache, the
 //!   driver runs in passes over groups of output channels (`Micro::co_range`).
+//! - A layer whose blob carries packed weights ([`crate::kernels::packed`]: the same tiles, made by
+//!   the quantizer) reads its B tiles from there in place, in passes of at most
+//!   [`PACKED_PASS_TILES`], and takes no repacking.
 //! - A conv with one source merges the K taps of each kernel row into one tap of `K * Cin` channels
 //!   (they are contiguous in both the window and the weights), so narrow layers fill the 64-byte rows.
 //! - Input channels past `Cin` in the last block of 64 read whatever the window holds there (the
