@@ -15,7 +15,7 @@
 //!   output pixels of one parity class (`ox = r, r + s, ...`), which read consecutive input pixels.
 //! - The output step is the reference's own code per element: `T::narrow(apply_f32(act, acc))`.
 //!
-//! Limits (beyond them the scalar reference runs): at most [`MAX_SRCS`] sources and [`MAX_TAPS`]
+//! Limits (beyond them the scalar reference runs): at most [`ft::MAX_SRCS`](crate::kernels::float_tiles::MAX_SRCS) sources and [`ft::MAX_TAPS`](crate::kernels::float_tiles::MAX_TAPS)
 //! taps; without AVX-512 F/BW/VL and F16C the reference runs too, so the entry points are safe to
 //! call anywhere.
 #![allow(unsafe_code)]

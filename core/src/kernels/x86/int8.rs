@@ -1202,7 +1202,7 @@ pub fn lstm_gates_rows_packed_avx2(x: QSource<'_>, h: QSource<'_>, hw: (usize, u
 }
 
 /// [`int8::conv2d_i8_rows_packed`] on AVX-512 VNNI: the weight operands are loaded from `packed`
-/// as they are, in passes over groups of output channels ([`packed_passes`]); without matching
+/// as they are, in passes over groups of output channels (`packed_passes`); without matching
 /// packed weights, [`conv2d_rows_avx512vnni`].
 #[allow(clippy::too_many_arguments)]
 pub fn conv2d_rows_packed_avx512vnni(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
@@ -1225,7 +1225,7 @@ pub fn lstm_gates_rows_packed_avx512vnni(x: QSource<'_>, h: QSource<'_>, hw: (us
     lstm_gates_rows_avx512vnni(x, h, hw, kernel, weights, params, y0, gates)
 }
 
-/// Most packed tiles (1 KiB each) of one pass of [`VnniPacked`]: 512 KiB, so a pass's weights stay
+/// Most packed tiles (1 KiB each) of one pass of the packed VNNI micro-kernel: 512 KiB, so a pass's weights stay
 /// in L2 while the driver runs over every output row of the band.
 pub const VNNI_PACKED_PASS_TILES: usize = 512;
 
