@@ -19,6 +19,7 @@ pub mod float_tiles;
 pub mod conv;
 pub mod heads;
 pub mod int8;
+pub(crate) mod int8_tiles;
 pub mod lstm;
 pub mod math;
 pub mod packed;
