@@ -1,7 +1,7 @@
 //! int8 convolutions for aarch64 NEON with the dot-product extension (`sdot`), bit-identical to
 //! [`crate::kernels::int8`] (docs/kernels.md, "aarch64: NEON with `sdot`").
 //!
-//! The driver is the shared one of [`crate::kernels::int8_tiles`] (window buffer, tiles, parity
+//! The driver is the shared one of `kernels/int8_tiles.rs` (window buffer, tiles, parity
 //! classes, per-channel constants, output step); this file has the micro-kernels:
 //!
 //! - `sdot` multiplies i8 by i8, so the activations are stored as they are (no offset, no
