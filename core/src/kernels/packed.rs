@@ -31,6 +31,10 @@ pub const TILE_CIN: usize = 64;
 /// kernel row) is better.
 pub const PACK_MIN_CIN: usize = 64;
 
+/// Most packed tiles of one pass of the fast kernels over a layer's output channels (512 KiB, so a
+/// pass's weights stay in L2 while it runs over every output row of the band).
+pub const PASS_TILES: usize = 512;
+
 /// The geometry of one layer's packed weights.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PackShape {
@@ -80,6 +84,14 @@ impl PackShape {
     /// Bytes of the packed tensor.
     pub fn bytes(&self) -> Option<usize> {
         self.tiles()?.checked_mul(TILE_BYTES)
+    }
+
+    /// Output channels of one pass whose tiles total at most [`PASS_TILES`]: a multiple of 64 when
+    /// at least 4 blocks of 16 fit, else of 16 (at least one block).
+    pub fn pass_channels(&self) -> usize {
+        let per_block: usize = (0..self.sources).map(|s| self.kernel * self.kernel * self.cin_blocks(s)).sum();
+        let n = (PASS_TILES / per_block.max(1)).clamp(1, self.cout_blocks());
+        TILE_COUT * if n >= 4 { n - n % 4 } else { n }
     }
 
     /// Index of the tile of source `s`, output block `b`, tap `q` and input block `kb` (the caller

@@ -209,7 +209,15 @@ unsafe fn sdot_packed_tile(t: &Tile<'_, i8>, packed: &[i8], first: &[usize], out
     store_sums(&acc, t.np, out);
 }
 
-impl Micro for Dot {
+/// The `sdot` micro-kernel: the weights from the plain `[K, K, Cin, Cout]` tensor, or from the
+/// layer's packed weights when it has them.
+#[derive(Clone, Copy)]
+struct Sdot<'a> {
+    _d: Dot,
+    packed: Option<Packed<'a>>,
+}
+
+impl Micro for Sdot<'_> {
     type E = i8;
     const GROUP: usize = GROUP;
     const OFFSET: i64 = 0;
@@ -221,8 +229,15 @@ impl Micro for Dot {
         (CO_BLOCK, NP)
     }
     fn tile(self, t: &Tile<'_, i8>, out: &mut Sums) -> Result<(), ShapeError> {
+        if let Some(p) = &self.packed {
+            let mut first = [0usize; MAX_TAPS];
+            p.check(t, &mut first)?;
+            // SAFETY: `_d` proves the dot-product extension; `check` just verified every access.
+            unsafe { sdot_packed_tile(t, p.data, &first[..t.taps.len()], out) };
+            return Ok(());
+        }
         validate(t, GROUP, CO_BLOCK, NP)?;
-        // SAFETY: `self` proves the dot-product extension (made only by `Dot::new` after detection);
+        // SAFETY: `_d` proves the dot-product extension (made only by `Dot::new` after detection);
         // `validate` just checked every access; `FULL` is chosen only when `co0 + 16 <= cout`.
         unsafe {
             if t.co0 + CO_BLOCK <= t.cout {
@@ -231,33 +246,6 @@ impl Micro for Dot {
                 sdot_tile::<false>(t, out)
             }
         }
-        Ok(())
-    }
-}
-
-/// The `sdot` micro-kernel reading a layer's packed weights.
-#[derive(Clone, Copy)]
-struct DotPacked<'a> {
-    _d: Dot,
-    p: Packed<'a>,
-}
-
-impl Micro for DotPacked<'_> {
-    type E = i8;
-    const GROUP: usize = GROUP;
-    const OFFSET: i64 = 0;
-    #[inline]
-    fn enc(x: i8) -> i8 {
-        x
-    }
-    fn shape(_remaining: usize) -> (usize, usize) {
-        (CO_BLOCK, NP)
-    }
-    fn tile(self, t: &Tile<'_, i8>, out: &mut Sums) -> Result<(), ShapeError> {
-        let mut first = [0usize; MAX_TAPS];
-        self.p.check(t, &mut first)?;
-        // SAFETY: `_d` proves the dot-product extension; `check` just verified every access.
-        unsafe { sdot_packed_tile(t, self.p.data, &first[..t.taps.len()], out) };
         Ok(())
     }
 }
@@ -273,7 +261,7 @@ pub fn conv2d_neondot(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weig
 #[allow(clippy::too_many_arguments)]
 pub fn conv2d_rows_neondot(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
     match Dot::new() {
-        Some(d) => conv2d_with(d, src, g, transposed, weights, params, zp_out, y0, out),
+        Some(d) => conv2d_with(Sdot { _d: d, packed: None }, src, g, transposed, weights, params, zp_out, y0, out),
         None => int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out),
     }
 }
@@ -293,7 +281,7 @@ pub fn conv_lstm_neondot(
     gates: &mut [i16],
 ) -> Result<LstmStats, ShapeError> {
     match Dot::new() {
-        Some(d) => conv_lstm_with(d, x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
+        Some(d) => conv_lstm_with(Sdot { _d: d, packed: None }, x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
         None => int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
     }
 }
@@ -302,7 +290,7 @@ pub fn conv_lstm_neondot(
 #[allow(clippy::too_many_arguments)]
 pub fn lstm_gates_rows_neondot(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
     match Dot::new() {
-        Some(d) => lstm_gates_with(d, x, h, hw, kernel, weights, params, y0, gates),
+        Some(d) => lstm_gates_with(Sdot { _d: d, packed: None }, x, h, hw, kernel, weights, params, y0, gates),
         None => int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates),
     }
 }
@@ -312,7 +300,7 @@ pub fn lstm_gates_rows_neondot(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize
 #[allow(clippy::too_many_arguments)]
 pub fn conv2d_rows_packed_neondot(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
     match (Dot::new(), Packed::new(g.kernel, g.cout, &[src.channels], packed)) {
-        (Some(d), Some(p)) => conv2d_with(DotPacked { _d: d, p }, src, g, transposed, weights, params, zp_out, y0, out),
+        (Some(d), Some(p)) => conv2d_with(Sdot { _d: d, packed: Some(p) }, src, g, transposed, weights, params, zp_out, y0, out),
         _ => conv2d_rows_neondot(src, g, transposed, weights, params, zp_out, y0, out),
     }
 }
@@ -321,7 +309,7 @@ pub fn conv2d_rows_packed_neondot(src: QSource<'_>, g: &ConvGeometry, transposed
 #[allow(clippy::too_many_arguments)]
 pub fn lstm_gates_rows_packed_neondot(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
     match (Dot::new(), Packed::new(kernel, 4 * h.channels, &[x.channels, h.channels], packed)) {
-        (Some(d), Some(p)) => lstm_gates_with(DotPacked { _d: d, p }, x, h, hw, kernel, weights, params, y0, gates),
+        (Some(d), Some(p)) => lstm_gates_with(Sdot { _d: d, packed: Some(p) }, x, h, hw, kernel, weights, params, y0, gates),
         _ => lstm_gates_rows_neondot(x, h, hw, kernel, weights, params, y0, gates),
     }
 }
@@ -335,7 +323,7 @@ pub fn disparity_head_neondot(x: QSource<'_>, hw: (usize, usize), kernel: usize,
 /// [`int8::disparity_head_i8_rows`] on NEON with `sdot`.
 pub fn disparity_head_rows_neondot(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, out: &mut [i16]) -> Result<(), ShapeError> {
     match Dot::new() {
-        Some(d) => disparity_head_with(d, x, hw, kernel, weights, params, y0, out),
+        Some(d) => disparity_head_with(Sdot { _d: d, packed: None }, x, hw, kernel, weights, params, y0, out),
         None => int8::disparity_head_i8_rows(x, hw, kernel, weights, params, y0, out),
     }
 }
@@ -353,7 +341,7 @@ mod tests {
         let (mut buf, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
         let (mut n, mut at) = (0, 0);
         let len = g.out_hw.0 * g.out_hw.1 * g.cout;
-        let ok = conv_sums(d, srcs, g, transposed, weights, 0, len, &mut buf, &mut ext, |obase, co0, nco, s0, _| {
+        let ok = conv_sums(Sdot { _d: d, packed: None }, srcs, g, transposed, weights, 0, len, &mut buf, &mut ext, |obase, co0, nco, s0, _| {
             n += nco;
             if (obase + co0..obase + co0 + nco).contains(&probe) {
                 at = s0[probe - obase - co0];

@@ -14,7 +14,7 @@
 //!   driver runs in passes over groups of output channels (`Micro::co_range`).
 //! - A layer whose blob carries packed weights ([`crate::kernels::packed`]: the same tiles, made by
 //!   the quantizer) reads its B tiles from there in place, in passes of at most
-//!   [`PACKED_PASS_TILES`], and takes no repacking.
+//!   [`crate::kernels::packed::PASS_TILES`], and takes no repacking.
 //! - A conv with one source merges the K taps of each kernel row into one tap of `K * Cin` channels
 //!   (they are contiguous in both the window and the weights), so narrow layers fill the 64-byte rows.
 //! - Input channels past `Cin` in the last block of 64 read whatever the window holds there (the
@@ -46,9 +46,6 @@ pub const MIN_CIN: usize = 16;
 pub const MIN_CLASS_PIXELS: usize = 64;
 /// B tiles (1 KiB each) of the stack cache of repacked weights: 192 KiB.
 pub const PACK_TILES: usize = 192;
-/// Most B tiles of one pass over the blob's packed weights (512 KiB, so a pass's weights stay in
-/// L2 while it runs over every output row).
-pub const PACKED_PASS_TILES: usize = 512;
 /// Most taps of one tile (7 x 7).
 const MAX_TAPS: usize = 49;
 
@@ -116,25 +113,14 @@ const BTILE: usize = 1024;
 #[repr(C, align(64))]
 struct Cache([u8; PACK_TILES * BTILE]);
 
-/// Where the B tiles of a pass are.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Store {
-    /// Repacked into the stack cache by `Pack::fill`.
-    Cache,
-    /// The blob's packed weights (`crate::kernels::packed`), `Pack::use_packed`.
-    Packed,
-}
-
 /// A layer's weights for the output channels `co_lo .. co_hi` of one pass, as B tiles:
 /// tile `base_s + q * tap_s + cb * blk_s + kb` holds source `s`, tap `q`, output channels
 /// `co_lo + 16 cb ..` and input channels `64 kb ..` of that source (in the cache `tap_s = ncb *
 /// kbs_s`, `blk_s = kbs_s`; in the blob's packed layout `tap_s = kbs_s`, `blk_s = K * K * kbs_s`).
 pub(super) struct Pack {
-    cache: Cache,
-    store: Store,
     /// Per source: (tap stride, block stride) in tiles.
     strides: [(usize, usize); 2],
-    /// Tiles the pass's store holds.
+    /// Tiles the pass's store (the cache or the blob's packed weights) holds.
     ntiles: usize,
     /// Input channels of the weight tensor (all sources), taps, output channels.
     cin_total: usize,
@@ -156,7 +142,7 @@ impl Pack {
     /// The pack of a layer with `srcs` and a `kernel` x `kernel` kernel; `rows`: merge the taps of
     /// each kernel row (one source only).
     fn new(kernel: usize, cout: usize, srcs: &[QSource<'_>], rows: bool) -> Pack {
-        let mut p = Pack { cache: Cache([0; PACK_TILES * BTILE]), store: Store::Cache, strides: [(0, 0); 2], ntiles: 0, cin_total: 0, kk: kernel * kernel, cout, srcs: [(0, 0, 0, 0); 2], nsrc: srcs.len().min(2), co_lo: 0, co_hi: 0, ncb: 0, run: 1 };
+        let mut p = Pack { strides: [(0, 0); 2], ntiles: 0, cin_total: 0, kk: kernel * kernel, cout, srcs: [(0, 0, 0, 0); 2], nsrc: srcs.len().min(2), co_lo: 0, co_hi: 0, ncb: 0, run: 1 };
         let run = if rows && srcs.len() == 1 { kernel.max(1) } else { 1 };
         for (i, x) in srcs.iter().take(2).enumerate() {
             let c = run.saturating_mul(x.channels);
@@ -184,7 +170,7 @@ impl Pack {
 
     /// Repacks output channels `lo .. hi` of `weights` (`[K, K, cin_total, cout]`). `false`, having
     /// changed nothing the kernels read, when the tensor or the range does not fit.
-    fn fill(&mut self, _cpu: AmxCpu, weights: &[i8], lo: usize, hi: usize) -> bool {
+    fn fill(&mut self, _cpu: AmxCpu, weights: &[i8], lo: usize, hi: usize, cache: &mut Cache) -> bool {
         let ncb = hi.saturating_sub(lo).div_ceil(16);
         let need = self.kk.checked_mul(self.cin_total).and_then(|r| r.checked_mul(self.cout));
         if lo >= hi || hi > self.cout || need.is_none_or(|n| n > weights.len()) {
@@ -198,7 +184,7 @@ impl Pack {
         if base > PACK_TILES {
             return false;
         }
-        (self.co_lo, self.co_hi, self.ncb, self.store, self.ntiles) = (lo, hi, ncb, Store::Cache, PACK_TILES);
+        (self.co_lo, self.co_hi, self.ncb, self.ntiles) = (lo, hi, ncb, PACK_TILES);
         for i in 0..self.nsrc {
             self.strides[i] = (ncb * self.srcs[i].3, self.srcs[i].3);
         }
@@ -213,7 +199,7 @@ impl Pack {
                     let n = (hi - co).min(16);
                     for kb in 0..kbs {
                         let t = base + (q * ncb + cb) * kbs + kb;
-                        let Ok(tile) = bytemuck::try_from_bytes_mut::<[u8; BTILE]>(&mut self.cache.0[t * BTILE..][..BTILE]) else { return false };
+                        let Ok(tile) = bytemuck::try_from_bytes_mut::<[u8; BTILE]>(&mut cache.0[t * BTILE..][..BTILE]) else { return false };
                         // SAFETY: `_cpu` proves AVX-512 F, BW, VL, VBMI. Rows `wr .. wr + cin` end at
                         // `(q + 1) * cin_total` at most, so with `kk * cin_total * cout <=
                         // weights.len()` (checked above) every row is inside `weights` at channels
@@ -246,7 +232,7 @@ impl Pack {
             self.srcs[i].2 = shape.tile(i, lo / 16, 0, 0);
             self.strides[i] = (kbs, self.kk * kbs);
         }
-        (self.co_lo, self.co_hi, self.ncb, self.store, self.ntiles) = (lo, hi, ncb, Store::Packed, ntiles);
+        (self.co_lo, self.co_hi, self.ncb, self.ntiles) = (lo, hi, ncb, ntiles);
         true
     }
 }
@@ -455,8 +441,8 @@ impl Micro for Amx<'_> {
 /// layer, or a pass found the layer outside the driver's limits.
 ///
 /// With `packed` (the blob's packed weights, when they match the layer) the tiles are read from
-/// there instead, in passes of at most [`PACKED_PASS_TILES`] tiles (which stay in L2 while the
-/// pass runs over every output row).
+/// there instead, in passes of [`PackShape::pass_channels`] (whose tiles stay in L2 while the pass
+/// runs over every output row); the 192 KiB cache is then not made at all.
 #[allow(clippy::too_many_arguments)]
 fn passes(
     cpu: AmxCpu,
@@ -472,25 +458,20 @@ fn passes(
     let shape = packed.and_then(|_| PackShape::new(kernel, cout, &channels[..srcs.len().min(2)]));
     if let (Some(p), Some(shape)) = (packed, shape) {
         let mut pack = Pack::new(kernel, cout, srcs, false);
-        let per_block: usize = (0..shape.sources).map(|i| kernel * kernel * shape.cin_blocks(i)).sum();
-        let n = (PACKED_PASS_TILES / per_block.max(1)).clamp(1, shape.cout_blocks());
-        let per_pass = 16 * if n >= 4 { n - n % 4 } else { n };
+        let per_pass = shape.pass_channels();
         let bytes: &[u8] = bytemuck::cast_slice(p);
-        if pack.use_packed(&shape, p, 0, cout.min(per_pass)) {
-            let mut lo = 0;
-            while lo < cout {
-                let hi = cout.min(lo + per_pass);
-                if !pack.use_packed(&shape, p, lo, hi) {
-                    return Ok(false);
-                }
-                let tiles = Tiles::load(cpu);
-                if !pass(Amx { _tiles: &tiles, pack: &pack, bytes })? {
-                    return Ok(false);
-                }
-                drop(tiles);
-                lo = hi;
+        let mut lo = 0;
+        // `use_packed` checks only the layer's shape, so it fails on the first pass or never.
+        while lo < cout && pack.use_packed(&shape, p, lo, cout.min(lo + per_pass)) {
+            let tiles = Tiles::load(cpu);
+            if !pass(Amx { _tiles: &tiles, pack: &pack, bytes })? {
+                return Ok(false);
             }
-            return Ok(true);
+            drop(tiles);
+            lo = pack.co_hi;
+        }
+        if lo > 0 {
+            return Ok(lo >= cout);
         }
     }
     let mut pack = Pack::new(kernel, cout, srcs, rows);
@@ -498,14 +479,15 @@ fn passes(
     if per_pass == 0 || cout == 0 {
         return Ok(false);
     }
+    let mut cache = Cache([0; PACK_TILES * BTILE]);
     let mut lo = 0;
     while lo < cout {
         let hi = cout.min(lo + per_pass);
-        if !pack.fill(cpu, weights, lo, hi) {
+        if !pack.fill(cpu, weights, lo, hi, &mut cache) {
             return Ok(false);
         }
         let tiles = Tiles::load(cpu);
-        if !pass(Amx { _tiles: &tiles, pack: &pack, bytes: &pack.cache.0 })? {
+        if !pass(Amx { _tiles: &tiles, pack: &pack, bytes: &cache.0 })? {
             return Ok(false);
         }
         drop(tiles);

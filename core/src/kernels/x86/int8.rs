@@ -648,20 +648,14 @@ pub fn lstm_gates_rows_packed_avx512vnni(x: QSource<'_>, h: QSource<'_>, hw: (us
     lstm_gates_rows_avx512vnni(x, h, hw, kernel, weights, params, y0, gates)
 }
 
-/// Most packed tiles (1 KiB each) of one pass of the packed VNNI micro-kernel: 512 KiB, so a pass's weights stay
-/// in L2 while the driver runs over every output row of the band.
-pub const VNNI_PACKED_PASS_TILES: usize = 512;
-
 /// Runs `pass` once per group of output channels (multiples of 64 where at least 64 fit
-/// [`VNNI_PACKED_PASS_TILES`]); `Ok(false)` (nothing written) when `packed` does not have the
+/// [`crate::kernels::packed::PASS_TILES`]); `Ok(false)` (nothing written) when `packed` does not have the
 /// shape's length or a pass found the layer outside the driver's limits.
 fn packed_passes(v: Vnni, shape: &PackShape, packed: &[i8], mut pass: impl FnMut(VnniPacked<'_>) -> Result<bool, ShapeError>) -> Result<bool, ShapeError> {
     if shape.bytes() != Some(packed.len()) {
         return Ok(false);
     }
-    let per_block: usize = (0..shape.sources).map(|i| shape.kernel * shape.kernel * shape.cin_blocks(i)).sum();
-    let n = (VNNI_PACKED_PASS_TILES / per_block.max(1)).clamp(1, shape.cout_blocks());
-    let per_pass = 16 * if n >= 4 { n - n % 4 } else { n };
+    let per_pass = shape.pass_channels();
     let mut lo = 0;
     while lo < shape.cout {
         let hi = shape.cout.min(lo + per_pass);
