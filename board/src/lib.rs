@@ -22,3 +22,4 @@ pub mod signals;
 pub mod sinks;
 pub mod stats;
 pub mod telemetry;
+pub mod v4l2_abi;

@@ -92,6 +92,10 @@ enum Command {
     Pattern(PatternArgs),
     /// List or set V4L2 controls by name.
     Ctl(CtlArgs),
+    /// Print the V4L2 ABI facts this build relies on (struct sizes, field offsets, constants,
+    /// ioctl numbers), one `kind name value` line each, for comparison with what
+    /// board/v4l2-sys/abi_probe.c prints when compiled against the board's kernel headers.
+    Abi,
 }
 
 #[derive(Args, Debug)]
@@ -226,6 +230,10 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
     if let Some(Command::Ctl(args)) = &cli.command {
         return Ok(run_ctl(args));
     }
+    if let Some(Command::Abi) = &cli.command {
+        print!("{}", dsn_board::v4l2_abi::render());
+        return Ok(ExitCode::SUCCESS);
+    }
     let file = match &cli.config {
         Some(p) => ConfigFile::load(p)?,
         None => ConfigFile::default(),
@@ -240,7 +248,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         Some(Command::Replay(_)) => "replay",
         Some(Command::Pattern(_)) => "pattern",
         Some(Command::Sim(_)) | None => "sim",
-        Some(Command::Ctl(_)) => unreachable!("handled above"),
+        Some(Command::Ctl(_)) | Some(Command::Abi) => unreachable!("handled above"),
     };
 
     // Output folder and telemetry.
@@ -389,7 +397,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
             });
             Box::new(src)
         }
-        Some(Command::Ctl(_)) => unreachable!("handled above"),
+        Some(Command::Ctl(_)) | Some(Command::Abi) => unreachable!("handled above"),
     };
 
     // Processor.

@@ -11,7 +11,7 @@
 //! screen shows the HUD.
 //!
 //! It needs qemu-system-x86, a Debian kernel (linux-image-amd64), busybox-static, cpio, kmod,
-//! musl-tools, libclang-dev and the rustup target x86_64-unknown-linux-musl; it fails (it never
+//! musl-tools and the rustup target x86_64-unknown-linux-musl; it fails (it never
 //! skips) when any is missing. It is `#[ignore]`d so that a plain `cargo test` stays fast;
 //! run it with `cargo test -p dsn-board --test vm -- --ignored --nocapture`.
 

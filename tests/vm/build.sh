@@ -4,7 +4,7 @@
 # all from the installed Debian kernel.
 #
 # Usage: tests/vm/build.sh OUT_DIR
-# Needs: rustup target x86_64-unknown-linux-musl, musl-tools, libclang-dev, busybox-static,
+# Needs: rustup target x86_64-unknown-linux-musl, musl-tools, busybox-static,
 #        cpio, kmod, linux-image-amd64 (see .ci/run).
 # Env:   DSN_VM_KERNEL      kernel version under /lib/modules (default: the newest)
 #        DSN_VM_TARGET_DIR  cargo target folder for the musl build (default: OUT_DIR/target)
