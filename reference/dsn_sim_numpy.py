@@ -4,6 +4,7 @@
 
 Usage:
     dsn_sim_numpy.py BLOB FRAMES OUT [--reset-at I,J,...]
+    dsn_sim_numpy.py --version
 
 FRAMES is raw bytes: N frames of H x W x 3 RGB8, rows top to bottom (N = file size / (H*W*3)).
 OUT receives, for every frame in order: the disparity tensor's bytes, the pose tensor's bytes, then
@@ -20,6 +21,9 @@ import struct
 import sys
 
 import numpy as np
+
+# Stamped into tests/data/numpy_digests.txt: raise it whenever a change here changes what is computed.
+VERSION = "dsn_sim_numpy 1"
 
 F32 = np.float32
 F16 = np.float16
@@ -492,6 +496,7 @@ def main(argv):
     ap.add_argument("frames")
     ap.add_argument("out")
     ap.add_argument("--reset-at", default="", help="comma-separated frame indices where the state is zeroed")
+    ap.add_argument("--version", action="version", version=VERSION)
     args = ap.parse_args(argv)
     with open(args.blob, "rb") as f:
         blob = Blob(f.read())

@@ -4,6 +4,8 @@
 
 use std::path::PathBuf;
 
+pub mod numpy_cases;
+
 /// `tests/data/` of this repository.
 pub fn data_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data")
