@@ -100,8 +100,37 @@ impl Intrinsics {
 /// How the camera moves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Motion {
-    /// Smooth advance along the lumen with small, slow rotations (most sequences).
+    /// Smooth advance along the lumen with small, slow rotations.
     Smooth,
+    /// An endoscopist's motion (most preset sequences): a piecewise path of segments of 0.3 to
+    /// 2 s, each an advance, a withdrawal (as often as an advance, so the axial direction is
+    /// balanced over a sequence) or a hold (a pause with only tremor, or a sideways sweep toward
+    /// or away from the wall), often combined with a tilt (yaw/pitch look-around) and a roll
+    /// about the view axis. Velocities ease between segments (smoothstep over 0.4 s), so the
+    /// path has no discontinuities. Ranges:
+    ///
+    /// - axial speed of a moving segment: 15% to 70% of `speed_mm_s` (about 4 to 45 mm/s for the
+    ///   presets' 25 to 65 mm/s, 6 to 28 mm/s at the default 40 mm/s). Basis: the tip of a
+    ///   flexible endoscope moves at 0 to about 20 to 50 mm/s; colonoscopy guidelines ask for at
+    ///   least 6 minutes of withdrawal, which over the 0.7 to 1.5 m from caecum to anus averages
+    ///   2 to 4 mm/s including pauses and inspection, so roughly 6 to 10 mm/s while moving;
+    ///   insertion is faster;
+    /// - tilt: 10 to 40 degrees per second, yaw and pitch each within 30 degrees of the lumen's
+    ///   axis (look-around tip deflection up to about 30 to 60 degrees per second);
+    /// - roll: 10 to 45 degrees per second (shaft torque, up to about 45 degrees per second);
+    /// - sideways sweep: 0.15 to 0.5 of the room to the wall per second, the offset within 0.6 of
+    ///   that room along x and y (the room here is a smoothed, slope-limited version of the
+    ///   other paths' room, so the offset does not swing as a fold passes); the camera keeps
+    ///   3 mm from the wall as for every path;
+    /// - tremor: 0.02 mm and 0.05 degrees at 5 to 10 Hz plus 0.01 mm and 0.03 degrees at 1 to
+    ///   3 Hz (physiological hand tremor is 8 to 12 Hz, much damped at the tip).
+    ///
+    /// A frame moves at most `(0.7 * speed_mm_s + 10 mm/s) / fps` (1.85 mm at 65 mm/s and
+    /// 30 fps) and turns at most `90 deg/s / fps` (3 degrees at 30 fps). About half the frames
+    /// move backwards along the view axis and a quarter to a third are still (under 0.1 mm). The
+    /// axial position starts at 0 and goes negative when the scope withdraws behind its start
+    /// (the lumen is periodic, so any position works). Jumps are not combined with it.
+    Scope,
     /// Smooth advance interrupted by sudden jumps of position (5 to 25 mm) and view (up to 35
     /// degrees), as when frames are dropped or the scope is jerked.
     Jumps,
@@ -114,19 +143,21 @@ impl Motion {
     pub fn name(&self) -> &'static str {
         match self {
             Motion::Smooth => "smooth",
+            Motion::Scope => "scope",
             Motion::Jumps => "jumps",
             Motion::Random => "random",
         }
     }
 
-    /// Parses `smooth`, `jumps` or `random`.
+    /// Parses `smooth`, `scope`, `jumps` or `random`.
     pub fn parse(s: &str) -> Result<Motion, SimError> {
         match s.trim() {
             "smooth" => Ok(Motion::Smooth),
+            "scope" => Ok(Motion::Scope),
             "jumps" => Ok(Motion::Jumps),
             "random" => Ok(Motion::Random),
             other => Err(SimError::InvalidConfig(format!(
-                "motion must be smooth, jumps or random, got `{other}`"
+                "motion must be smooth, scope, jumps or random, got `{other}`"
             ))),
         }
     }
@@ -187,7 +218,9 @@ pub struct SimConfig {
     pub deform_amplitude: f64,
     /// How the camera moves.
     pub motion: Motion,
-    /// Mean advance speed of the camera along the lumen, in millimetres per second, in [0, 300].
+    /// Speed of the camera along the lumen, in millimetres per second, in [0, 300]: the mean
+    /// advance speed of [`Motion::Smooth`] and [`Motion::Jumps`]; for [`Motion::Scope`] the scale
+    /// of the segments' axial speeds (15% to 70% of it, forward or backward).
     pub speed_mm_s: f64,
     /// Sensor noise: standard deviation in 8-bit levels at mid grey, in [0, 50] (shot noise grows
     /// with the square root of the signal, plus a read-noise floor). 0 disables noise.
@@ -239,8 +272,9 @@ impl SimConfig {
 
     /// Seed-based variety, deterministic in `seed`: the tube's style (colon-like with deep folds
     /// or throat-like with a constriction), radius, bends, speed and noise vary, about one sequence
-    /// in three deforms, one in four has jumps and one in eight moves randomly; one in six has
-    /// motion blur.
+    /// in three deforms; half move like an endoscopist ([`Motion::Scope`]: advance, withdraw,
+    /// pause, look around), one in eight advances smoothly, one in four has jumps and one in
+    /// eight moves randomly; one in six has motion blur.
     pub fn preset(seed: u64, size: Size) -> Self {
         let mut c = SimConfig::new(seed, size);
         let h = mix64(seed ^ 0x5eed_5eed_5eed_5eed);
@@ -273,7 +307,8 @@ impl SimConfig {
         c.motion = match (v >> 8) % 8 {
             0 | 1 => Motion::Jumps,
             2 => Motion::Random,
-            _ => Motion::Smooth,
+            3 => Motion::Smooth,
+            _ => Motion::Scope,
         };
         let sixth = (v >> 16) % 6;
         c.motion_blur = if sixth < 1 { 3 } else { 0 };
@@ -474,6 +509,14 @@ mod tests {
     }
 
     #[test]
+    fn motion_names_round_trip() {
+        for m in [Motion::Smooth, Motion::Scope, Motion::Jumps, Motion::Random] {
+            assert_eq!(Motion::parse(m.name()).unwrap(), m);
+        }
+        assert!(Motion::parse("forward").is_err());
+    }
+
+    #[test]
     fn preset_gives_variety() {
         let cs: Vec<SimConfig> = (0..48)
             .map(|s| SimConfig::preset(s, Size::new(64, 64)))
@@ -483,6 +526,8 @@ mod tests {
         assert!(cs.iter().any(|c| c.motion == Motion::Jumps));
         assert!(cs.iter().any(|c| c.motion == Motion::Random));
         assert!(cs.iter().any(|c| c.motion == Motion::Smooth));
+        let scope = cs.iter().filter(|c| c.motion == Motion::Scope).count();
+        assert!(scope > cs.len() / 3, "only {scope} of {} scope", cs.len());
         assert!(cs.iter().all(|c| c.validate().is_ok()));
         assert_eq!(SimConfig::preset(5, Size::new(64, 64)), cs[5]);
     }

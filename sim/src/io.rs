@@ -11,6 +11,8 @@
 //! intrinsics.txt     `width height fx fy cx cy` in pixels
 //! depth_scale.txt    depth PNG units per millimetre (100)
 //! settings.txt       the seed, the frame count and every setting (`key = value`)
+//! jumps.txt          frame indices before which the camera jumped, one a line (header only
+//!                    when there are none); training resets its state there
 //! ```
 
 use crate::config::{Intrinsics, SimConfig, Size, SETTINGS_FORMAT};
@@ -47,6 +49,9 @@ pub struct SequenceFrame {
     /// Depth in millimetres `[H, W]` (z in the camera frame), 0 where invalid; quantised to
     /// 1 / [`DEPTH_UNITS_PER_MM`] mm.
     pub depth_mm: Vec<f32>,
+    /// Whether the camera jumped just before this frame (listed in `jumps.txt`; a sequence
+    /// without that file has no jumps): no pose continuity with the previous frame.
+    pub jumped: bool,
 }
 
 /// A sequence read back by [`read_sequence`].
@@ -63,6 +68,10 @@ pub struct Sequence {
     /// The frames in order.
     pub frames: Vec<SequenceFrame>,
 }
+
+/// First line of `jumps.txt`; the frame indices follow, one a line.
+const JUMPS_HEADER: &str =
+    "# frames before which the camera jumped (state reset, no pose loss across)\n";
 
 fn timestamp_name(t: f64) -> String {
     format!("{t:.6}")
@@ -308,6 +317,7 @@ fn write_into(cfg: &SimConfig, frames: u64, dir: &Path) -> Result<Vec<FrameInfo>
     let mut gt = format!(
         "# ground truth trajectory (camera-to-world, millimetres)\n# file: '{label}'\n# timestamp tx ty tz qx qy qz qw\n"
     );
+    let mut jumps = String::from(JUMPS_HEADER);
     let mut infos = Vec::with_capacity(frames as usize);
     for _ in 0..frames {
         let info = sim.render_next(&mut rgb, &mut depth)?;
@@ -323,11 +333,15 @@ fn write_into(cfg: &SimConfig, frames: u64, dir: &Path) -> Result<Vec<FrameInfo>
             "{ts} {} {} {} {} {} {} {}\n",
             p.t[0], p.t[1], p.t[2], p.q[0], p.q[1], p.q[2], p.q[3]
         ));
+        if info.jumped {
+            jumps.push_str(&format!("{}\n", info.index));
+        }
         infos.push(info);
     }
     write_file(&dir.join("rgb.txt"), rgb_txt.as_bytes())?;
     write_file(&dir.join("depth.txt"), depth_txt.as_bytes())?;
     write_file(&dir.join("groundtruth.txt"), gt.as_bytes())?;
+    write_file(&dir.join("jumps.txt"), jumps.as_bytes())?;
     let k = cfg.intrinsics;
     write_file(
         &dir.join("intrinsics.txt"),
@@ -402,8 +416,34 @@ fn read_list(dir: &Path, file: &str) -> Result<Vec<(f64, String)>, SimError> {
     Ok(out)
 }
 
+/// Reads `jumps.txt` of a sequence of `frames` frames: per frame, whether the camera jumped just
+/// before it. A missing file (sequences written before it existed) means no jumps.
+fn read_jumps(dir: &Path, frames: usize) -> Result<Vec<bool>, SimError> {
+    let path = dir.join("jumps.txt");
+    let mut jumped = vec![false; frames];
+    let text = match fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(jumped),
+        Err(e) => return Err(SimError::io("read", &path, e)),
+    };
+    for (n, l) in data_lines(&text) {
+        let i = l
+            .parse::<usize>()
+            .map_err(|_| fmt_err(&path, format!("line {n}: `{l}` is not a frame index")))?;
+        let slot = jumped.get_mut(i).ok_or_else(|| {
+            fmt_err(
+                &path,
+                format!("line {n}: frame {i} is beyond the {frames} frames"),
+            )
+        })?;
+        *slot = true;
+    }
+    Ok(jumped)
+}
+
 /// Reads a sequence written by [`write_sequence`]: settings, intrinsics, depth scale, and every
-/// frame's RGB, depth (mm) and pose, checking that the files agree with each other.
+/// frame's RGB, depth (mm), pose and jump flag (`jumps.txt`, optional), checking that the files
+/// agree with each other.
 pub fn read_sequence(dir: &Path) -> Result<Sequence, SimError> {
     let settings_path = dir.join("settings.txt");
     let settings = read_text(&settings_path)?;
@@ -497,8 +537,10 @@ pub fn read_sequence(dir: &Path) -> Result<Sequence, SimError> {
             ),
         ));
     }
+    let jumped = read_jumps(dir, frames_declared)?;
     let mut frames = Vec::with_capacity(frames_declared);
-    for ((r, d), (t, pose)) in rgb_list.iter().zip(&depth_list).zip(&poses) {
+    for (((r, d), (t, pose)), &jumped) in rgb_list.iter().zip(&depth_list).zip(&poses).zip(&jumped)
+    {
         if r.0 != *t || d.0 != *t {
             return Err(fmt_err(dir, format!("timestamps disagree at t = {t}")));
         }
@@ -519,6 +561,7 @@ pub fn read_sequence(dir: &Path) -> Result<Sequence, SimError> {
             pose: *pose,
             rgb,
             depth_mm,
+            jumped,
         });
     }
     Ok(Sequence {

@@ -22,6 +22,7 @@ struct Cli {
 #[derive(Clone, Copy, ValueEnum)]
 enum MotionArg {
     Smooth,
+    Scope,
     Jumps,
     Random,
 }
@@ -111,6 +112,7 @@ fn run(cli: Cli) -> Result<String, SimError> {
             if let Some(m) = motion {
                 cfg.motion = match m {
                     MotionArg::Smooth => Motion::Smooth,
+                    MotionArg::Scope => Motion::Scope,
                     MotionArg::Jumps => Motion::Jumps,
                     MotionArg::Random => Motion::Random,
                 };

@@ -91,6 +91,7 @@ fn written_sequence_reads_back_identically() {
         assert_eq!(&got.rgb, rgb);
         assert_eq!(got.depth_mm, quantised_depth_mm(depth));
         assert_eq!(got.pose, info.pose, "poses must round-trip exactly");
+        assert_eq!(got.jumped, info.jumped);
         assert!((got.timestamp_s - info.timestamp_s).abs() < 1e-6);
         // Quantisation is finer than 0.01 mm.
         for (a, b) in got.depth_mm.iter().zip(depth) {
@@ -105,6 +106,7 @@ fn written_sequence_reads_back_identically() {
         "intrinsics.txt",
         "depth_scale.txt",
         "settings.txt",
+        "jumps.txt",
     ] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
@@ -121,7 +123,7 @@ fn two_writes_give_identical_bytes() {
     write_sequence(&cfg, 5, &b).unwrap();
     let fa = files(&a);
     let fb = files(&b);
-    assert_eq!(fa.len(), 5 * 2 + 6);
+    assert_eq!(fa.len(), 5 * 2 + 7);
     assert_eq!(fa, fb);
 }
 
@@ -212,4 +214,109 @@ fn deforming_lumen_changes_depth_at_a_fixed_pose() {
         .filter(|(x, y)| (*x - *y).abs() > 0.05)
         .count();
     assert!(changed > a.len() / 4, "only {changed} pixels moved");
+}
+
+#[test]
+fn jumps_are_written_to_jumps_txt_and_read_back() {
+    let mut cfg = SimConfig::new(8, Size::new(32, 40));
+    cfg.motion = Motion::Jumps;
+    let dir = scratch("jumps");
+    let infos = write_sequence(&cfg, 30, &dir).unwrap();
+    let expect: Vec<u64> = infos.iter().filter(|i| i.jumped).map(|i| i.index).collect();
+    assert!(!expect.is_empty());
+    let text = std::fs::read_to_string(dir.join("jumps.txt")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("# frames before which the camera jumped (state reset, no pose loss across)")
+    );
+    let listed: Vec<u64> = lines.map(|l| l.parse().unwrap()).collect();
+    assert_eq!(listed, expect);
+    let seq = read_sequence(&dir).unwrap();
+    let read: Vec<u64> = (0..seq.frames.len() as u64)
+        .filter(|&i| seq.frames[i as usize].jumped)
+        .collect();
+    assert_eq!(read, expect);
+
+    // Without jumps the file holds only its header.
+    let mut smooth = cfg;
+    smooth.motion = Motion::Scope;
+    let calm = scratch("calm");
+    write_sequence(&smooth, 3, &calm).unwrap();
+    let text = std::fs::read_to_string(calm.join("jumps.txt")).unwrap();
+    assert_eq!(text.lines().count(), 1);
+    assert!(text.starts_with("# frames before which"));
+
+    // Sequences written before jumps.txt existed read as having no jumps.
+    std::fs::remove_file(dir.join("jumps.txt")).unwrap();
+    let old = read_sequence(&dir).unwrap();
+    assert!(old.frames.iter().all(|f| !f.jumped));
+    assert_eq!(old.frames.len(), 30);
+
+    // A frame index that is not one is a format error.
+    for bad in ["x\n", "30\n", "-1\n"] {
+        std::fs::write(dir.join("jumps.txt"), format!("# header\n{bad}")).unwrap();
+        let err = read_sequence(&dir).unwrap_err();
+        assert!(
+            matches!(err, dsn_sim::SimError::Format { .. }),
+            "{bad}: {err}"
+        );
+        assert!(err.to_string().contains("jumps.txt"), "{err}");
+    }
+}
+
+#[test]
+fn scope_sequences_render_backwards_and_forwards_without_jumps() {
+    let mut cfg = SimConfig::new(4, Size::new(32, 40));
+    cfg.motion = Motion::Scope;
+    cfg.noise = 0.0;
+    let frames = render(cfg, 150);
+    let (mut back, mut fwd) = (0, 0);
+    for w in frames.windows(2) {
+        assert!(!w[1].0.jumped);
+        let rel = w[0].0.pose.relative_to(&w[1].0.pose);
+        assert!(rel.translation_norm() < 2.0 && rel.angle() < 3f64.to_radians());
+        back += (rel.t[2] < -0.05) as usize;
+        fwd += (rel.t[2] > 0.05) as usize;
+    }
+    assert!(back > 10 && fwd > 10, "{back} frames back, {fwd} forward");
+    for (info, _, depth) in &frames {
+        let valid = depth.iter().filter(|&&d| d > 0.0).count();
+        assert!(
+            valid > depth.len() / 3,
+            "frame {}: {valid} valid pixels",
+            info.index
+        );
+        assert!(depth
+            .iter()
+            .all(|&d| d == 0.0 || (0.5..=150.0).contains(&d)));
+    }
+    // Behind the start (negative s) the periodic lumen renders as one period further on.
+    let mut sim = Simulator::new(cfg).unwrap();
+    let (mut rgb, mut a) = (
+        vec![0u8; 3 * cfg.size.pixels()],
+        vec![0f32; cfg.size.pixels()],
+    );
+    let mut b = a.clone();
+    let p = frames
+        .iter()
+        .map(|f| f.0.pose)
+        .min_by(|x, y| x.t[2].total_cmp(&y.t[2]))
+        .unwrap();
+    assert!(
+        p.t[2] < -1.0,
+        "the path never went behind its start ({} mm)",
+        p.t[2]
+    );
+    let mut q = p;
+    q.t[2] += dsn_sim::PERIOD_MM;
+    sim.render_view(&p, 0.0, 0, &mut rgb, &mut a).unwrap();
+    sim.render_view(&q, 0.0, 0, &mut rgb, &mut b).unwrap();
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max);
+    assert!(worst < 1e-3, "depth differs by {worst} mm one period apart");
+    assert!(a.iter().filter(|&&d| d > 0.0).count() > a.len() / 3);
 }
