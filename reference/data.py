@@ -2,8 +2,10 @@
 
 A sequence folder holds rgb/*.png (8-bit RGB), depth/*.png (16-bit, ``depth_scale.txt`` units per mm,
 0 = no depth), rgb.txt / depth.txt, groundtruth.txt (``t tx ty tz qx qy qz qw``, camera to world, mm)
-and intrinsics.txt. ``load_sequence`` reads one into arrays (cached beside it as a .npz) and
-optionally halves its resolution (2x2 means; a depth pixel is kept only where all four are valid).
+intrinsics.txt and jumps.txt (frame indices before which the camera jumped: a cut, where the runtime
+resets the state; a missing file means none). ``load_sequence`` reads one into arrays (cached beside
+it as a .npz) and optionally halves its resolution (2x2 means; a depth pixel is kept only where all
+four are valid; evaluation only: training keeps the model's intrinsics, see train.py).
 
 Relative motion targets follow the model's pose output: rx, ry, rz (rad, R = Rz @ Ry @ Rx) and
 tx, ty, tz (mm) of the current camera in the previous camera's frame,
@@ -18,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 
 @dataclass
@@ -28,6 +30,18 @@ class Sequence:
     depth: np.ndarray  # float32 mm [N, H, W], 0 = invalid
     poses: np.ndarray  # float64 [N, 4, 4], camera to world
     intrinsics: tuple[float, float, float, float]  # fx, fy, cx, cy at this size
+    jumps: np.ndarray = None  # int64 frame indices where the camera jumped (a cut before that frame)
+
+    def __post_init__(self):
+        if self.jumps is None:
+            self.jumps = np.zeros(0, dtype=np.int64)
+
+    def cut_mask(self) -> np.ndarray:
+        """bool [N]: True where the state is reset before the frame (frame 0 and every jump)."""
+        m = np.zeros(len(self.rgb), dtype=bool)
+        m[0] = True
+        m[self.jumps[self.jumps < len(m)]] = True
+        return m
 
 
 def quat_to_matrix(q) -> np.ndarray:
@@ -100,7 +114,11 @@ def _read_raw(folder: Path) -> Sequence:
         t[:3, 3] = v[:3]
         poses.append(t)
     assert rgb.shape[1:3] == (int(h), int(w)), f"{folder}: image size differs from intrinsics.txt"
-    return Sequence(folder.name, rgb, depth, np.stack(poses), (fx, fy, cx, cy))
+    jumps = np.zeros(0, dtype=np.int64)
+    if (folder / "jumps.txt").exists():
+        jumps = np.array([int(r[0]) for r in _read_list(folder / "jumps.txt")], dtype=np.int64)
+        assert np.all((jumps > 0) & (jumps < len(rgb_rows))), f"{folder}/jumps.txt: frame index out of range"
+    return Sequence(folder.name, rgb, depth, np.stack(poses), (fx, fy, cx, cy), jumps)
 
 
 def halve(seq: Sequence) -> Sequence:
@@ -113,7 +131,7 @@ def halve(seq: Sequence) -> Sequence:
     depth = np.where(valid, d.mean(axis=(2, 4)), 0.0).astype(np.float32)
     fx, fy, cx, cy = seq.intrinsics
     k = (fx / 2, fy / 2, (cx + 0.5) / 2 - 0.5, (cy + 0.5) / 2 - 0.5)
-    return Sequence(seq.name, np.round(rgb).astype(np.uint8), depth, seq.poses, k)
+    return Sequence(seq.name, np.round(rgb).astype(np.uint8), depth, seq.poses, k, seq.jumps)
 
 
 def load_sequence(folder: Path, half: bool = False) -> Sequence:
@@ -121,12 +139,12 @@ def load_sequence(folder: Path, half: bool = False) -> Sequence:
     cache = folder / f"cache_v{CACHE_VERSION}_{'half' if half else 'full'}.npz"
     if cache.exists():
         z = np.load(cache)
-        return Sequence(folder.name, z["rgb"], z["depth"], z["poses"], tuple(float(v) for v in z["k"]))
+        return Sequence(folder.name, z["rgb"], z["depth"], z["poses"], tuple(float(v) for v in z["k"]), z["jumps"])
     seq = _read_raw(folder)
     if half:
         seq = halve(seq)
     tmp = cache.with_name(cache.stem + f".tmp{os.getpid()}.npz")
-    np.savez(tmp, rgb=seq.rgb, depth=seq.depth, poses=seq.poses, k=np.array(seq.intrinsics))
+    np.savez(tmp, rgb=seq.rgb, depth=seq.depth, poses=seq.poses, k=np.array(seq.intrinsics), jumps=seq.jumps)
     os.replace(tmp, cache)
     return seq
 

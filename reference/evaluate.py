@@ -1,20 +1,31 @@
 """Evaluate trained models on the dsn-sim test sequences with the paper's metrics.
 
-Depth (per scored image, over pixels with true depth, then averaged over images; depth in mm):
-  sc-inv   sqrt(mean(z^2) - mean(z)^2), z = log(pred) - log(true)
-  abs-rel  mean |pred - true| / true
-  abs-inv  mean |1/pred - 1/true|, in 1/m
-  sq-rel   mean (pred - true)^2 / true, mm
-  RMSE     sqrt(mean (pred - true)^2), mm
-  RMSE-log sqrt(mean (log pred - log true)^2)
-  log10    mean |log10 pred - log10 true|
-sc-inv per depth range: z minus its image mean, pooled over all scored images per range of true depth.
-Two protocols:
+The metrics are reference/metrics.py's (numpy only; runtime/src/metrics.rs has the same definitions,
+held to it by runtime/tests/metrics_parity.rs). Depth (per scored image, over pixels with true depth,
+then averaged over images; depth in mm; d = log10(pred) - log10(true)):
+  sc-inv        sqrt(mean(d^2) - mean(d)^2)              (log10)
+  abs-rel       mean |pred - true| / true
+  abs-inv       mean |1/pred - 1/true|, in 1/m
+  sq-rel        mean (pred - true)^2 / true, mm
+  RMSE          sqrt(mean (pred - true)^2), mm
+  RMSE-log      sqrt(mean(d^2))                          (log10)
+  log10         mean |d|
+  sc-inv(ln), RMSE-log(ln): the same two with ln (ln 10 = 2.3026 times larger), labelled apart.
+sc-inv per depth range: per image, d minus that image's own mean d over all its valid pixels, pooled
+over all scored images per range of true depth ([0, 10), [10, 20), [20, 40), [40, 80), [80, inf) mm);
+a range's value is sqrt(mean of its pooled squared centred d).
+Protocols (the state is also reset after every cut listed in a sequence's jumps.txt, as the runtime does):
   * paper: non-overlapping 10-frame windows, the state reset at each window's start; the last frame scored;
-  * sequence: the whole sequence with the state carried from the first frame; every frame scored.
-Pose (sequence protocol, frame 1 onwards): RPE, the per-frame error of the relative motion
-(translation mm, rotation degrees, RMS over frames); ATE, the RMS position error of the chained
-trajectory after a rigid (rotation + translation, no scale) alignment to the truth, mm.
+  * sequence: the whole sequence with the state carried from the first frame; every frame scored;
+  * sequence_state_reset_every_frame (DenseSLAMNet only): the same model with its state reset before
+    every frame, every frame scored: what the state carried buys, within one model.
+Pose (sequence protocol; frames with a pose target: not frame 0, not a frame after a cut): RPE, the
+per-frame error of the relative motion (translation mm, rotation degrees, RMS over frames); ATE, the
+RMS position error of the trajectory chained within each segment (cuts split segments) after a rigid
+(rotation + translation, no scale) alignment per segment, mm; both per sequence, then averaged over
+sequences. corr rx/ry/rz: Pearson correlation of predicted against true rotation angles, pooled over
+the frames of all sequences. Beside the models, two baselines: zero motion (the identity every frame)
+and mean step (the oracle constant: every frame predicts its sequence's mean true relative motion).
 
     python reference/evaluate.py --data ../dsn-data --run tiny:dsn:runs/tiny-dsn [--run ...] \
         [--res full] [--json out.json] [--plot docs/training/sc_inv_by_depth.png]
@@ -32,26 +43,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import data as D  # noqa: E402
+import metrics as MT  # noqa: E402
 import model as M  # noqa: E402
+from metrics import DEPTH_KEYS, DEPTH_LABELS, POSE_KEYS, POSE_LABELS, depth_metrics, pose_metrics  # noqa: E402,F401
 
-DEPTH_BINS = [(0, 10), (10, 20), (20, 40), (40, 80), (80, 150)]
-DEPTH_KEYS = ("sc_inv", "abs_rel", "abs_inv", "sq_rel", "rmse", "rmse_log", "log10")
-
-
-def depth_metrics(pred_mm: np.ndarray, true_mm: np.ndarray) -> dict:
-    m = true_mm > 0
-    p = np.asarray(pred_mm, dtype=np.float64)[m]
-    t = np.asarray(true_mm, dtype=np.float64)[m]
-    z = np.log(p) - np.log(t)
-    return {
-        "sc_inv": float(np.sqrt(max(np.mean(z**2) - np.mean(z) ** 2, 0.0))),
-        "abs_rel": float(np.mean(np.abs(p - t) / t)),
-        "abs_inv": float(np.mean(np.abs(1 / p - 1 / t)) * 1000.0),
-        "sq_rel": float(np.mean((p - t) ** 2 / t)),
-        "rmse": float(np.sqrt(np.mean((p - t) ** 2))),
-        "rmse_log": float(np.sqrt(np.mean(z**2))),
-        "log10": float(np.mean(np.abs(np.log10(p) - np.log10(t)))),
-    }
+DEPTH_BINS = list(zip(MT.DEPTH_EDGES_MM, MT.DEPTH_EDGES_MM[1:]))
+BASELINE_LABELS = {"zero_motion": "zero motion", "mean_step": "mean step (oracle)"}
 
 
 def window_input(seq: D.Sequence, start: int, length: int, variant: str) -> torch.Tensor:
@@ -67,9 +64,10 @@ def window_input(seq: D.Sequence, start: int, length: int, variant: str) -> torc
 def load_net(preset: str, variant: str, run: Path):
     import train as T
 
-    net = T.make_model(preset, variant)
     path = run / "weights.pt" if run.is_dir() else run
-    net.load_state_dict(torch.load(path, map_location="cpu"))
+    weights = torch.load(path, map_location="cpu")
+    net = T.make_model(preset, variant, M.pose_from_weights(weights))
+    net.load_state_dict(weights)
     net.eval()
     return net
 
@@ -88,10 +86,13 @@ class OnnxNet:
         self.shapes = {i.name: i.shape for i in self.sess.get_inputs()}
         self.outputs = [o.name for o in self.sess.get_outputs()]
 
-    def run(self, x: np.ndarray):
-        state = {n: np.zeros(self.shapes[n], np.float32) for n in self.inputs[1:]}
+    def run(self, x: np.ndarray, reset=None):
+        zero = {n: np.zeros(self.shapes[n], np.float32) for n in self.inputs[1:]}
+        state = zero
         ds, ps = [], []
         for t in range(len(x)):
+            if reset is not None and reset[t]:
+                state = zero
             out = dict(zip(self.outputs, self.sess.run(None, {"image": x[t], **state})))
             ds.append(out["disparity"][0, 0])
             ps.append(out["pose"][0])
@@ -100,49 +101,63 @@ class OnnxNet:
 
 
 @torch.no_grad()
-def predict(net, variant, seq, start, length, bf16=False):
-    """Disparity [T, H, W] and pose [T, 6] of frames start .. start+length-1, state reset at start."""
+def predict(net, variant, seq, start, length, bf16=False, every_frame=False):
+    """Disparity [T, H, W] and pose [T, 6] of frames start .. start+length-1. The state is reset at
+    ``start`` and after every cut (the sequence's jumps.txt), as the runtime resets it; with
+    ``every_frame`` before every frame (the same model without its memory)."""
     import train as T
 
     x = window_input(seq, start, length, variant)
+    reset = seq.cut_mask()[start : start + length].copy()
+    reset[0] = True
+    if every_frame:
+        reset[:] = True
     if isinstance(net, OnnxNet):
-        return net.run(x.numpy())
-    d, p = T.run_window(net, variant, x, bf16)
+        return net.run(x.numpy(), reset)
+    d, p = T.run_window(net, variant, x, bf16, torch.from_numpy(reset).view(length, 1))
     return d[:, 0, 0].numpy(), p[:, 0].numpy()
 
 
-def align_rigid(a: np.ndarray, b: np.ndarray):
-    """R, t minimising |R a + t - b| (Kabsch/Umeyama without scale), a and b [N, 3]."""
-    ma, mb = a.mean(0), b.mean(0)
-    h = (a - ma).T @ (b - mb)
-    u, _, vt = np.linalg.svd(h)
-    s = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
-    r = vt.T @ s @ u.T
-    return r, mb - r @ ma
+def no_target(seq: D.Sequence) -> np.ndarray:
+    """bool [N]: True where a frame has no pose target (frame 0 and the frame after each cut)."""
+    return seq.cut_mask() if hasattr(seq, "cut_mask") else None
 
 
-def pose_metrics(pred_rel: np.ndarray, poses: np.ndarray) -> dict:
-    n = len(poses)
-    t_err, r_err = [], []
-    traj = [poses[0]]
-    for i in range(1, n):
-        gt = np.linalg.inv(poses[i - 1]) @ poses[i]
-        pr = D.motion_to_matrix(pred_rel[i])
-        e = np.linalg.inv(gt) @ pr
-        t_err.append(np.linalg.norm(e[:3, 3]))
-        r_err.append(np.degrees(np.arccos(np.clip((np.trace(e[:3, :3]) - 1) / 2, -1, 1))))
-        traj.append(traj[-1] @ pr)
-    est = np.stack([t[:3, 3] for t in traj])
-    ref = poses[:, :3, 3]
-    r, t = align_rigid(est, ref)
-    ate = np.sqrt(np.mean(np.sum((est @ r.T + t - ref) ** 2, axis=1)))
-    return {"rpe_t_mm": float(np.sqrt(np.mean(np.square(t_err)))), "rpe_r_deg": float(np.sqrt(np.mean(np.square(r_err)))),
-            "ate_mm": float(ate)}
+def pose_summary(rows: list, angles: list) -> dict:
+    """RPE and ATE averaged over sequences; the rotation correlation pooled over all their frames."""
+    out = {k: float(np.mean([r[k] for r in rows])) for k in ("rpe_t_mm", "rpe_r_deg", "ate_mm")}
+    pe = np.concatenate([a[0] for a in angles]) if angles else np.zeros((0, 3))
+    te = np.concatenate([a[1] for a in angles]) if angles else np.zeros((0, 3))
+    for k, ax in enumerate("xyz"):
+        out[f"corr_r{ax}"] = MT.pearson(pe[:, k], te[:, k])
+    out["frames"] = int(sum(r["frames"] for r in rows))
+    return out
+
+
+def score_poses(preds: dict, seqs) -> dict:
+    """{name: pose_summary} of per-sequence relative-motion predictions {name: [pred per sequence]}."""
+    out = {}
+    for name, per_seq in preds.items():
+        rows, angles = [], []
+        for p, s in zip(per_seq, seqs):
+            rows.append(pose_metrics(p, s.poses, no_target(s)))
+            angles.append(MT.rotation_angles(p, s.poses, no_target(s)))
+        out[name] = pose_summary(rows, angles)
+    return out
+
+
+def baselines(seqs) -> dict:
+    """The zero-motion and mean-step pose baselines of these sequences, as pose_summary."""
+    preds = {k: [] for k in BASELINE_LABELS}
+    for s in seqs:
+        for k, v in MT.baseline_predictions(s.poses, no_target(s)).items():
+            preds[k].append(v)
+    return score_poses(preds, seqs)
 
 
 def evaluate(net, variant, seqs, window=10):
-    paper, whole, poses = [], [], []
-    bins = {b: [] for b in DEPTH_BINS}
+    paper, whole, pred_poses, reset_rows = [], [], [], []
+    by_range = MT.ScInvByRange()
     per_seq = {}
     for s in seqs:
         n = len(s.rgb)
@@ -152,45 +167,40 @@ def evaluate(net, variant, seqs, window=10):
             rows_p.append(depth_metrics(1.0 / d[-1], s.depth[start + window - 1]))
         d, p = predict(net, variant, s, 0, n)
         rows_w = [depth_metrics(1.0 / d[i], s.depth[i]) for i in range(n)]
+        if variant == "dsn":
+            d1, _ = predict(net, variant, s, 0, n, every_frame=True)
+            reset_rows += [depth_metrics(1.0 / d1[i], s.depth[i]) for i in range(n)]
         for i in range(n):
-            m = s.depth[i] > 0
-            z = np.log(1.0 / d[i][m]) - np.log(s.depth[i][m])
-            z = z - z.mean()
-            tz = s.depth[i][m]
-            for lo, hi in DEPTH_BINS:
-                sel = (tz >= lo) & (tz < hi)
-                bins[(lo, hi)].append(z[sel] ** 2)
-        pm = pose_metrics(p, s.poses)
+            by_range.add(1.0 / d[i], s.depth[i])
+        pm = pose_metrics(p, s.poses, no_target(s))
         paper += rows_p
         whole += rows_w
-        poses.append(pm)
+        pred_poses.append(p)
         per_seq[s.name] = {"paper_abs_rel": float(np.mean([r["abs_rel"] for r in rows_p])),
-                           "seq_abs_rel": float(np.mean([r["abs_rel"] for r in rows_w])), **pm}
+                           "seq_abs_rel": float(np.mean([r["abs_rel"] for r in rows_w])), **pm,
+                           "baselines": MT.pose_baselines(s.poses, no_target(s))}
     mean = lambda rows, keys: {k: float(np.mean([r[k] for r in rows])) for k in keys}  # noqa: E731
-    by_depth = {}
-    for (lo, hi), parts in bins.items():
-        v = np.concatenate(parts) if parts else np.zeros(0)
-        by_depth[f"{lo}-{hi}"] = float(np.sqrt(v.mean())) if v.size else float("nan")
-    return {"paper": mean(paper, DEPTH_KEYS), "sequence": mean(whole, DEPTH_KEYS),
-            "pose": mean(poses, ("rpe_t_mm", "rpe_r_deg", "ate_mm")), "sc_inv_by_depth": by_depth,
-            "per_sequence": per_seq, "frames_paper": len(paper), "frames_sequence": len(whole)}
+    out = {"paper": mean(paper, DEPTH_KEYS), "sequence": mean(whole, DEPTH_KEYS)}
+    if reset_rows:
+        out["sequence_state_reset_every_frame"] = mean(reset_rows, DEPTH_KEYS)
+    return {**out,
+            "pose": score_poses({"model": pred_poses}, seqs)["model"], "pose_baselines": baselines(seqs),
+            "sc_inv_by_depth": by_range.by_label(), "per_sequence": per_seq,
+            "frames_paper": len(paper), "frames_sequence": len(whole)}
 
 
 def constant_baseline(seqs, train_median_disp: float):
     """A model that predicts one constant depth (the training median) and zero motion."""
-    class Const:
-        pass
-    paper, whole, poses = [], [], []
+    paper, whole = [], []
     for s in seqs:
         for i in range(len(s.rgb)):
             r = depth_metrics(np.full(s.depth[i].shape, 1.0 / train_median_disp), s.depth[i])
             whole.append(r)
             if i % 10 == 9:
                 paper.append(r)
-        poses.append(pose_metrics(np.zeros((len(s.rgb), 6)), s.poses))
     mean = lambda rows, keys: {k: float(np.mean([r[k] for r in rows])) for k in keys}  # noqa: E731
     return {"paper": mean(paper, DEPTH_KEYS), "sequence": mean(whole, DEPTH_KEYS),
-            "pose": mean(poses, ("rpe_t_mm", "rpe_r_deg", "ate_mm"))}
+            "pose": baselines(seqs)["zero_motion"]}
 
 
 def main():
@@ -225,14 +235,21 @@ def main():
             net = load_net(preset, variant, path)
         results[label] = evaluate(net, variant, seqs)
         print(f"{label}: evaluated", flush=True)
-    hdr = f"{'model':<18} {'protocol':<9} " + " ".join(f"{k:>8}" for k in DEPTH_KEYS)
+    hdr = f"{'model':<18} {'protocol':<9} " + " ".join(f"{DEPTH_LABELS[k]:>12}" for k in DEPTH_KEYS)
     print(hdr)
     for label, r in results.items():
-        for proto in ("paper", "sequence"):
-            print(f"{label:<18} {proto:<9} " + " ".join(f"{r[proto][k]:8.4f}" for k in DEPTH_KEYS))
-    print(f"{'model':<18} {'RPE t mm':>9} {'RPE r deg':>9} {'ATE mm':>9}")
-    for label, r in results.items():
-        print(f"{label:<18} {r['pose']['rpe_t_mm']:9.3f} {r['pose']['rpe_r_deg']:9.3f} {r['pose']['ate_mm']:9.3f}")
+        for proto in ("paper", "sequence", "sequence_state_reset_every_frame"):
+            if proto not in r:
+                continue
+            print(f"{label:<18} {proto:<9} " + " ".join(f"{r[proto][k]:12.4f}" for k in DEPTH_KEYS))
+    print(f"{'model':<18} " + " ".join(f"{POSE_LABELS[k]:>9}" for k in POSE_KEYS))
+    pose_rows = {}
+    base = next((r["pose_baselines"] for r in results.values() if "pose_baselines" in r), None)
+    if base is not None:
+        pose_rows.update({BASELINE_LABELS[k]: v for k, v in base.items()})
+    pose_rows.update({label: r["pose"] for label, r in results.items()})
+    for label, pm in pose_rows.items():
+        print(f"{label:<18} " + " ".join(f"{pm[k]:9.3f}" for k in POSE_KEYS))
     for label, r in results.items():
         if "sc_inv_by_depth" in r:
             print(f"{label:<18} sc-inv by depth (mm): " + ", ".join(f"{k}: {v:.4f}" for k, v in r["sc_inv_by_depth"].items()))
@@ -246,12 +263,12 @@ def main():
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(figsize=(6, 3.5))
-        names = [f"{lo}-{hi}" for lo, hi in DEPTH_BINS]
+        names = [MT.range_label(lo, hi) for lo, hi in DEPTH_BINS]
         for label, r in results.items():
             if "sc_inv_by_depth" in r:
                 ax.plot(names, [r["sc_inv_by_depth"][n] for n in names], marker="o", label=label)
         ax.set_xlabel("true depth (mm)")
-        ax.set_ylabel("sc-inv")
+        ax.set_ylabel("sc-inv (log10)")
         ax.set_title(f"sc-inv per depth range, {args.split} sequences (sequence protocol)")
         ax.grid(alpha=0.3)
         ax.legend()

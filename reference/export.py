@@ -22,7 +22,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import model as M  # noqa: E402
 
-EXPORT_VERSION = "1"
+EXPORT_VERSION = "2"
 OPSET = 17
 
 
@@ -62,12 +62,16 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--checkpoint", type=Path, help="a state_dict saved by train.py")
     ap.add_argument("--no-lstm", action="store_true", help="CNN-SINGLE: plain convs instead of cells")
+    ap.add_argument("--pose-from", choices=M.POSE_FROM, default="lstm",
+                    help="the pose head without a checkpoint (a checkpoint's own is used otherwise)")
     ap.add_argument("-o", "--out", type=Path, required=True)
     args = ap.parse_args()
     torch.manual_seed(args.seed)
-    net = M.DenseSLAMNet(args.preset, lstm=not args.no_lstm)
-    if args.checkpoint:
-        net.load_state_dict(torch.load(args.checkpoint, map_location="cpu"))
+    weights = torch.load(args.checkpoint, map_location="cpu") if args.checkpoint else None
+    pose_from = M.pose_from_weights(weights) if weights is not None else args.pose_from
+    net = M.DenseSLAMNet(args.preset, lstm=not args.no_lstm, pose_from=pose_from)
+    if weights is not None:
+        net.load_state_dict(weights)
     else:
         M.init_weights(net, args.seed)
     params, macs = M.count(net)
@@ -80,6 +84,7 @@ def main() -> None:
         "dsn.disp_b": repr(M.DISP_B),
         "dsn.pose_scale": ",".join(repr(v) for v in M.POSE_SCALE),
         "dsn.intrinsics": ",".join(repr(v) for v in M.INTRINSICS),
+        "dsn.pose_from": pose_from,
         "dsn.params": str(params),
         "dsn.macs": str(macs),
     }

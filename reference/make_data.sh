@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Renders the training, validation and test sequences with dsn-sim (TUM RGB-D layout), split by seed:
-#   train  seeds 1..32 (preset variety, 100 frames), 33..34 deforming, 35..36 with jumps
+#   train  seeds 1..92 (preset variety, 100 frames), 93..94 deforming, 95..96 with jumps
 #   val    seeds 1001..1004 (preset variety, 60 frames)
 #   test   seeds 2001..2008 (preset variety, 60 frames), 2009 deforming, 2010 deforming with jumps
+# The preset's motion mix (dsn-sim's SimConfig::preset): of 8 seeds, 4 an endoscopist's path
+# (scope), 1 smooth advance, 2 with jumps, 1 random. Each sequence's jumps.txt lists its cuts.
 # Test seeds are never trained on. All at 192x256 with a 90 degree horizontal field of view, which
 # gives fx = fy = 128, cx = 127.5, cy = 95.5: model.INTRINSICS.
 #   reference/make_data.sh [OUT_DIR] [DSN_SIM]   (defaults ../dsn-data and the release dsn-sim)
@@ -15,9 +17,9 @@ if [ -z "$sim" ]; then
   sim="${CARGO_TARGET_DIR:-$here/../target}/release/dsn-sim"
 fi
 r() { "$sim" render --size 192x256 --hfov 90 --preset --force "$@"; }
-for s in $(seq 1 32); do r --seed "$s" --frames 100 --out "$out/train/seq$s"; done
-for s in 33 34; do r --seed "$s" --frames 100 --deforming --out "$out/train/seq$s"; done
-for s in 35 36; do r --seed "$s" --frames 100 --motion jumps --out "$out/train/seq$s"; done
+for s in $(seq 1 92); do r --seed "$s" --frames 100 --out "$out/train/seq$s"; done
+for s in 93 94; do r --seed "$s" --frames 100 --deforming --out "$out/train/seq$s"; done
+for s in 95 96; do r --seed "$s" --frames 100 --motion jumps --out "$out/train/seq$s"; done
 for s in $(seq 1001 1004); do r --seed "$s" --frames 60 --out "$out/val/seq$s"; done
 for s in $(seq 2001 2008); do r --seed "$s" --frames 60 --out "$out/test/seq$s"; done
 r --seed 2009 --frames 60 --deforming --out "$out/test/seq2009"

@@ -7,13 +7,25 @@ previous frame, and returns
     camera expressed in the previous camera's frame (OpenCV axes: x right, y down, z forward);
   * the new state, one (h, c) pair per ConvLSTM cell.
 
-Shape (see the repo's docs/model.md and shared DESIGN section 2): seven encoder levels, each a stride-2
-conv and a stride-1 block with the level's kernel (7, 5, then 3); the blocks of levels 3, 4 and 5
-(1/8, 1/16, 1/32 resolution) are ConvLSTM cells. The decoder goes back up with stride-2 transposed
-convs (kernel 3), cropped to the skip's size, a concat with the skip and a 3x3 conv; the last skip is
-the input image itself. The pose head is a 1x1 conv to 6 channels on the bottleneck, a spatial mean
-and a fixed per-component scale. Every conv is followed by LeakyReLU(0.1) except the two heads.
-No BatchNorm anywhere, so the export needs no folding.
+Shape (see the repo's docs/model.md and shared DESIGN section 2): six encoder levels as in DispNet
+(down to 1/64), each a stride-2 conv and a stride-1 block. Kernel sizes are the paper's: "The kernel
+size for all convolution layers is 3, except for the first two convolution layers, which are 7 and 5":
+the first conv (level 1's stride-2 conv) is 7x7, the second (level 1's stride-1 conv) 5x5, every other
+conv 3x3, ConvLSTM gate convs included. The blocks of levels 3, 4 and 5 (1/8, 1/16, 1/32 resolution)
+are ConvLSTM cells: there the receptive field covers a large part of the view, so the state can hold
+the scene's layout and the previous frame's features, and the state stays small (the arena's
+persistent region); the 1/64 bottleneck is a plain conv. The decoder goes back up with stride-2
+transposed convs (kernel 3), cropped to the skip's size, a concat with the skip and a 3x3 conv; the
+last skip is the input image itself.
+
+Pose (``pose_from``): ``"bottleneck"`` is a 1x1 conv to 6 channels on the bottleneck, a spatial mean and
+a fixed per-component scale. ``"lstm"`` (the default) is a branch that sees the ConvLSTM outputs of
+levels 4 and 5 directly: the 1/16 cell's h goes down by a stride-2 3x3 conv and is concatenated with
+the 1/32 cell's h, a stride-2 3x3 conv brings that to 1/64, it is concatenated with the bottleneck, and
+two 3x3 convs precede the same 1x1 head. A deviation from the paper (which does not say where its pose
+is regressed from), kept only where docs/results.md measures it to pay.
+Every conv is followed by LeakyReLU(0.1) except the two heads. No BatchNorm anywhere, so the export
+needs no folding.
 """
 
 from __future__ import annotations
@@ -22,16 +34,18 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-#: Channel widths of the seven encoder levels for each preset.
+#: Channel widths of the six encoder levels for each preset.
 PRESETS: dict[str, list[int]] = {
-    "paper": [32, 64, 128, 256, 512, 512, 512],
-    "edge": [16, 32, 64, 128, 128, 128, 128],
-    "tiny": [8, 16, 32, 64, 64, 64, 64],
+    "paper": [32, 64, 128, 256, 512, 512],
+    "edge": [16, 32, 64, 128, 128, 128],
+    "tiny": [8, 16, 32, 64, 64, 64],
 }
-#: Kernel size of each encoder level (both of its convs).
-KERNELS = [7, 5, 3, 3, 3, 3, 3]
+#: Kernel sizes of the first two convs (level 1's stride-2 and stride-1 convs); every other is 3x3.
+FIRST_KERNELS = (7, 5)
 #: Encoder levels (0-based) whose stride-1 block is a ConvLSTM cell: 1/8, 1/16, 1/32.
 LSTM_LEVELS = (2, 3, 4)
+#: Where pose is regressed from: "lstm" (a branch that sees the cells' outputs) or "bottleneck".
+POSE_FROM = ("lstm", "bottleneck")
 #: LeakyReLU negative slope used after every conv but the heads.
 LEAKY_SLOPE = 0.1
 #: Disparity affine: disparity = sigmoid(x) * DISP_A + DISP_B, in 1/mm (depth 3.3 mm .. 200 mm).
@@ -74,21 +88,25 @@ class ConvLSTMCell(nn.Module):
 class DenseSLAMNet(nn.Module):
     """The one-time-step network. ``lstm`` False gives CNN-SINGLE (plain convs instead of cells)."""
 
-    def __init__(self, preset: str = "edge", in_channels: int = 3, lstm: bool = True):
+    def __init__(self, preset: str = "edge", in_channels: int = 3, lstm: bool = True, pose_from: str = "lstm"):
         super().__init__()
         widths = PRESETS[preset]
+        if pose_from not in POSE_FROM:
+            raise ValueError(f"pose_from must be one of {POSE_FROM}, got {pose_from!r}")
         self.preset = preset
         self.widths = widths
         self.lstm = lstm
+        self.pose_from = pose_from
         self.down = nn.ModuleList()
         self.block = nn.ModuleList()
         cin = in_channels
-        for level, (w, k) in enumerate(zip(widths, KERNELS)):
-            self.down.append(conv(cin, w, k, 2))
+        for level, w in enumerate(widths):
+            k_down, k_block = FIRST_KERNELS if level == 0 else (3, 3)
+            self.down.append(conv(cin, w, k_down, 2))
             if lstm and level in LSTM_LEVELS:
                 self.block.append(ConvLSTMCell(w, 3))
             else:
-                self.block.append(conv(w, w, k, 1))
+                self.block.append(conv(w, w, k_block, 1))
             cin = w
         # Decoder: levels 5 .. 0 take the skip of the same encoder level; the last stage goes to full
         # resolution with the image as its skip.
@@ -104,6 +122,12 @@ class DenseSLAMNet(nn.Module):
         self.up.append(nn.ConvTranspose2d(cin, w_full, 3, stride=2, padding=1, output_padding=1))
         self.merge.append(conv(w_full + in_channels, w_full, 3, 1))
         self.disp = conv(w_full, 1, 3, 1)
+        if pose_from == "lstm":
+            a, b, c = widths[LSTM_LEVELS[1]], widths[LSTM_LEVELS[2]], widths[-1]
+            self.pose_a = conv(a, b, 3, 2)  # 1/16 -> 1/32
+            self.pose_b = conv(2 * b, c, 3, 2)  # [1/32 h, pose_a] -> 1/64
+            self.pose_c = conv(2 * c, c, 3, 1)  # [bottleneck, pose_b]
+            self.pose_d = conv(c, c, 3, 1)
         self.pose = nn.Conv2d(widths[-1], 6, 1)
         self.register_buffer("pose_scale", torch.tensor(POSE_SCALE).view(1, 6))
 
@@ -142,14 +166,28 @@ class DenseSLAMNet(nn.Module):
                 x = act(blk(x))
             skips.append(x)
         bottleneck = x
+        if self.pose_from == "lstm":
+            mid, deep = skips[LSTM_LEVELS[1]], skips[LSTM_LEVELS[2]]
+            # A stride-2 3x3 conv with padding 1 gives ceil(H / 2) x ceil(W / 2), the encoder's own
+            # sizes, so no crop is needed at any input size.
+            pa = act(self.pose_a(mid))
+            pb = act(self.pose_b(torch.cat([deep, pa], dim=1)))
+            pose_feat = act(self.pose_d(act(self.pose_c(torch.cat([bottleneck, pb], dim=1)))))
+        else:
+            pose_feat = bottleneck
         targets = skips[-2::-1] + [image]
         for up, merge, skip in zip(self.up, self.merge, targets):
             x = act(up(x))
             x = x[:, :, : skip.shape[2], : skip.shape[3]]
             x = act(merge(torch.cat([x, skip], dim=1)))
         disparity = torch.sigmoid(self.disp(x)) * DISP_A + DISP_B
-        pose = self.pose(bottleneck).mean(dim=(2, 3)) * self.pose_scale
+        pose = self.pose(pose_feat).mean(dim=(2, 3)) * self.pose_scale
         return (disparity, pose, *new_state)
+
+
+def pose_from_weights(state_dict) -> str:
+    """The ``pose_from`` a state_dict was trained with (the lstm branch has pose_a .. pose_d)."""
+    return "lstm" if "pose_a.weight" in state_dict else "bottleneck"
 
 
 def init_weights(model: nn.Module, seed: int) -> None:

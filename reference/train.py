@@ -3,35 +3,48 @@
 The paper's training (shared DESIGN section 2): windows of ``--window`` (10) frames, the ConvLSTM state
 starting at zero and carried through the window, the loss on every frame:
 
-    loss = 500 * L1(disparity) + 1000 * L_grad(disparity) + 500 * L2(rotation) + 100 * L2(translation)
+    loss = 500 * L1(disparity) + 1000 * L_grad(disparity) + 500 * L_rot + 100 * L_trans
 
 * L1(disparity): mean over valid pixels of |d - d*|, disparity in 1/cm (d* = 1 / depth, depth 0 = invalid
   is masked: the round field of view's black corners and lumen beyond the far limit).
 * L_grad: the scale-invariant gradient loss of DeMoN at steps h = 1, 2, 4, 8, 16:
   g_h(f)(i, j) = ((f(i, j+h) - f(i, j)) / (|f(i, j+h)| + |f(i, j)|), (f(i+h, j) - f(i, j)) / (...)),
   summed over h of the mean (over pixels whose three taps are valid) of || g_h(d) - g_h(d*) ||_2.
-* L2(rotation): mean over frames of the squared error of rx, ry, rz (rad); L2(translation): the same
-  for tx, ty, tz in cm. Lengths are in cm in the loss (the network's outputs stay in mm and 1/mm) so
-  that disparities are of order 0.1 to 1 and frame-to-frame steps of order 0.1, and the four weighted
-  terms start at comparable sizes (in 1/mm the disparity term would be 50 times smaller than the
-  gradient term). Targets: the current camera in the previous camera's frame; the
-  first frame of a window (state reset) has the identity. CNN-STACK sees the previous frames in its
-  stack, so its first frame has the true motion (identity only at a sequence's first frame).
-* Adam (0.9, 0.999), lr 2e-4 (``--lr``), times 0.9 every 10k steps (``--decay-every``).
+* L_rot: the paper's ``sum_t ||r_t - r*_t||_2``, the Euclidean norm of the rotation error (rx, ry, rz in
+  rad), not its square, as a mean over the frames that have a pose target; L_trans the same for
+  (tx, ty, tz) in cm. With the norm, every frame's pose gradient has the same size whatever its error,
+  so the rare large motions (random-motion sequences, near-jumps) cannot outweigh the common small
+  ones as they did with the square (where they held about 99 % of the rotation error and the best
+  constant won). Lengths are in cm in the loss (the network's outputs stay in mm and 1/mm) so that
+  disparities are of order 0.1 to 1 and steps of order 0.1.
+* Targets: the current camera in the previous camera's frame. Frames where the state is reset (a
+  window's first frame, and every frame after a jump or cut listed in the sequence's jumps.txt, as the
+  runtime resets there) have no pose target: there is no previous frame the state knows. At a jump
+  inside a window the DenseSLAMNet state is zeroed, as the runtime does. CNN-STACK sees the previous
+  frames in its stack, so only a sequence's first frame and jumps have no target for it.
+* The pose head's outputs are normalised: the model multiplies them by ``model.POSE_SCALE``, about the
+  standard deviation of each component over the training motions, so the head regresses values of
+  order 1.
+* Intrinsics are uniform at every training resolution, as the paper requires: ``--res crop`` (the
+  default) trains on random 96x128 crops of the 192x256 frames (same focal length, a quarter of the
+  cost; the crop stays fixed through a window), ``--res full`` on whole frames. Validation always runs
+  on whole 192x256 frames.
+* Adam (0.9, 0.999), lr 2e-4 (``--lr``), times 0.9 every 10k steps (``--decay-every``); both cores
+  (``--threads 2``).
 
 Variants (``--variant``): ``dsn`` DenseSLAMNet; ``single`` CNN-SINGLE (the cells replaced by plain
 convs, one frame in); ``stack`` CNN-STACK (no cells, 30 input channels: the current frame and the
-nine before it). Frames are trained at half resolution by default (``--res half``, 96x128: the net is
-fully convolutional and is exported and evaluated at 192x256).
+nine before it). ``--pose-from`` picks the pose head (model.POSE_FROM).
 
-``--init WEIGHTS`` starts a new run from trained weights (a fresh optimiser), e.g. to fine-tune a
-half-resolution model at ``--res full``. SIGTERM stops a run cleanly after the current step, with a
-checkpoint. Runs are resumable: ``--out RUN`` holds ckpt.pt (model, optimiser, step, RNG), weights.pt (the model's
-state_dict, what export.py --checkpoint reads) and log.csv; starting again with the same ``--out``
-continues from the checkpoint.
+``--init WEIGHTS`` starts a new run from trained weights (a fresh optimiser), e.g. to fine-tune at
+``--res full``. SIGTERM stops a run cleanly after the current step, with a checkpoint; a checkpoint is
+also written every ``--ckpt-every-s`` seconds. Runs are resumable: ``--out RUN`` holds ckpt.pt (model,
+optimiser, step, RNG), weights.pt (the model's state_dict, what export.py --checkpoint reads), best.pt
+(the weights of the best validation abs-rel so far) and log.csv; starting again with the same
+``--out`` (or ``--resume``, which insists that a checkpoint exists) continues from the checkpoint.
 
     python reference/train.py --preset tiny --variant dsn --data ../dsn-data --out runs/tiny-dsn \
-        --steps 300 --batch 2 --threads 1
+        --steps 3000 --batch 2
 """
 
 from __future__ import annotations
@@ -60,8 +73,13 @@ STACK = 10
 TRANS_UNIT_MM = 10.0
 
 
-def make_model(preset: str, variant: str) -> M.DenseSLAMNet:
-    return M.DenseSLAMNet(preset, in_channels=3 * STACK if variant == "stack" else 3, lstm=variant == "dsn")
+#: Crop size of ``--res crop`` (rows, columns).
+CROP = (96, 128)
+
+
+def make_model(preset: str, variant: str, pose_from: str = "lstm") -> M.DenseSLAMNet:
+    return M.DenseSLAMNet(preset, in_channels=3 * STACK if variant == "stack" else 3, lstm=variant == "dsn",
+                          pose_from=pose_from)
 
 
 def grad_loss(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -84,63 +102,90 @@ def grad_loss(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torc
     return total
 
 
-def frame_losses(disp, pose, gt_disp, valid, gt_pose):
-    """Per-term losses for a batch of frames (disp [N,1,H,W], pose [N,6])."""
+def frame_losses(disp, pose, gt_disp, valid, gt_pose, has_pose):
+    """Per-term losses for a batch of frames (disp [N,1,H,W], pose [N,6], has_pose [N] bool: the
+    frames with a pose target)."""
     disp = disp.float()
     pose = pose.float()
     l1 = ((disp - gt_disp).abs() * valid).sum() / valid.sum().clamp(min=1) * TRANS_UNIT_MM
     lg = grad_loss(disp, gt_disp, valid)
-    lr = ((pose[:, :3] - gt_pose[:, :3]) ** 2).sum(dim=1).mean()
-    lt = (((pose[:, 3:] - gt_pose[:, 3:]) / TRANS_UNIT_MM) ** 2).sum(dim=1).mean()
+    w = has_pose.float()
+    n = w.sum().clamp(min=1)
+    # The Euclidean norm of the error, not its square (the paper's L_rot and L_trans); the epsilon
+    # keeps the gradient finite at zero error.
+    lr = (torch.sqrt(((pose[:, :3] - gt_pose[:, :3]) ** 2).sum(dim=1) + 1e-12) * w).sum() / n
+    lt = (torch.sqrt((((pose[:, 3:] - gt_pose[:, 3:]) / TRANS_UNIT_MM) ** 2).sum(dim=1) + 1e-12) * w).sum() / n
     return {"disp": l1, "grad": lg, "rot": lr, "trans": lt}
 
 
 class Windows:
     """Random training windows from a list of sequences (uint8 frames kept in memory)."""
 
-    def __init__(self, seqs: list[D.Sequence], window: int, variant: str, rng: np.random.Generator):
+    def __init__(self, seqs: list[D.Sequence], window: int, variant: str, rng: np.random.Generator,
+                 crop: tuple[int, int] | None = None):
         self.seqs = [s for s in seqs if len(s.rgb) >= window]
         self.window = window
         self.variant = variant
         self.rng = rng
-        # Relative motions of every frame (identity at a sequence's first frame).
+        self.crop = crop
+        # Relative motions of every frame (identity at a sequence's first frame) and where the state
+        # is reset (frame 0 and after every jump).
         self.motions = [np.concatenate([np.zeros((1, 6)), D.window_motions(s.poses, 0, len(s.rgb))[1:]]) for s in self.seqs]
+        self.cuts = [s.cut_mask() for s in self.seqs]
 
     def sample(self, batch: int):
-        imgs, disps, valids, poses = [], [], [], []
+        """[T, B, ...] tensors: image, disparity target (1/mm), valid mask, pose target, reset (bool
+        [T, B]: the state is zeroed before this frame) and has_pose (bool [T, B])."""
+        imgs, disps, valids, poses, resets, has = [], [], [], [], [], []
         for _ in range(batch):
             k = int(self.rng.integers(len(self.seqs)))
             s = self.seqs[k]
             start = int(self.rng.integers(0, len(s.rgb) - self.window + 1))
             idx = range(start, start + self.window)
+            cut = self.cuts[k][start : start + self.window].copy()
             if self.variant == "stack":
-                imgs.append(np.stack([D.stacked(s.rgb, i, STACK) for i in idx]))
-                mot = self.motions[k][start : start + self.window].copy()
+                img = np.stack([D.stacked(s.rgb, i, STACK) for i in idx])
+                reset = cut.copy()  # the stack sees frames before the window; only cuts break it
             else:
-                imgs.append(s.rgb[start : start + self.window])
-                mot = self.motions[k][start : start + self.window].copy()
-                mot[0] = 0.0
+                img = s.rgb[start : start + self.window]
+                reset = cut.copy()
+                reset[0] = True
             d = s.depth[start : start + self.window]
+            if self.crop:
+                ch, cw = self.crop
+                y0 = int(self.rng.integers(0, d.shape[1] - ch + 1))
+                x0 = int(self.rng.integers(0, d.shape[2] - cw + 1))
+                img = img[:, y0 : y0 + ch, x0 : x0 + cw]
+                d = d[:, y0 : y0 + ch, x0 : x0 + cw]
             valid = d > 0
+            imgs.append(img)
             disps.append(np.where(valid, 1.0 / np.maximum(d, 1e-6), 0.0))
             valids.append(valid)
-            poses.append(mot)
+            poses.append(self.motions[k][start : start + self.window])
+            resets.append(reset)
+            has.append(~reset if self.variant != "stack" else ~cut)
         # [T, B, C, H, W] etc.
         img = torch.from_numpy(np.stack(imgs, axis=1)).permute(0, 1, 4, 2, 3).float() / 255.0
         disp = torch.from_numpy(np.stack(disps, axis=1)).float().unsqueeze(2)
         valid = torch.from_numpy(np.stack(valids, axis=1)).unsqueeze(2)
         pose = torch.from_numpy(np.stack(poses, axis=1)).float()
-        return img, disp, valid, pose
+        reset = torch.from_numpy(np.stack(resets, axis=1))
+        has_pose = torch.from_numpy(np.stack(has, axis=1))
+        return img, disp, valid, pose, reset, has_pose
 
 
-def run_window(net, variant, img, bf16: bool):
-    """Forward a [T, B, C, H, W] window; returns per-frame disparity [T, B, 1, H, W] and pose [T, B, 6]."""
+def run_window(net, variant, img, bf16: bool, reset=None):
+    """Forward a [T, B, C, H, W] window; returns per-frame disparity [T, B, 1, H, W] and pose [T, B, 6].
+    The state starts at zero; ``reset`` (bool [T, B], optional) zeroes it again before those frames."""
     t_len, b = img.shape[:2]
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
         if variant == "dsn":
             state = net.zero_state(b, img.shape[3], img.shape[4])
             ds, ps = [], []
             for t in range(t_len):
+                if reset is not None and t > 0 and bool(reset[t].any()):
+                    keep = (~reset[t]).float().view(b, 1, 1, 1)
+                    state = [x * keep for x in state]
                 d, p, *state = net(img[t], *state)
                 ds.append(d)
                 ps.append(p)
@@ -155,18 +200,32 @@ def total_loss(terms):
 
 @torch.no_grad()
 def validate(net, variant, seqs, window, bf16):
-    """Mean abs-rel and sc-inv of the last frame of each 10-frame window of the validation set."""
+    """On whole validation frames: mean abs-rel and sc-inv of the last frame of each 10-frame window
+    (the paper protocol), and the pose RPE (translation mm, rotation rad, RMS over the frames with a
+    target) of every frame of those windows, with the runtime's resets at jumps."""
     import evaluate as E
 
     net.eval()
-    rows = []
+    rows, t_err, r_err = [], [], []
     for s in seqs:
+        cuts = s.cut_mask()
+        motions = D.window_motions(s.poses, 0, len(s.rgb))
         for start in range(0, len(s.rgb) - window + 1, window):
             img = E.window_input(s, start, window, variant)
-            d, _ = run_window(net, variant, img, bf16)
+            reset = torch.from_numpy(cuts[start : start + window].copy()).view(window, 1)
+            reset[0] = True
+            d, p = run_window(net, variant, img, bf16, reset)
             rows.append(E.depth_metrics(1.0 / d[-1, 0, 0].numpy(), s.depth[start + window - 1]))
+            for t in range(window):
+                if not bool(reset[t, 0]):
+                    e = p[t, 0].numpy() - motions[start + t]
+                    r_err.append(float(np.sum(e[:3] ** 2)))
+                    t_err.append(float(np.sum(e[3:] ** 2)))
     net.train()
-    return {k: float(np.nanmean([r[k] for r in rows])) for k in ("abs_rel", "sc_inv")}
+    out = {k: float(np.nanmean([r[k] for r in rows])) for k in ("abs_rel", "sc_inv")}
+    out["rpe_t_mm"] = float(np.sqrt(np.mean(t_err))) if t_err else float("nan")
+    out["rpe_r_rad"] = float(np.sqrt(np.mean(r_err))) if r_err else float("nan")
+    return out
 
 
 def save_atomic(obj, path: Path):
@@ -185,10 +244,14 @@ def main():
     ap.add_argument("--minutes", type=float, default=0.0, help="also stop after this wall time (0 = no limit)")
     ap.add_argument("--batch", type=int, default=2, help="windows per step")
     ap.add_argument("--window", type=int, default=10)
-    ap.add_argument("--res", choices=["half", "full"], default="half")
+    ap.add_argument("--res", choices=["crop", "full"], default="crop",
+                    help="crop: random 96x128 crops of the 192x256 frames (same intrinsics); full: whole frames")
+    ap.add_argument("--pose-from", choices=M.POSE_FROM, default="lstm", help="the pose head (model.POSE_FROM)")
+    ap.add_argument("--pose-weight", type=float, default=1.0, help="multiplies the paper's pose weights (500, 100)")
+    ap.add_argument("--resume", action="store_true", help="require a checkpoint in --out and continue from it")
     ap.add_argument("--lr", type=float, default=2e-4)
     ap.add_argument("--decay-every", type=int, default=10000)
-    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-bf16", action="store_true", help="train in float32 (default: bfloat16 autocast)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--ckpt-every-s", type=float, default=120.0)
@@ -200,20 +263,20 @@ def main():
     torch.set_num_threads(args.threads)
     bf16 = not args.no_bf16
     args.out.mkdir(parents=True, exist_ok=True)
-    half = args.res == "half"
     t_load = time.time()
-    train_seqs = D.load_split(args.data, "train", half)
-    val_seqs = D.load_split(args.data, "val", half)
+    train_seqs = D.load_split(args.data, "train")
+    val_seqs = D.load_split(args.data, "val")
     print(f"data: {len(train_seqs)} training sequences ({sum(len(s.rgb) for s in train_seqs)} frames), "
           f"{len(val_seqs)} validation, {train_seqs[0].rgb.shape[1]}x{train_seqs[0].rgb.shape[2]}, "
           f"loaded in {time.time() - t_load:.1f} s", flush=True)
-    k = train_seqs[0].intrinsics
-    scale = M.INPUT_SIZE[1] / train_seqs[0].rgb.shape[2]
-    want = (M.INTRINSICS[0] / scale, M.INTRINSICS[1] / scale, (M.INTRINSICS[2] + 0.5) / scale - 0.5, (M.INTRINSICS[3] + 0.5) / scale - 0.5)
-    assert np.allclose(k, want, atol=1e-3), f"training intrinsics {k} differ from model.INTRINSICS scaled {want}"
+    for sq in train_seqs + val_seqs:
+        assert sq.rgb.shape[1:3] == M.INPUT_SIZE, f"{sq.name}: {sq.rgb.shape[1:3]} frames, the model's size is {M.INPUT_SIZE}"
+        assert np.allclose(sq.intrinsics, M.INTRINSICS, atol=1e-3), f"{sq.name}: intrinsics {sq.intrinsics} differ from model.INTRINSICS"
+    jumps = sum(len(sq.jumps) for sq in train_seqs)
+    print(f"{jumps} jumps in the training sequences (state reset, no pose target there)", flush=True)
 
     torch.manual_seed(args.seed)
-    net = make_model(args.preset, args.variant)
+    net = make_model(args.preset, args.variant, args.pose_from)
     M.init_weights(net, args.seed)
     # Start the disparity head at the training set's median disparity (a faster start, same network).
     all_d = np.concatenate([s.depth[::10][s.depth[::10] > 0] for s in train_seqs])
@@ -229,6 +292,9 @@ def main():
     step = 0
     elapsed = 0.0
     ckpt_path = args.out / "ckpt.pt"
+    best = {"abs_rel": float("inf")}
+    if args.resume and not ckpt_path.exists():
+        raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
     if ckpt_path.exists():
         ck = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         net.load_state_dict(ck["model"])
@@ -236,10 +302,12 @@ def main():
         step, elapsed = ck["step"], ck["elapsed"]
         rng.bit_generator.state = ck["rng"]
         torch.set_rng_state(ck["torch_rng"])
+        best = ck.get("best", best)
         print(f"resumed from {ckpt_path} at step {step} ({elapsed / 60:.1f} min trained)", flush=True)
-    windows = Windows(train_seqs, args.window, args.variant, rng)
+    windows = Windows(train_seqs, args.window, args.variant, rng, CROP if args.res == "crop" else None)
     log_path = args.out / "log.csv"
-    fields = ["step", "elapsed_s", "lr", "loss", "disp", "grad", "rot", "trans", "val_abs_rel", "val_sc_inv"]
+    fields = ["step", "elapsed_s", "lr", "loss", "disp", "grad", "rot", "trans", "val_abs_rel", "val_sc_inv",
+              "val_rpe_t_mm", "val_rpe_r_rad"]
     if not log_path.exists():
         with open(log_path, "w", newline="") as f:
             csv.writer(f).writerow(fields)
@@ -249,7 +317,8 @@ def main():
 
     def checkpoint():
         save_atomic({"model": net.state_dict(), "opt": opt.state_dict(), "step": step, "elapsed": elapsed,
-                     "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "args": vars(args)}, ckpt_path)
+                     "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "args": vars(args),
+                     "best": best}, ckpt_path)
         save_atomic(net.state_dict(), args.out / "weights.pt")
 
     stop = []
@@ -263,9 +332,12 @@ def main():
         lr = args.lr * 0.9 ** (step // args.decay_every)
         for g in opt.param_groups:
             g["lr"] = lr
-        img, gt_d, valid, gt_p = windows.sample(args.batch)
-        d, p = run_window(net, args.variant, img, bf16)
-        terms = frame_losses(d.flatten(0, 1), p.flatten(0, 1), gt_d.flatten(0, 1), valid.flatten(0, 1), gt_p.flatten(0, 1))
+        img, gt_d, valid, gt_p, reset, has_pose = windows.sample(args.batch)
+        d, p = run_window(net, args.variant, img, bf16, reset)
+        terms = frame_losses(d.flatten(0, 1), p.flatten(0, 1), gt_d.flatten(0, 1), valid.flatten(0, 1), gt_p.flatten(0, 1),
+                             has_pose.flatten(0, 1))
+        terms["rot"] = terms["rot"] * args.pose_weight
+        terms["trans"] = terms["trans"] * args.pose_weight
         loss = total_loss(terms)
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -279,6 +351,9 @@ def main():
         val = {}
         if step % args.val_every == 0 or step == args.steps:
             val = validate(net, args.variant, val_seqs, args.window, bf16)
+            if val["abs_rel"] < best["abs_rel"]:
+                best = {"abs_rel": val["abs_rel"], "step": step, **val}
+                save_atomic(net.state_dict(), args.out / "best.pt")
         if step % args.print_every == 0 or val:
             mean = {kk: v / n_acc for kk, v in acc.items()}
             sps = elapsed / step
@@ -289,11 +364,12 @@ def main():
                    f"rot {mean['rot']:.3f} trans {mean['trans']:.3f}) {sps:.2f} s/step, {elapsed / 60:.1f} min, "
                    f"eta {max(eta, 0) / 60:.1f} min")
             if val:
-                msg += f" | val abs-rel {val['abs_rel']:.4f} sc-inv {val['sc_inv']:.4f}"
+                msg += (f" | val abs-rel {val['abs_rel']:.4f} sc-inv {val['sc_inv']:.4f} "
+                        f"RPE {val['rpe_t_mm']:.3f} mm {val['rpe_r_rad']:.4f} rad")
             print(msg, flush=True)
             with open(log_path, "a", newline="") as f:
                 csv.writer(f).writerow([step, f"{elapsed:.1f}", lr, *(f"{mean[kk]:.5f}" for kk in ("loss", *WEIGHTS)),
-                                        f"{val.get('abs_rel', float('nan')):.5f}", f"{val.get('sc_inv', float('nan')):.5f}"])
+                                        *(f"{val.get(kk, float('nan')):.5f}" for kk in ("abs_rel", "sc_inv", "rpe_t_mm", "rpe_r_rad"))])
             acc = {kk: 0.0 for kk in acc}
             n_acc = 0
         if time.time() - last_ckpt > args.ckpt_every_s:

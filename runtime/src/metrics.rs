@@ -1,26 +1,50 @@
 //! The paper's accuracy metrics: depth (sc-inv, abs-rel, abs-inv, sq-rel, RMSE, RMSE-log, log10,
-//! sc-inv per depth range) and trajectory (ATE, RPE). One implementation for the quantizer's verify,
-//! the board and the tests. Sums are kept in `f64`.
+//! sc-inv per depth range) and trajectory (RPE, ATE, per-axis rotation correlation, and the
+//! zero-motion and mean-step baselines). One implementation for the quantizer's verify, the board
+//! and the tests, and the same definitions as `reference/metrics.py` (which `reference/evaluate.py`
+//! uses); `tests/metrics_parity.rs` holds the two to 1e-6 on a fixture the Python writes. Sums are
+//! kept in `f64`.
 //!
-//! Depth definitions, over the N valid pixels (mask set, ground truth and prediction finite and
-//! > 0), depths `p` (prediction) and `g` (ground truth) in mm:
+//! Depth (DenseSLAMNet, Wang/Frahm/Pizer 2018, following Eigen et al. 2014), per frame, over the N
+//! valid pixels (mask set, ground truth and prediction finite and > 0; a ground truth of 0 is "no
+//! measurement"), depths `p` (prediction) and `g` (ground truth) in mm, `d = log10 p - log10 g`:
+//! - `sc_inv   = sqrt(mean(d^2) - mean(d)^2)` (unitless, log10; scale invariant)
 //! - `abs_rel  = mean(|p - g| / g)` (unitless)
+//! - `abs_inv  = mean(|1/p - 1/g|)` (**1/m**: the depths are converted from mm)
 //! - `sq_rel   = mean((p - g)^2 / g)` (mm)
 //! - `rmse     = sqrt(mean((p - g)^2))` (mm)
-//! - `rmse_log = sqrt(mean((ln p - ln g)^2))`
-//! - `log10    = mean(|log10 p - log10 g|)`
-//! - `abs_inv  = mean(|1/p - 1/g|)` (1/mm)
-//! - `sc_inv   = sqrt(mean(d^2) - mean(d)^2)`, `d = ln p - ln g` (scale invariant: Eigen et al. 2014,
-//!   as used by DeMoN and DenseSLAMNet)
+//! - `rmse_log = sqrt(mean(d^2))` (unitless, log10)
+//! - `log10    = mean(|d|)` (unitless)
+//! - `sc_inv_ln`, `rmse_log_ln`: `sc_inv` and `rmse_log` with `ln` for `log10` (`ln 10 = 2.3026`
+//!   times larger), for comparison with ln-based figures.
 //!
-//! Trajectory definitions, over poses `T_world_cam` (mm):
-//! - ATE: the estimated positions are aligned to the ground truth by the closed-form least-squares
-//!   fit of Horn (1987) (the same optimum as Umeyama 1991): [`Alignment::Rigid`] (rotation and
-//!   translation), [`Alignment::Similarity`] (plus one scale) or [`Alignment::None`]; ATE is the
-//!   RMSE of the position residuals after it.
-//! - RPE at frame delta `k`: `E_i = (G_i^-1 G_{i+k})^-1 (P_i^-1 P_{i+k})` for every i; reported as
-//!   the RMSE and mean of `|trans(E_i)|` (mm) and of `angle(E_i)` (rad). No alignment (RPE is
-//!   invariant to a rigid change of world frame).
+//! sc-inv per range of true depth ([`ScInvByRange`]): per frame, `d` minus that frame's own mean `d`
+//! over all its valid pixels; the centred values are pooled over frames per bin of ground-truth
+//! depth ([`DEFAULT_RANGE_EDGES_MM`]: `[0, 10)`, `[10, 20)`, `[20, 40)`, `[40, 80)`, `[80, inf)` mm),
+//! and a bin's value is `sqrt(mean of its pooled squared centred d)` (log10, unitless).
+//!
+//! Trajectory, over poses `T_world_cam` (mm):
+//! - [`pose_metrics`], the figures of `reference/evaluate.py`: predicted relative motions
+//!   `P_i = T_prev_cur` against the true `G_i = T_{i-1}^-1 T_i`, over the frames with a pose
+//!   target (not frame 0, not a frame marked in `no_target`: a reset or cut before it).
+//!   RPE: `E_i = G_i^-1 P_i`, the RMS over those frames of `|trans(E_i)|` (mm) and of `angle(E_i)`
+//!   (**degrees**). ATE: the predictions chained within each segment (one starts at frame 0 and at
+//!   every frame without a target, at the identity, as [`crate::Trajectory`] restarts), each
+//!   segment's positions rigidly aligned (rotation and translation, no scale) to the true ones, the
+//!   RMS over all frames of the residual (mm). Correlation: Pearson's, over the frames with a
+//!   target, of predicted against true rx, ry, rz (the Euler angles, `R = Rz Ry Rx`); `None` with
+//!   fewer than two frames or a constant side. Baselines ([`pose_baselines`]): zero motion (the
+//!   identity every frame) and the mean step (every frame predicts the mean over the frames with
+//!   a target of the true `[rx, ry, rz, tx, ty, tz]`, the oracle constant).
+//! - [`ate`]: the estimated positions are aligned to the ground truth by the closed-form
+//!   least-squares fit of Horn (1987) (the same optimum as Kabsch/Umeyama 1991):
+//!   [`Alignment::Rigid`] (rotation and translation, as [`pose_metrics`]), [`Alignment::Similarity`]
+//!   (plus one scale) or [`Alignment::None`]; ATE is the RMSE of the position residuals after it.
+//! - [`rpe`] at frame delta `k`: `E_i = (G_i^-1 G_{i+k})^-1 (P_i^-1 P_{i+k})` for every i, over
+//!   absolute trajectories; reported as the RMSE and mean of `|trans(E_i)|` (mm) and of
+//!   `angle(E_i)` (radians). No alignment (RPE is invariant to a rigid change of world frame). At
+//!   `k = 1` on a trajectory chained from the predicted motions, without cuts, this is
+//!   [`pose_metrics`]'s RPE (in radians, and up to the chaining's rounding).
 
 use crate::error::RuntimeError;
 use crate::se3::Pose;
@@ -28,20 +52,24 @@ use crate::se3::Pose;
 /// The depth metrics of one frame (see the module docs for the definitions and units).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DepthMetrics {
-    /// Scale-invariant log error, unitless.
+    /// Scale-invariant log error, `sqrt(mean(d^2) - mean(d)^2)`, `d` in log10; unitless.
     pub sc_inv: f64,
     /// Mean absolute relative error, unitless.
     pub abs_rel: f64,
-    /// Mean absolute error of inverse depth, 1/mm.
+    /// Mean absolute error of inverse depth, 1/m.
     pub abs_inv: f64,
     /// Mean squared relative error, mm.
     pub sq_rel: f64,
     /// Root mean squared error, mm.
     pub rmse: f64,
-    /// Root mean squared error of ln depth, unitless.
+    /// Root mean squared error of log10 depth, unitless.
     pub rmse_log: f64,
     /// Mean absolute error of log10 depth, unitless.
     pub log10: f64,
+    /// `sc_inv` with natural logarithms (`ln 10` times `sc_inv`), unitless.
+    pub sc_inv_ln: f64,
+    /// `rmse_log` with natural logarithms (`ln 10` times `rmse_log`), unitless.
+    pub rmse_log_ln: f64,
     /// Valid pixels counted.
     pub count: usize,
 }
@@ -51,6 +79,8 @@ struct Sums {
     n: usize,
     d: f64,
     d2: f64,
+    dl: f64,
+    dl2: f64,
     abs_rel: f64,
     sq_rel: f64,
     sq: f64,
@@ -58,36 +88,47 @@ struct Sums {
     abs_inv: f64,
 }
 
+/// `log10 p - log10 g`.
+fn log10_ratio(p: f64, g: f64) -> f64 {
+    libm::log10(p) - libm::log10(g)
+}
+
+fn sc(sum: f64, sum2: f64, n: usize) -> f64 {
+    let n = n as f64;
+    let m = sum / n;
+    libm::sqrt((sum2 / n - m * m).max(0.0))
+}
+
 impl Sums {
     fn add(&mut self, p: f64, g: f64) {
-        let d = libm::log(p) - libm::log(g);
+        let d = log10_ratio(p, g);
+        let dl = libm::log(p) - libm::log(g);
         self.n += 1;
         self.d += d;
         self.d2 += d * d;
+        self.dl += dl;
+        self.dl2 += dl * dl;
         let e = p - g;
         self.abs_rel += e.abs() / g;
         self.sq_rel += e * e / g;
         self.sq += e * e;
-        self.log10 += (libm::log10(p) - libm::log10(g)).abs();
+        self.log10 += d.abs();
         self.abs_inv += (1.0 / p - 1.0 / g).abs();
-    }
-
-    fn sc_inv(&self) -> f64 {
-        let n = self.n as f64;
-        let m = self.d / n;
-        libm::sqrt((self.d2 / n - m * m).max(0.0))
     }
 
     fn finish(&self) -> DepthMetrics {
         let n = self.n as f64;
         DepthMetrics {
-            sc_inv: self.sc_inv(),
+            sc_inv: sc(self.d, self.d2, self.n),
             abs_rel: self.abs_rel / n,
-            abs_inv: self.abs_inv / n,
+            // 1/mm to 1/m.
+            abs_inv: self.abs_inv / n * 1000.0,
             sq_rel: self.sq_rel / n,
             rmse: libm::sqrt(self.sq / n),
             rmse_log: libm::sqrt(self.d2 / n),
             log10: self.log10 / n,
+            sc_inv_ln: sc(self.dl, self.dl2, self.n),
+            rmse_log_ln: libm::sqrt(self.dl2 / n),
             count: self.n,
         }
     }
@@ -133,12 +174,12 @@ pub fn depth_metrics(
     Ok(s.finish())
 }
 
-/// Bin edges for [`sc_inv_by_range`], mm of ground-truth depth: `[0, 10)`, `[10, 20)`, `[20, 40)`,
-/// `[40, 80)`, `[80, inf)`. Chosen for colonoscopy and similar scopes, where most tissue sits 5 to
-/// 100 mm from the tip.
+/// Bin edges for [`ScInvByRange`] and [`sc_inv_by_range`], mm of ground-truth depth: `[0, 10)`,
+/// `[10, 20)`, `[20, 40)`, `[40, 80)`, `[80, inf)` (`reference/metrics.py`'s `DEPTH_EDGES_MM`).
+/// Chosen for colonoscopy and similar scopes, where most tissue sits 5 to 100 mm from the tip.
 pub const DEFAULT_RANGE_EDGES_MM: [f32; 6] = [0.0, 10.0, 20.0, 40.0, 80.0, f32::INFINITY];
 
-/// The most bins [`sc_inv_by_range`] fills.
+/// The most bins [`ScInvByRange`] fills.
 pub const MAX_RANGES: usize = 16;
 
 /// sc-inv over the pixels whose ground truth falls in one depth range.
@@ -148,14 +189,109 @@ pub struct RangeMetric {
     pub lo_mm: f32,
     /// Upper edge, mm (exclusive).
     pub hi_mm: f32,
-    /// sc-inv of the bin; `None` when the bin is empty.
+    /// sc-inv of the bin (log10, unitless; see the module docs); `None` when the bin is empty.
     pub sc_inv: Option<f64>,
-    /// Valid pixels in the bin.
+    /// Valid pixels in the bin, over all frames added.
     pub count: usize,
 }
 
-/// sc-inv per ground-truth depth range. `edges_mm` must be increasing (2 to `MAX_RANGES + 1`
-/// values); bin i is `[edges_mm[i], edges_mm[i + 1])`. Validity and `mask` as [`depth_metrics`].
+/// sc-inv per ground-truth depth range, pooled over frames: per frame, `d = log10 p - log10 g`
+/// minus the frame's mean `d` over all its valid pixels (whichever bin they fall in); the squares
+/// of the centred values are summed per bin over all frames; a bin's value is
+/// `sqrt(sum / count)`. `reference/metrics.py`'s `ScInvByRange` is the same.
+#[derive(Clone, Copy, Debug)]
+pub struct ScInvByRange {
+    edges: [f32; MAX_RANGES + 1],
+    bins: usize,
+    sq: [f64; MAX_RANGES],
+    count: [usize; MAX_RANGES],
+    frames: usize,
+}
+
+impl ScInvByRange {
+    /// Empty bins. `edges_mm` must be increasing (2 to `MAX_RANGES + 1` values, the last may be
+    /// infinite); bin i is `[edges_mm[i], edges_mm[i + 1])`.
+    ///
+    /// Errors: [`RuntimeError::BadConfig`] (bad edges).
+    pub fn new(edges_mm: &[f32]) -> Result<Self, RuntimeError> {
+        let bins = edges_mm.len().saturating_sub(1);
+        if bins == 0
+            || bins > MAX_RANGES
+            || edges_mm
+                .windows(2)
+                .any(|w| w[0].is_nan() || w[1].is_nan() || w[0] >= w[1])
+        {
+            return Err(RuntimeError::BadConfig);
+        }
+        let mut edges = [0.0; MAX_RANGES + 1];
+        edges[..edges_mm.len()].copy_from_slice(edges_mm);
+        Ok(ScInvByRange {
+            edges,
+            bins,
+            sq: [0.0; MAX_RANGES],
+            count: [0; MAX_RANGES],
+            frames: 0,
+        })
+    }
+
+    /// Adds one frame (validity and `mask` as [`depth_metrics`]). A frame without a valid pixel
+    /// adds nothing.
+    ///
+    /// Errors: [`RuntimeError::MetricInput`] (mismatched lengths); nothing is added then.
+    pub fn add(
+        &mut self,
+        pred_mm: &[f32],
+        gt_mm: &[f32],
+        mask: Option<&[u8]>,
+    ) -> Result<(), RuntimeError> {
+        let (mut n, mut sum) = (0usize, 0.0f64);
+        each_valid(pred_mm, gt_mm, mask, |p, g| {
+            n += 1;
+            sum += log10_ratio(p, g);
+        })?;
+        if n == 0 {
+            return Ok(());
+        }
+        let mean = sum / n as f64;
+        let edges = &self.edges[..=self.bins];
+        let (sq, count) = (&mut self.sq, &mut self.count);
+        each_valid(pred_mm, gt_mm, mask, |p, g| {
+            if let Some(b) = edges
+                .windows(2)
+                .position(|w| g >= f64::from(w[0]) && g < f64::from(w[1]))
+            {
+                let c = log10_ratio(p, g) - mean;
+                sq[b] += c * c;
+                count[b] += 1;
+            }
+        })?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Frames added (with at least one valid pixel).
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The bins so far.
+    pub fn result(&self) -> heapless::Vec<RangeMetric, MAX_RANGES> {
+        let mut out = heapless::Vec::new();
+        for (b, w) in self.edges[..=self.bins].windows(2).enumerate() {
+            let n = self.count[b];
+            let _ = out.push(RangeMetric {
+                lo_mm: w[0],
+                hi_mm: w[1],
+                sc_inv: (n > 0).then(|| libm::sqrt(self.sq[b] / n as f64)),
+                count: n,
+            });
+        }
+        out
+    }
+}
+
+/// sc-inv per ground-truth depth range of one frame: [`ScInvByRange`] with this frame alone.
+/// `edges_mm` as [`ScInvByRange::new`]; validity and `mask` as [`depth_metrics`].
 ///
 /// Errors: [`RuntimeError::MetricInput`] (mismatched lengths), [`RuntimeError::BadConfig`] (bad
 /// edges).
@@ -165,35 +301,9 @@ pub fn sc_inv_by_range(
     mask: Option<&[u8]>,
     edges_mm: &[f32],
 ) -> Result<heapless::Vec<RangeMetric, MAX_RANGES>, RuntimeError> {
-    let bins = edges_mm.len().saturating_sub(1);
-    if bins == 0
-        || bins > MAX_RANGES
-        || edges_mm
-            .windows(2)
-            .any(|w| w[0].is_nan() || w[1].is_nan() || w[0] >= w[1])
-    {
-        return Err(RuntimeError::BadConfig);
-    }
-    let mut sums = [Sums::default(); MAX_RANGES];
-    each_valid(pred_mm, gt_mm, mask, |p, g| {
-        if let Some(b) = edges_mm
-            .windows(2)
-            .position(|w| g >= f64::from(w[0]) && g < f64::from(w[1]))
-        {
-            sums[b].add(p, g);
-        }
-    })?;
-    let mut out = heapless::Vec::new();
-    for (b, w) in edges_mm.windows(2).enumerate() {
-        let s = &sums[b];
-        let _ = out.push(RangeMetric {
-            lo_mm: w[0],
-            hi_mm: w[1],
-            sc_inv: (s.n > 0).then(|| s.sc_inv()),
-            count: s.n,
-        });
-    }
-    Ok(out)
+    let mut acc = ScInvByRange::new(edges_mm)?;
+    acc.add(pred_mm, gt_mm, mask)?;
+    Ok(acc.result())
 }
 
 /// The mean of per-frame [`DepthMetrics`] over a sequence (each frame weighs the same, as DeMoN
@@ -215,6 +325,8 @@ impl DepthMetricsMean {
         s.rmse += m.rmse;
         s.rmse_log += m.rmse_log;
         s.log10 += m.log10;
+        s.sc_inv_ln += m.sc_inv_ln;
+        s.rmse_log_ln += m.rmse_log_ln;
         s.count += m.count;
         self.frames += 1;
     }
@@ -239,6 +351,8 @@ impl DepthMetricsMean {
             rmse: s.rmse / n,
             rmse_log: s.rmse_log / n,
             log10: s.log10 / n,
+            sc_inv_ln: s.sc_inv_ln / n,
+            rmse_log_ln: s.rmse_log_ln / n,
             count: s.count,
         })
     }
@@ -378,25 +492,40 @@ fn top_eigenvector(mut a: [[f64; 4]; 4]) -> [f64; 4] {
     [v[0][best], v[1][best], v[2][best], v[3][best]]
 }
 
-/// Least-squares `gt ~ s R est + t` over positions (Horn 1987, quaternion form).
-fn align(est: &[Pose], gt: &[Pose], how: Alignment) -> (f64, M3, V3) {
-    let pos = |p: &Pose| p.t.map(f64::from);
+/// Visits every `(estimate, ground truth)` position pair of a trajectory, once per call.
+type PositionPairs<'a> = &'a dyn Fn(&mut dyn FnMut(V3, V3));
+
+/// Visits every `(x, y)` pair of a correlation, once per call.
+type ValuePairs<'a> = &'a dyn Fn(&mut dyn FnMut(f64, f64));
+
+/// Least-squares `gt ~ s R est + t` over the position pairs `(est, gt)` that `pairs` visits (Horn
+/// 1987, quaternion form). `pairs` is called once per pass, so the positions need not be stored.
+fn align_by(pairs: PositionPairs, how: Alignment) -> (f64, M3, V3) {
     let ident = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     if how == Alignment::None {
         return (1.0, ident, [0.0; 3]);
     }
-    let n = est.len() as f64;
+    let mut n = 0usize;
     let mut ma = [0.0; 3];
     let mut mb = [0.0; 3];
-    for (a, b) in est.iter().map(pos).zip(gt.iter().map(pos)) {
+    pairs(&mut |a, b| {
+        n += 1;
         for k in 0..3 {
-            ma[k] += a[k] / n;
-            mb[k] += b[k] / n;
+            ma[k] += a[k];
+            mb[k] += b[k];
         }
+    });
+    if n == 0 {
+        return (1.0, ident, [0.0; 3]);
+    }
+    let nf = n as f64;
+    for k in 0..3 {
+        ma[k] /= nf;
+        mb[k] /= nf;
     }
     let mut s = [[0.0f64; 3]; 3];
     let mut var_a = 0.0;
-    for (a, b) in est.iter().map(pos).zip(gt.iter().map(pos)) {
+    pairs(&mut |a, b| {
         let da = [a[0] - ma[0], a[1] - ma[1], a[2] - ma[2]];
         let db = [b[0] - mb[0], b[1] - mb[1], b[2] - mb[2]];
         for i in 0..3 {
@@ -405,7 +534,7 @@ fn align(est: &[Pose], gt: &[Pose], how: Alignment) -> (f64, M3, V3) {
             }
         }
         var_a += da[0] * da[0] + da[1] * da[1] + da[2] * da[2];
-    }
+    });
     let (sxx, sxy, sxz) = (s[0][0], s[0][1], s[0][2]);
     let (syx, syy, syz) = (s[1][0], s[1][1], s[1][2]);
     let (szx, szy, szz) = (s[2][0], s[2][1], s[2][2]);
@@ -441,12 +570,12 @@ fn align(est: &[Pose], gt: &[Pose], how: Alignment) -> (f64, M3, V3) {
     ];
     let scale = if how == Alignment::Similarity && var_a > 0.0 {
         let mut num = 0.0;
-        for (a, b) in est.iter().map(pos).zip(gt.iter().map(pos)) {
+        pairs(&mut |a, b| {
             let da = [a[0] - ma[0], a[1] - ma[1], a[2] - ma[2]];
             let db = [b[0] - mb[0], b[1] - mb[1], b[2] - mb[2]];
             let ra = mv(&r, &da);
             num += ra[0] * db[0] + ra[1] * db[1] + ra[2] * db[2];
-        }
+        });
         num / var_a
     } else {
         1.0
@@ -460,6 +589,20 @@ fn align(est: &[Pose], gt: &[Pose], how: Alignment) -> (f64, M3, V3) {
     (scale, r, t)
 }
 
+/// Residual lengths after `gt ~ s R est + t`, visited.
+fn residuals(pairs: PositionPairs, fit: &(f64, M3, V3), mut f: impl FnMut(f64)) {
+    let (scale, r, t) = fit;
+    pairs(&mut |a, b| {
+        let ra = mv(r, &a);
+        let e = [
+            scale * ra[0] + t[0] - b[0],
+            scale * ra[1] + t[1] - b[1],
+            scale * ra[2] + t[2] - b[2],
+        ];
+        f(norm(&e));
+    });
+}
+
 /// Absolute trajectory error of `est` against `gt` (same length, pose i of each at the same
 /// time; `T_world_cam`, mm), after `alignment`.
 ///
@@ -471,22 +614,21 @@ pub fn ate(est: &[Pose], gt: &[Pose], alignment: Alignment) -> Result<Ate, Runti
     // Passes over the poses keep the memory bounded without copying: the alignment needs means
     // and a covariance, the residuals need the alignment.
     let pos = |p: &Pose| p.t.map(f64::from);
-    let (scale, r, t) = align(est, gt, alignment);
+    let pairs = |f: &mut dyn FnMut(V3, V3)| {
+        for (a, b) in est.iter().zip(gt) {
+            f(pos(a), pos(b));
+        }
+    };
+    let fit = align_by(&pairs, alignment);
     let mut sq = 0.0;
     let mut sum = 0.0;
     let mut max = 0.0f64;
-    for (a, b) in est.iter().zip(gt) {
-        let ra = mv(&r, &pos(a));
-        let e = [
-            scale * ra[0] + t[0] - f64::from(b.t[0]),
-            scale * ra[1] + t[1] - f64::from(b.t[1]),
-            scale * ra[2] + t[2] - f64::from(b.t[2]),
-        ];
-        let d = norm(&e);
+    residuals(&pairs, &fit, |d| {
         sq += d * d;
         sum += d;
         max = max.max(d);
-    }
+    });
+    let (scale, r, t) = fit;
     let n = est.len() as f64;
     Ok(Ate {
         rmse_mm: libm::sqrt(sq / n),
@@ -555,6 +697,284 @@ pub fn rpe(est: &[Pose], gt: &[Pose], delta: usize) -> Result<Rpe, RuntimeError>
     })
 }
 
+/// A rigid transform in `f64` for the trajectory metrics: rotation `r` (row-major 3x3) and
+/// translation `t` (mm); `p_a = R p_b + t` as [`Pose`]. [`pose_metrics`] takes anything that
+/// converts into it, [`Pose`] included (exactly: every `f32` is an `f64`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rigid64 {
+    /// Rotation matrix, row-major: `r[row][col]`.
+    pub r: [[f64; 3]; 3],
+    /// Translation, mm.
+    pub t: [f64; 3],
+}
+
+impl From<Pose> for Rigid64 {
+    fn from(p: Pose) -> Self {
+        let (r, t) = m3(&p);
+        Rigid64 { r, t }
+    }
+}
+
+impl Rigid64 {
+    /// The identity transform.
+    pub const IDENTITY: Rigid64 = Rigid64 {
+        r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        t: [0.0; 3],
+    };
+
+    /// From the network's six values `[rx, ry, rz, tx, ty, tz]` (radians with `R = Rz Ry Rx`,
+    /// mm), as [`Pose::from_network`] but in `f64` (and without its non-finite check).
+    pub fn from_motion(m: [f64; 6]) -> Rigid64 {
+        let (sx, cx) = (libm::sin(m[0]), libm::cos(m[0]));
+        let (sy, cy) = (libm::sin(m[1]), libm::cos(m[1]));
+        let (sz, cz) = (libm::sin(m[2]), libm::cos(m[2]));
+        let rx = [[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]];
+        let ry = [[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]];
+        let rz = [[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]];
+        Rigid64 {
+            r: mul(&mul(&rz, &ry), &rx),
+            t: [m[3], m[4], m[5]],
+        }
+    }
+
+    /// `[rx, ry, rz, tx, ty, tz]`: the Euler angles with `R = Rz Ry Rx` (`ry = -asin(r[2][0])`,
+    /// `rx = atan2(r[2][1], r[2][2])`, `rz = atan2(r[1][0], r[0][0])`, as
+    /// `reference/data.py`'s `matrix_to_euler`) and the translation.
+    pub fn motion(&self) -> [f64; 6] {
+        let r = &self.r;
+        let ry = -libm::asin(r[2][0].clamp(-1.0, 1.0));
+        let rx = libm::atan2(r[2][1], r[2][2]);
+        let rz = libm::atan2(r[1][0], r[0][0]);
+        [rx, ry, rz, self.t[0], self.t[1], self.t[2]]
+    }
+
+    /// `self * other`: apply `other` first.
+    pub fn compose(&self, other: &Rigid64) -> Rigid64 {
+        let rt = mv(&self.r, &other.t);
+        Rigid64 {
+            r: mul(&self.r, &other.r),
+            t: [rt[0] + self.t[0], rt[1] + self.t[1], rt[2] + self.t[2]],
+        }
+    }
+
+    /// `self^-1 * other` for rigid transforms (`R^T`, no general inverse).
+    pub fn relative(&self, other: &Rigid64) -> Rigid64 {
+        let (r, t) = rel(&(self.r, self.t), &(other.r, other.t));
+        Rigid64 { r, t }
+    }
+
+    /// The rotation's angle, radians: `acos((trace R - 1) / 2)`, the argument clamped to [-1, 1].
+    pub fn angle(&self) -> f64 {
+        angle(&self.r)
+    }
+
+    /// Whether every element is finite.
+    pub fn is_finite(&self) -> bool {
+        self.r.iter().flatten().all(|v| v.is_finite()) && self.t.iter().all(|v| v.is_finite())
+    }
+}
+
+/// The trajectory figures of one sequence, as `reference/metrics.py`'s `pose_metrics` (see the
+/// module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseMetrics {
+    /// RPE translation: RMS over the frames with a target of `|trans(G^-1 P)|`, mm.
+    pub rpe_t_mm: f64,
+    /// RPE rotation: RMS over the frames with a target of `angle(G^-1 P)`, degrees.
+    pub rpe_r_deg: f64,
+    /// ATE: RMS position residual after a rigid alignment per segment, mm.
+    pub ate_mm: f64,
+    /// Pearson correlation of predicted against true rx, ry, rz over the frames with a target;
+    /// `None` with fewer than two such frames or a constant side.
+    pub corr: [Option<f64>; 3],
+    /// Frames with a pose target (RPE and correlation).
+    pub frames: usize,
+    /// Poses (ATE).
+    pub count: usize,
+}
+
+/// The two pose baselines of one sequence (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PoseBaselines {
+    /// The identity every frame.
+    pub zero_motion: PoseMetrics,
+    /// The per-sequence mean step, [`mean_step`], every frame.
+    pub mean_step: PoseMetrics,
+}
+
+fn check_poses<G: Copy + Into<Rigid64>>(
+    gt: &[G],
+    no_target: Option<&[bool]>,
+) -> Result<(), RuntimeError> {
+    if gt.is_empty()
+        || no_target.is_some_and(|m| m.len() != gt.len())
+        || gt.iter().any(|&g| !g.into().is_finite())
+    {
+        return Err(RuntimeError::MetricInput);
+    }
+    Ok(())
+}
+
+/// Whether frame `i` has a pose target.
+fn has_target(no_target: Option<&[bool]>, i: usize) -> bool {
+    i > 0 && !no_target.is_some_and(|m| m[i])
+}
+
+/// Pearson correlation from the visited pairs, two passes; `None` as [`PoseMetrics::corr`].
+fn pearson_by(pairs: ValuePairs) -> Option<f64> {
+    let (mut n, mut sx, mut sy) = (0usize, 0.0, 0.0);
+    let (mut first, mut const_x, mut const_y) = (None, true, true);
+    pairs(&mut |x, y| {
+        n += 1;
+        sx += x;
+        sy += y;
+        match first {
+            None => first = Some((x, y)),
+            Some((x0, y0)) => {
+                const_x &= x == x0;
+                const_y &= y == y0;
+            }
+        }
+    });
+    if n < 2 || const_x || const_y {
+        return None;
+    }
+    let (mx, my) = (sx / n as f64, sy / n as f64);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    pairs(&mut |x, y| {
+        let (cx, cy) = (x - mx, y - my);
+        sxy += cx * cy;
+        sxx += cx * cx;
+        syy += cy * cy;
+    });
+    let den = libm::sqrt(sxx * syy);
+    (den > 0.0).then(|| sxy / den)
+}
+
+fn pose_metrics_by(
+    n: usize,
+    pred: &dyn Fn(usize) -> Rigid64,
+    gt: &dyn Fn(usize) -> Rigid64,
+    no_target: Option<&[bool]>,
+) -> Result<PoseMetrics, RuntimeError> {
+    let truth = |i: usize| gt(i - 1).relative(&gt(i));
+    let (mut frames, mut t2, mut r2) = (0usize, 0.0, 0.0);
+    for i in (1..n).filter(|&i| has_target(no_target, i)) {
+        let p = pred(i);
+        if !p.is_finite() {
+            return Err(RuntimeError::MetricInput);
+        }
+        let e = truth(i).relative(&p);
+        let t = norm(&e.t);
+        let a = e.angle().to_degrees();
+        t2 += t * t;
+        r2 += a * a;
+        frames += 1;
+    }
+    if frames == 0 {
+        return Err(RuntimeError::MetricInput);
+    }
+    // ATE: segments start at frame 0 and at every frame without a target.
+    let mut sq = 0.0;
+    let mut a = 0;
+    while a < n {
+        let b = (a + 1..n).find(|&i| !has_target(no_target, i)).unwrap_or(n);
+        let pairs = |f: &mut dyn FnMut(V3, V3)| {
+            let mut cur = Rigid64::IDENTITY;
+            for i in a..b {
+                if i > a {
+                    cur = cur.compose(&pred(i));
+                }
+                f(cur.t, gt(i).t);
+            }
+        };
+        let fit = align_by(&pairs, Alignment::Rigid);
+        residuals(&pairs, &fit, |d| sq += d * d);
+        a = b;
+    }
+    let mut corr = [None; 3];
+    for (k, c) in corr.iter_mut().enumerate() {
+        *c = pearson_by(&|f: &mut dyn FnMut(f64, f64)| {
+            for i in (1..n).filter(|&i| has_target(no_target, i)) {
+                f(pred(i).motion()[k], truth(i).motion()[k]);
+            }
+        });
+    }
+    Ok(PoseMetrics {
+        rpe_t_mm: libm::sqrt(t2 / frames as f64),
+        rpe_r_deg: libm::sqrt(r2 / frames as f64),
+        ate_mm: libm::sqrt(sq / n as f64),
+        corr,
+        frames,
+        count: n,
+    })
+}
+
+/// RPE, ATE and per-axis rotation correlation of one sequence (see the module docs):
+/// `pred_rel[i]` is the predicted `T_prev_cur` of frame i (its value at frame 0 and at frames
+/// without a target is not used), `gt[i]` the true `T_world_cam` (mm); `no_target`: optional, same
+/// length, `true` where a frame has no pose target (a reset or cut before it; frame 0 never has
+/// one). `reference/metrics.py`'s `pose_metrics` is the same (it reports NaN where this errs and
+/// where a correlation is `None`).
+///
+/// Errors: [`RuntimeError::MetricInput`] (different lengths, no pose, a non-finite true pose or
+/// used prediction, no frame with a target).
+pub fn pose_metrics<P: Copy + Into<Rigid64>, G: Copy + Into<Rigid64>>(
+    pred_rel: &[P],
+    gt: &[G],
+    no_target: Option<&[bool]>,
+) -> Result<PoseMetrics, RuntimeError> {
+    check_poses(gt, no_target)?;
+    if pred_rel.len() != gt.len() {
+        return Err(RuntimeError::MetricInput);
+    }
+    pose_metrics_by(
+        gt.len(),
+        &|i| pred_rel[i].into(),
+        &|i| gt[i].into(),
+        no_target,
+    )
+}
+
+/// The mean over the frames with a target (as [`pose_metrics`]) of the true relative motions
+/// `[rx, ry, rz, tx, ty, tz]` ([`Rigid64::motion`]; radians, mm).
+///
+/// Errors: [`RuntimeError::MetricInput`] (as [`pose_metrics`]).
+pub fn mean_step<G: Copy + Into<Rigid64>>(
+    gt: &[G],
+    no_target: Option<&[bool]>,
+) -> Result<[f64; 6], RuntimeError> {
+    check_poses(gt, no_target)?;
+    let mut sum = [0.0; 6];
+    let mut n = 0usize;
+    for i in (1..gt.len()).filter(|&i| has_target(no_target, i)) {
+        let m = gt[i - 1].into().relative(&gt[i].into()).motion();
+        for (s, v) in sum.iter_mut().zip(m) {
+            *s += v;
+        }
+        n += 1;
+    }
+    if n == 0 {
+        return Err(RuntimeError::MetricInput);
+    }
+    Ok(sum.map(|s| s / n as f64))
+}
+
+/// [`pose_metrics`] of the zero-motion and the mean-step predictions for `gt`.
+///
+/// Errors: [`RuntimeError::MetricInput`] (as [`pose_metrics`]).
+pub fn pose_baselines<G: Copy + Into<Rigid64>>(
+    gt: &[G],
+    no_target: Option<&[bool]>,
+) -> Result<PoseBaselines, RuntimeError> {
+    let step = Rigid64::from_motion(mean_step(gt, no_target)?);
+    let g = |i: usize| gt[i].into();
+    Ok(PoseBaselines {
+        zero_motion: pose_metrics_by(gt.len(), &|_| Rigid64::IDENTITY, &g, no_target)?,
+        mean_step: pose_metrics_by(gt.len(), &|_| step, &g, no_target)?,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -568,18 +988,25 @@ mod tests {
         // Prediction twice the truth everywhere: sc-inv 0 (pure scale).
         let m = depth_metrics(&[2.0, 4.0], &[1.0, 2.0], None).unwrap();
         assert_eq!(m.count, 2);
-        assert!(m.sc_inv.abs() < 1e-12);
+        assert!(m.sc_inv.abs() < 1e-12 && m.sc_inv_ln.abs() < 1e-12);
         assert!(near(m.abs_rel, 1.0));
         assert!(near(m.sq_rel, 0.5 * (1.0 / 1.0 + 4.0 / 2.0)));
         assert!(near(m.rmse, libm::sqrt(2.5)));
-        assert!(near(m.rmse_log, core::f64::consts::LN_2));
+        assert!(near(m.rmse_log, libm::log10(2.0)));
+        assert!(near(m.rmse_log_ln, core::f64::consts::LN_2));
         assert!(near(m.log10, libm::log10(2.0)));
-        assert!(near(m.abs_inv, 0.5 * (0.5 + 0.25)));
-        // d = [0, 1]: mean(d^2) = 0.5, mean(d) = 0.5, sc-inv = sqrt(0.25) = 0.5.
+        // |1/2 - 1/1| and |1/4 - 1/2| per mm, mean 0.375 / mm = 375 / m.
+        assert!(near(m.abs_inv, 375.0));
+        // d = [0, log10 e]: mean(d^2) = (log10 e)^2 / 2, mean(d) = log10 e / 2, sc-inv = log10 e / 2;
+        // with ln, d = [0, 1] and sc-inv = 0.5.
         let e = core::f32::consts::E;
         let m = depth_metrics(&[1.0, e], &[1.0, 1.0], None).unwrap();
-        assert!((m.sc_inv - 0.5).abs() < 1e-7, "{}", m.sc_inv);
-        assert!((m.rmse_log - libm::sqrt(0.5)).abs() < 1e-7);
+        let log10e = core::f64::consts::LOG10_E;
+        assert!((m.sc_inv - 0.5 * log10e).abs() < 1e-7, "{}", m.sc_inv);
+        assert!((m.rmse_log - log10e * libm::sqrt(0.5)).abs() < 1e-7);
+        assert!((m.sc_inv_ln - 0.5).abs() < 1e-7, "{}", m.sc_inv_ln);
+        assert!((m.rmse_log_ln - libm::sqrt(0.5)).abs() < 1e-7);
+        assert!((m.sc_inv_ln / m.sc_inv - core::f64::consts::LN_10).abs() < 1e-6);
     }
 
     #[test]
@@ -606,15 +1033,17 @@ mod tests {
 
     #[test]
     fn per_range_bins() {
-        // Bin [0,10): exact; bin [10,20): d = [0, ln 2]; [20, inf): empty.
+        // d = [0, 0, log10 2] (log10), centred by the frame's mean m = log10(2) / 3 over all three
+        // pixels: bin [0,10) holds -m, bin [10,20) holds -m and 2m, [20, inf) nothing.
         let pred = [5.0, 12.0, 30.0];
         let gt = [5.0, 12.0, 15.0];
+        let m = libm::log10(2.0) / 3.0;
         let r = sc_inv_by_range(&pred, &gt, None, &[0.0, 10.0, 20.0, f32::INFINITY]).unwrap();
         assert_eq!(r.len(), 3);
         assert_eq!(r[0].count, 1);
-        assert!(r[0].sc_inv.unwrap().abs() < 1e-12);
+        assert!((r[0].sc_inv.unwrap() - m).abs() < 1e-7);
         assert_eq!(r[1].count, 2);
-        assert!((r[1].sc_inv.unwrap() - 0.5 * core::f64::consts::LN_2).abs() < 1e-7);
+        assert!((r[1].sc_inv.unwrap() - libm::sqrt(2.5) * m).abs() < 1e-7);
         assert_eq!(r[2].count, 0);
         assert_eq!(r[2].sc_inv, None);
         assert_eq!(
@@ -624,6 +1053,24 @@ mod tests {
         let d = sc_inv_by_range(&pred, &gt, None, &DEFAULT_RANGE_EDGES_MM).unwrap();
         assert_eq!(d.len(), 5);
         assert_eq!(d.iter().map(|b| b.count).sum::<usize>(), 3);
+    }
+
+    #[test]
+    fn per_range_pools_over_frames() {
+        // Two frames, each a pure scale in its own right (centred d = 0) plus one pixel off: the
+        // per-frame centring removes each frame's scale, the squares pool over both frames.
+        let mut acc = ScInvByRange::new(&DEFAULT_RANGE_EDGES_MM).unwrap();
+        acc.add(&[10.0, 10.0], &[5.0, 5.0], None).unwrap();
+        assert_eq!(acc.result()[0].sc_inv, Some(0.0));
+        acc.add(&[1.0, 10.0], &[30.0, 30.0], None).unwrap();
+        acc.add(&[1.0], &[0.0], None).unwrap(); // no valid pixel: nothing added
+        assert!(acc.add(&[1.0], &[1.0, 2.0], None).is_err());
+        assert_eq!(acc.frames(), 2);
+        let r = acc.result();
+        assert_eq!((r[0].count, r[2].count), (2, 2));
+        // Frame 2: d = [log10(1/30), log10(10/30)], centred +-0.5; bin [20, 40) = sqrt(0.25).
+        assert!((r[2].sc_inv.unwrap() - 0.5).abs() < 1e-7);
+        assert!(ScInvByRange::new(&[1.0]).is_err());
     }
 
     #[test]
@@ -717,5 +1164,84 @@ mod tests {
         assert!(z.trans_rmse_mm < 1e-5 && z.rot_rmse_rad < 1e-3);
         assert!(rpe(&est, &gt, 0).is_err());
         assert!(rpe(&est, &gt, 5).is_err());
+    }
+
+    #[test]
+    fn pose_metrics_by_hand() {
+        // The truth walks 2 mm along z per frame; the prediction 1 mm along z and 0.1 rad about z.
+        let gt: [Pose; 5] = core::array::from_fn(|i| Pose {
+            r: Pose::IDENTITY.r,
+            t: [0.0, 0.0, 2.0 * i as f32],
+        });
+        let step = Rigid64::from_motion([0.0, 0.0, 0.1, 0.0, 0.0, 1.0]);
+        let pred = [step; 5];
+        let m = pose_metrics(&pred, &gt, None).unwrap();
+        assert_eq!((m.frames, m.count), (4, 5));
+        assert!(near(m.rpe_t_mm, 1.0));
+        assert!((m.rpe_r_deg - 0.1f64.to_degrees()).abs() < 1e-9);
+        // Collinear, evenly spaced positions 1 mm apart against 2 mm apart: the aligned residuals
+        // are (k - 2) mm for k = 0..4 about the centre, RMS sqrt(2).
+        assert!((m.ate_mm - libm::sqrt(2.0)).abs() < 1e-9, "{}", m.ate_mm);
+        // A constant prediction has no correlation.
+        assert_eq!(m.corr, [None; 3]);
+        // A cut before frame 3: frame 3 is not scored and starts a new segment.
+        let cut = [false, false, false, true, false];
+        let mut wild = pred;
+        wild[3] = Rigid64::from_motion([1.0, 1.0, 1.0, 50.0, 50.0, 50.0]);
+        let c = pose_metrics(&wild, &gt, Some(&cut)).unwrap();
+        assert_eq!(c.frames, 3);
+        assert!(near(c.rpe_t_mm, 1.0));
+        // Segments [0, 3) and [3, 5): residuals (k - 1) for k = 0..2 and +-0.5: sqrt(2.5 / 5).
+        assert!((c.ate_mm - libm::sqrt(0.5)).abs() < 1e-9, "{}", c.ate_mm);
+        // Baselines: zero motion misses 2 mm a frame; the mean step is the truth here.
+        let b = pose_baselines(&gt, None).unwrap();
+        assert!(near(b.zero_motion.rpe_t_mm, 2.0) && b.zero_motion.rpe_r_deg == 0.0);
+        assert!(b.mean_step.rpe_t_mm < 1e-12 && b.mean_step.ate_mm < 1e-9);
+        assert_eq!(
+            mean_step(&gt, None).unwrap(),
+            [0.0, 0.0, 0.0, 0.0, 0.0, 2.0]
+        );
+        // Errors: lengths, no target, non-finite.
+        assert!(pose_metrics(&pred[..4], &gt, None).is_err());
+        assert!(pose_metrics(&pred, &gt, Some(&cut[..4])).is_err());
+        assert!(pose_metrics(&pred[..1], &gt[..1], None).is_err());
+        let mut nan = pred;
+        nan[2].t[0] = f64::NAN;
+        assert!(pose_metrics(&nan, &gt, None).is_err());
+        // ... but a non-finite prediction where there is no target is never used.
+        let mut nan = pred;
+        nan[0].t[0] = f64::NAN;
+        assert!(pose_metrics(&nan, &gt, None).is_ok());
+    }
+
+    #[test]
+    fn rotation_correlation() {
+        // Predicted rx = 2 x true rx + 0.01: correlation 1; rz = -true rz: -1.
+        let truth = [0.01, -0.02, 0.03, 0.0, 0.05, -0.01];
+        let mut gt = [Rigid64::IDENTITY; 7];
+        let mut pred = [Rigid64::IDENTITY; 7];
+        for (i, &v) in truth.iter().enumerate() {
+            let g = Rigid64::from_motion([v, 0.0, v * v, 1.0, 0.0, 0.0]);
+            gt[i + 1] = gt[i].compose(&g);
+            pred[i + 1] = Rigid64::from_motion([2.0 * v + 0.01, 0.3, -v * v, 1.0, 0.0, 0.0]);
+        }
+        let m = pose_metrics(&pred, &gt, None).unwrap();
+        assert!((m.corr[0].unwrap() - 1.0).abs() < 1e-6, "{:?}", m.corr);
+        assert_eq!(m.corr[1], None);
+        assert!((m.corr[2].unwrap() + 1.0).abs() < 1e-6, "{:?}", m.corr);
+    }
+
+    #[test]
+    fn motion_round_trip() {
+        let m = [0.3, -0.2, 0.7, 1.0, -2.0, 3.0];
+        let r = Rigid64::from_motion(m);
+        for (a, b) in r.motion().iter().zip(m) {
+            assert!((a - b).abs() < 1e-12);
+        }
+        let p = Rigid64::from(Pose::from_euler(0.3, -0.2, 0.7, [1.0, -2.0, 3.0]));
+        for (a, b) in p.r.iter().flatten().zip(r.r.iter().flatten()) {
+            assert!((a - b).abs() < 1e-6);
+        }
+        assert!(r.relative(&r.compose(&r)).relative(&r).angle() < 1e-7);
     }
 }
