@@ -66,7 +66,7 @@ def load_net(preset: str, variant: str, run: Path):
 
     path = run / "weights.pt" if run.is_dir() else run
     weights = torch.load(path, map_location="cpu")
-    net = T.make_model(preset, variant, M.pose_from_weights(weights))
+    net = T.make_model(preset, variant, M.pose_from_weights(weights), M.lstm_levels_from_weights(weights) or M.LSTM_LEVELS)
     net.load_state_dict(weights)
     net.eval()
     return net

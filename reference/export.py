@@ -69,7 +69,8 @@ def main() -> None:
     torch.manual_seed(args.seed)
     weights = torch.load(args.checkpoint, map_location="cpu") if args.checkpoint else None
     pose_from = M.pose_from_weights(weights) if weights is not None else args.pose_from
-    net = M.DenseSLAMNet(args.preset, lstm=not args.no_lstm, pose_from=pose_from)
+    levels = (M.lstm_levels_from_weights(weights) if weights is not None else ()) or M.LSTM_LEVELS
+    net = M.DenseSLAMNet(args.preset, lstm=not args.no_lstm, pose_from=pose_from, lstm_levels=levels)
     if weights is not None:
         net.load_state_dict(weights)
     else:
@@ -85,6 +86,7 @@ def main() -> None:
         "dsn.pose_scale": ",".join(repr(v) for v in M.POSE_SCALE),
         "dsn.intrinsics": ",".join(repr(v) for v in M.INTRINSICS),
         "dsn.pose_from": pose_from,
+        "dsn.lstm_levels": ",".join(str(v) for v in levels),
         "dsn.params": str(params),
         "dsn.macs": str(macs),
     }

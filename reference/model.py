@@ -88,22 +88,26 @@ class ConvLSTMCell(nn.Module):
 class DenseSLAMNet(nn.Module):
     """The one-time-step network. ``lstm`` False gives CNN-SINGLE (plain convs instead of cells)."""
 
-    def __init__(self, preset: str = "edge", in_channels: int = 3, lstm: bool = True, pose_from: str = "lstm"):
+    def __init__(self, preset: str = "edge", in_channels: int = 3, lstm: bool = True, pose_from: str = "lstm",
+                 lstm_levels: tuple[int, int, int] = LSTM_LEVELS):
         super().__init__()
         widths = PRESETS[preset]
         if pose_from not in POSE_FROM:
             raise ValueError(f"pose_from must be one of {POSE_FROM}, got {pose_from!r}")
+        if len(lstm_levels) != 3 or not all(0 <= lv < len(widths) - 1 for lv in lstm_levels):
+            raise ValueError(f"lstm_levels must be three encoder levels below the bottleneck, got {lstm_levels}")
         self.preset = preset
         self.widths = widths
         self.lstm = lstm
         self.pose_from = pose_from
+        self.lstm_levels = tuple(lstm_levels)
         self.down = nn.ModuleList()
         self.block = nn.ModuleList()
         cin = in_channels
         for level, w in enumerate(widths):
             k_down, k_block = FIRST_KERNELS if level == 0 else (3, 3)
             self.down.append(conv(cin, w, k_down, 2))
-            if lstm and level in LSTM_LEVELS:
+            if lstm and level in self.lstm_levels:
                 self.block.append(ConvLSTMCell(w, 3))
             else:
                 self.block.append(conv(w, w, k_block, 1))
@@ -123,9 +127,12 @@ class DenseSLAMNet(nn.Module):
         self.merge.append(conv(w_full + in_channels, w_full, 3, 1))
         self.disp = conv(w_full, 1, 3, 1)
         if pose_from == "lstm":
-            a, b, c = widths[LSTM_LEVELS[1]], widths[LSTM_LEVELS[2]], widths[-1]
-            self.pose_a = conv(a, b, 3, 2)  # 1/16 -> 1/32
-            self.pose_b = conv(2 * b, c, 3, 2)  # [1/32 h, pose_a] -> 1/64
+            # The two deeper cells' outputs: the shallower one down by a stride-2 conv, concatenated
+            # with the deeper, then stride-2 convs to the bottleneck's resolution.
+            lv1, lv2 = self.lstm_levels[1], self.lstm_levels[2]
+            a, b, c = widths[lv1], widths[lv2], widths[-1]
+            self.pose_a = conv(a, b, 3, 2)  # level lv1 -> lv2 (one level apart)
+            self.pose_b = nn.ModuleList([conv(2 * b if i == 0 else c, c, 3, 2) for i in range(len(widths) - 1 - lv2)])
             self.pose_c = conv(2 * c, c, 3, 1)  # [bottleneck, pose_b]
             self.pose_d = conv(c, c, 3, 1)
         self.pose = nn.Conv2d(widths[-1], 6, 1)
@@ -137,7 +144,7 @@ class DenseSLAMNet(nn.Module):
         h, w = height, width
         for level, c in enumerate(self.widths):
             h, w = (h + 1) // 2, (w + 1) // 2
-            if self.lstm and level in LSTM_LEVELS:
+            if self.lstm and level in self.lstm_levels:
                 shapes.append((c, h, w))
         return shapes
 
@@ -167,11 +174,12 @@ class DenseSLAMNet(nn.Module):
             skips.append(x)
         bottleneck = x
         if self.pose_from == "lstm":
-            mid, deep = skips[LSTM_LEVELS[1]], skips[LSTM_LEVELS[2]]
+            mid, deep = skips[self.lstm_levels[1]], skips[self.lstm_levels[2]]
             # A stride-2 3x3 conv with padding 1 gives ceil(H / 2) x ceil(W / 2), the encoder's own
             # sizes, so no crop is needed at any input size.
-            pa = act(self.pose_a(mid))
-            pb = act(self.pose_b(torch.cat([deep, pa], dim=1)))
+            pb = torch.cat([deep, act(self.pose_a(mid))], dim=1)
+            for down in self.pose_b:
+                pb = act(down(pb))
             pose_feat = act(self.pose_d(act(self.pose_c(torch.cat([bottleneck, pb], dim=1)))))
         else:
             pose_feat = bottleneck
@@ -188,6 +196,11 @@ class DenseSLAMNet(nn.Module):
 def pose_from_weights(state_dict) -> str:
     """The ``pose_from`` a state_dict was trained with (the lstm branch has pose_a .. pose_d)."""
     return "lstm" if "pose_a.weight" in state_dict else "bottleneck"
+
+
+def lstm_levels_from_weights(state_dict) -> tuple[int, ...]:
+    """The encoder levels whose blocks are ConvLSTM cells in a state_dict (empty for CNN-SINGLE)."""
+    return tuple(sorted({int(k.split(".")[1]) for k in state_dict if k.startswith("block.") and ".gates." in k}))
 
 
 def init_weights(model: nn.Module, seed: int) -> None:

@@ -77,9 +77,9 @@ TRANS_UNIT_MM = 10.0
 CROP = (96, 128)
 
 
-def make_model(preset: str, variant: str, pose_from: str = "lstm") -> M.DenseSLAMNet:
+def make_model(preset: str, variant: str, pose_from: str = "lstm", lstm_levels=M.LSTM_LEVELS) -> M.DenseSLAMNet:
     return M.DenseSLAMNet(preset, in_channels=3 * STACK if variant == "stack" else 3, lstm=variant == "dsn",
-                          pose_from=pose_from)
+                          pose_from=pose_from, lstm_levels=tuple(lstm_levels))
 
 
 def grad_loss(pred: torch.Tensor, gt: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -241,12 +241,17 @@ def main():
     ap.add_argument("--data", type=Path, required=True, help="folder with train/ and val/ sequences")
     ap.add_argument("--out", type=Path, required=True, help="run folder (checkpoints, log)")
     ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--minutes", type=float, default=0.0, help="also stop after this wall time (0 = no limit)")
+    ap.add_argument("--minutes", type=float, default=0.0,
+                    help="also stop after this much wall time of training and validation, summed over resumes (0 = no limit)")
     ap.add_argument("--batch", type=int, default=2, help="windows per step")
     ap.add_argument("--window", type=int, default=10)
     ap.add_argument("--res", choices=["crop", "full"], default="crop",
                     help="crop: random 96x128 crops of the 192x256 frames (same intrinsics); full: whole frames")
     ap.add_argument("--pose-from", choices=M.POSE_FROM, default="lstm", help="the pose head (model.POSE_FROM)")
+    ap.add_argument("--lstm-levels", default=",".join(map(str, M.LSTM_LEVELS)),
+                    help="the three encoder levels (0-based, 0 = 1/2) whose blocks are ConvLSTM cells")
+    ap.add_argument("--depth-weight", type=float, default=1.0,
+                    help="multiplies the paper's depth weights (500, 1000); 0 trains pose alone (a diagnostic)")
     ap.add_argument("--pose-weight", type=float, default=1.0, help="multiplies the paper's pose weights (500, 100)")
     ap.add_argument("--resume", action="store_true", help="require a checkpoint in --out and continue from it")
     ap.add_argument("--lr", type=float, default=2e-4)
@@ -276,7 +281,7 @@ def main():
     print(f"{jumps} jumps in the training sequences (state reset, no pose target there)", flush=True)
 
     torch.manual_seed(args.seed)
-    net = make_model(args.preset, args.variant, args.pose_from)
+    net = make_model(args.preset, args.variant, args.pose_from, [int(v) for v in args.lstm_levels.split(",")])
     M.init_weights(net, args.seed)
     # Start the disparity head at the training set's median disparity (a faster start, same network).
     all_d = np.concatenate([s.depth[::10][s.depth[::10] > 0] for s in train_seqs])
@@ -336,6 +341,8 @@ def main():
         d, p = run_window(net, args.variant, img, bf16, reset)
         terms = frame_losses(d.flatten(0, 1), p.flatten(0, 1), gt_d.flatten(0, 1), valid.flatten(0, 1), gt_p.flatten(0, 1),
                              has_pose.flatten(0, 1))
+        terms["disp"] = terms["disp"] * args.depth_weight
+        terms["grad"] = terms["grad"] * args.depth_weight
         terms["rot"] = terms["rot"] * args.pose_weight
         terms["trans"] = terms["trans"] * args.pose_weight
         loss = total_loss(terms)
@@ -343,7 +350,6 @@ def main():
         loss.backward()
         opt.step()
         step += 1
-        elapsed += time.time() - t0
         acc["loss"] += float(loss.detach())
         for kk, v in terms.items():
             acc[kk] += float(v.detach()) * WEIGHTS[kk]
@@ -354,6 +360,8 @@ def main():
             if val["abs_rel"] < best["abs_rel"]:
                 best = {"abs_rel": val["abs_rel"], "step": step, **val}
                 save_atomic(net.state_dict(), args.out / "best.pt")
+        # Wall time of the run, validation included (what --minutes limits and a resume adds to).
+        elapsed += time.time() - t0
         if step % args.print_every == 0 or val:
             mean = {kk: v / n_acc for kk, v in acc.items()}
             sps = elapsed / step
