@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Every step behind docs/results.md: data, the tiny ablation, the edge training, evaluation, curves,
 # the ONNX exports and their blobs.
-# These are the previous campaign's steps (the shipped models' architecture and training). Since
-# commit 61f8454 reference/ builds the paper's architecture and trains as docs/results.md
-# "Campaign 2" says; to rerun these exactly, use reference/ as of commit ed3e82d
-# (`git worktree add ../dsn-prev ed3e82d`). Campaign 2's commands are in docs/results.md. Run from anywhere; needs reference/requirements.txt in $PY's env.
+# These are the previous campaign's steps (the shipped models' architecture, training and data).
+# Since commit 61f8454 reference/ builds the paper's architecture and trains as docs/results.md
+# "Campaign 2" says, and dsn-sim has the scope motion since ed3e82d; to rerun these exactly, use
+# the tree as of commit 28d7590 (`git worktree add ../dsn-prev 28d7590`). Campaign 2's commands
+# are in docs/results.md.
+# Run from anywhere; needs reference/requirements.txt in $PY's env.
 #   reference/reproduce.sh [data|ablation|edge|eval|export|all]   (default all)
 # DATA and RUNS default to ../dsn-data and ../dsn-runs beside the repository (nothing is written inside it
 # except docs/ and tests/data/ by the eval and export steps).
