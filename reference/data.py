@@ -78,13 +78,6 @@ def relative_motion(t_world_prev: np.ndarray, t_world_cur: np.ndarray) -> np.nda
     return np.concatenate([matrix_to_euler(rel[:3, :3]), rel[:3, 3]])
 
 
-def motion_to_matrix(m) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, :3] = euler_to_matrix(m[:3])
-    t[:3, 3] = m[3:]
-    return t
-
-
 def _read_list(path: Path) -> list[list[str]]:
     rows = []
     for line in path.read_text().splitlines():

@@ -142,13 +142,12 @@ class Windows:
             s = self.seqs[k]
             start = int(self.rng.integers(0, len(s.rgb) - self.window + 1))
             idx = range(start, start + self.window)
-            cut = self.cuts[k][start : start + self.window].copy()
+            reset = self.cuts[k][start : start + self.window].copy()
             if self.variant == "stack":
+                # The stack sees the frames before the window: only cuts break it.
                 img = np.stack([D.stacked(s.rgb, i, STACK) for i in idx])
-                reset = cut.copy()  # the stack sees frames before the window; only cuts break it
             else:
                 img = s.rgb[start : start + self.window]
-                reset = cut.copy()
                 reset[0] = True
             d = s.depth[start : start + self.window]
             if self.crop:
@@ -163,7 +162,7 @@ class Windows:
             valids.append(valid)
             poses.append(self.motions[k][start : start + self.window])
             resets.append(reset)
-            has.append(~reset if self.variant != "stack" else ~cut)
+            has.append(~reset)
         # [T, B, C, H, W] etc.
         img = torch.from_numpy(np.stack(imgs, axis=1)).permute(0, 1, 4, 2, 3).float() / 255.0
         disp = torch.from_numpy(np.stack(disps, axis=1)).float().unsqueeze(2)
@@ -201,26 +200,28 @@ def total_loss(terms):
 @torch.no_grad()
 def validate(net, variant, seqs, window, bf16):
     """On whole validation frames: mean abs-rel and sc-inv of the last frame of each 10-frame window
-    (the paper protocol), and the pose RPE (translation mm, rotation rad, RMS over the frames with a
-    target) of every frame of those windows, with the runtime's resets at jumps."""
+    (the paper protocol), and the pose RPE of every frame of those windows with a pose target, as
+    metrics.pose_metrics defines it (translation mm, rotation angle in rad, RMS pooled over the
+    frames), with the runtime's resets at jumps."""
     import evaluate as E
+    import metrics as MT
 
     net.eval()
     rows, t_err, r_err = [], [], []
     for s in seqs:
         cuts = s.cut_mask()
-        motions = D.window_motions(s.poses, 0, len(s.rgb))
         for start in range(0, len(s.rgb) - window + 1, window):
             img = E.window_input(s, start, window, variant)
-            reset = torch.from_numpy(cuts[start : start + window].copy()).view(window, 1)
+            reset = cuts[start : start + window].copy()
             reset[0] = True
-            d, p = run_window(net, variant, img, bf16, reset)
+            d, p = run_window(net, variant, img, bf16, torch.from_numpy(reset).view(window, 1))
             rows.append(E.depth_metrics(1.0 / d[-1, 0, 0].numpy(), s.depth[start + window - 1]))
-            for t in range(window):
-                if not bool(reset[t, 0]):
-                    e = p[t, 0].numpy() - motions[start + t]
-                    r_err.append(float(np.sum(e[:3] ** 2)))
-                    t_err.append(float(np.sum(e[3:] ** 2)))
+            pred = MT.as_motion_matrices(p[:, 0].numpy())
+            true = MT.relative_poses(s.poses[start : start + window])
+            for t in np.flatnonzero(MT.target_mask(window, reset)):
+                e = MT.rigid_inv(true[t]) @ pred[t]
+                t_err.append(float(np.sum(e[:3, 3] ** 2)))
+                r_err.append(MT.rotation_angle(e[:3, :3]) ** 2)
     net.train()
     out = {k: float(np.nanmean([r[k] for r in rows])) for k in ("abs_rel", "sc_inv")}
     out["rpe_t_mm"] = float(np.sqrt(np.mean(t_err))) if t_err else float("nan")

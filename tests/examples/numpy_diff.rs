@@ -23,16 +23,17 @@ fn main() {
     for (t, (a, b)) in ours.iter().zip(&theirs).enumerate() {
         for ((x, y), info) in a.iter().zip(b).zip(&tensors) {
             let size = info.dtype.size();
-            if let Some(i) = (0..x.len() / size).find(|&i| x[i * size..(i + 1) * size] != y[i * size..(i + 1) * size]) {
+            let differing: Vec<usize> = (0..x.len() / size).filter(|&i| x[i * size..(i + 1) * size] != y[i * size..(i + 1) * size]).collect();
+            if let Some(&i) = differing.first() {
                 differ += 1;
-                let count = (0..x.len() / size).filter(|&i| x[i * size..(i + 1) * size] != y[i * size..(i + 1) * size]).count();
                 println!(
-                    "frame {t}, tensor {} ({:?}, {} elements): first difference at element {i}: engine {}, numpy {} ({count} elements differ)",
+                    "frame {t}, tensor {} ({:?}, {} elements): first difference at element {i}: engine {}, numpy {} ({} elements differ)",
                     info.name,
                     info.dtype,
                     x.len() / size,
                     numpy_cases::element(x, info.dtype, i),
-                    numpy_cases::element(y, info.dtype, i)
+                    numpy_cases::element(y, info.dtype, i),
+                    differing.len()
                 );
             }
         }

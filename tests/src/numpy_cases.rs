@@ -128,6 +128,8 @@ pub fn case_frames(case: &Case, blob: &[u8]) -> Vec<u8> {
 pub struct Compared {
     /// Tensor name (`disparity`, `pose`, or the state tensor's name).
     pub name: String,
+    /// Index in the blob's tensor table.
+    pub index: usize,
     /// Element type as stored.
     pub dtype: DType,
     /// Stored size in bytes.
@@ -147,33 +149,27 @@ pub fn compared(blob: &[u8]) -> Vec<Compared> {
     idx.into_iter()
         .map(|(name, i)| {
             let t = model.tensor(i).expect("tensor");
-            Compared { name, dtype: t.dtype, len: t.len as usize }
+            Compared { name, index: i, dtype: t.dtype, len: t.len as usize }
         })
         .collect()
 }
 
 /// Runs the Rust executor over a case: per frame, the stored bytes of every compared tensor.
 pub fn run_rust(blob: &[u8], rgb: &[u8], resets: &[usize]) -> Vec<Vec<Vec<u8>>> {
+    let tensors = compared(blob);
     let blob = AlignedBlob::from_bytes(blob);
     let model = Model::parse(blob.bytes()).expect("parse");
     let meta = *model.meta();
-    let (h, w) = (meta.input_height as usize, meta.input_width as usize);
+    let frame_len = meta.input_height as usize * meta.input_width as usize * 3;
     let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(model.arena_len())];
     let mut exec = Executor::new(&model, dsn_core::as_bytes_mut(&mut arena)).expect("executor");
-    let mut idx = vec![meta.disparity_tensor as usize, meta.pose_tensor as usize];
-    idx.extend((0..meta.state_count as usize).map(|k| model.state_tensor(k).unwrap()));
-    let n = rgb.len() / (h * w * 3);
     let mut out = vec![];
-    for t in 0..n {
+    for (t, frame) in rgb.chunks_exact(frame_len).enumerate() {
         if resets.contains(&t) {
             exec.reset_state();
         }
-        let frame = &rgb[t * h * w * 3..(t + 1) * h * w * 3];
-        for y in 0..h {
-            exec.write_input_row(y, &frame[y * w * 3..(y + 1) * w * 3]).unwrap();
-        }
-        exec.run().unwrap();
-        out.push(idx.iter().map(|&i| exec.tensor_bytes(i).unwrap().to_vec()).collect());
+        dsn_quantize::step_rgb8(&mut exec, frame).unwrap();
+        out.push(tensors.iter().map(|c| exec.tensor_bytes(c.index).unwrap().to_vec()).collect());
     }
     out
 }
