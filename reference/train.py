@@ -122,8 +122,10 @@ class Windows:
     """Random training windows from a list of sequences (uint8 frames kept in memory)."""
 
     def __init__(self, seqs: list[D.Sequence], window: int, variant: str, rng: np.random.Generator,
-                 crop: tuple[int, int] | None = None):
-        self.seqs = [s for s in seqs if len(s.rgb) >= window]
+                 crop: tuple[int, int] | None = None, strides: tuple[int, ...] = (1,)):
+        self.strides = tuple(int(v) for v in strides)
+        assert self.strides and min(self.strides) >= 1, f"frame strides must be >= 1, got {strides}"
+        self.seqs = [s for s in seqs if len(s.rgb) >= (window - 1) * max(self.strides) + 1]
         self.window = window
         self.variant = variant
         self.rng = rng
@@ -140,16 +142,24 @@ class Windows:
         for _ in range(batch):
             k = int(self.rng.integers(len(self.seqs)))
             s = self.seqs[k]
-            start = int(self.rng.integers(0, len(s.rgb) - self.window + 1))
-            idx = range(start, start + self.window)
-            reset = self.cuts[k][start : start + self.window].copy()
+            # The frame stride: the network sees every stride-th frame, as a board that decimates
+            # its camera would; the pose target is the motion between the frames it sees.
+            stride = 1
+            if len(self.strides) > 1 and self.variant != "stack":
+                stride = self.strides[int(self.rng.integers(len(self.strides)))]
+            span = (self.window - 1) * stride + 1
+            start = int(self.rng.integers(0, len(s.rgb) - span + 1))
+            idx = np.arange(start, start + span, stride)
+            cuts = self.cuts[k]
+            # The state is reset before a frame if a cut lies anywhere since the previous frame seen.
+            reset = np.array([cuts[i] if j == 0 else bool(cuts[idx[j - 1] + 1 : i + 1].any()) for j, i in enumerate(idx)])
             if self.variant == "stack":
                 # The stack sees the frames before the window: only cuts break it.
                 img = np.stack([D.stacked(s.rgb, i, STACK) for i in idx])
             else:
-                img = s.rgb[start : start + self.window]
+                img = s.rgb[idx]
                 reset[0] = True
-            d = s.depth[start : start + self.window]
+            d = s.depth[idx]
             if self.crop:
                 ch, cw = self.crop
                 y0 = int(self.rng.integers(0, d.shape[1] - ch + 1))
@@ -160,7 +170,10 @@ class Windows:
             imgs.append(img)
             disps.append(np.where(valid, 1.0 / np.maximum(d, 1e-6), 0.0))
             valids.append(valid)
-            poses.append(self.motions[k][start : start + self.window])
+            if stride == 1:
+                poses.append(self.motions[k][idx])
+            else:
+                poses.append(np.stack([np.zeros(6)] + [D.relative_motion(s.poses[a], s.poses[b]) for a, b in zip(idx[:-1], idx[1:])]))
             resets.append(reset)
             has.append(~reset)
         # [T, B, C, H, W] etc.
@@ -254,6 +267,8 @@ def main():
     ap.add_argument("--depth-weight", type=float, default=1.0,
                     help="multiplies the paper's depth weights (500, 1000); 0 trains pose alone (a diagnostic)")
     ap.add_argument("--pose-weight", type=float, default=1.0, help="multiplies the paper's pose weights (500, 100)")
+    ap.add_argument("--stride", default="1",
+                    help="frame strides a training window is drawn at, e.g. 1,2,3 (one per window, uniformly); validation is at stride 1")
     ap.add_argument("--resume", action="store_true", help="require a checkpoint in --out and continue from it")
     ap.add_argument("--lr", type=float, default=2e-4)
     ap.add_argument("--decay-every", type=int, default=10000)
@@ -310,7 +325,8 @@ def main():
         torch.set_rng_state(ck["torch_rng"])
         best = ck.get("best", best)
         print(f"resumed from {ckpt_path} at step {step} ({elapsed / 60:.1f} min trained)", flush=True)
-    windows = Windows(train_seqs, args.window, args.variant, rng, CROP if args.res == "crop" else None)
+    windows = Windows(train_seqs, args.window, args.variant, rng, CROP if args.res == "crop" else None,
+                      [int(v) for v in args.stride.split(",")])
     log_path = args.out / "log.csv"
     fields = ["step", "elapsed_s", "lr", "loss", "disp", "grad", "rot", "trans", "val_abs_rel", "val_sc_inv",
               "val_rpe_t_mm", "val_rpe_r_rad"]
