@@ -58,6 +58,8 @@ pub struct RunOptions {
     /// is superseded (for a simulated or recorded source, to measure every frame; a camera
     /// runs free).
     pub lockstep: bool,
+    /// Record what the network saw and computed (`--record DIR`), written by its own thread.
+    pub recorder: Option<crate::record::Recorder>,
 }
 
 impl Default for RunOptions {
@@ -74,6 +76,7 @@ impl Default for RunOptions {
             print_summary: false,
             summary_on_stderr: false,
             lockstep: false,
+            recorder: None,
         }
     }
 }
@@ -88,6 +91,7 @@ struct InferenceReport {
     ate_sim3_mm: Option<f64>,
     ate_frames: u64,
     process_us_sum: u64,
+    record: Option<crate::record::RecordReport>,
 }
 
 impl InferenceReport {
@@ -98,6 +102,7 @@ impl InferenceReport {
             ate_sim3_mm: None,
             ate_frames: 0,
             process_us_sum: 0,
+            record: None,
         }
     }
 }
@@ -135,6 +140,7 @@ pub fn run(
     let (mut view_w, mut view_r) = mailbox(|| ProcessedView::new(blank));
     let source_failed = Arc::new(AtomicBool::new(false));
     let lockstep = opts.lockstep;
+    let recorder = opts.recorder.take();
 
     // Capture.
     let capture = {
@@ -197,6 +203,7 @@ pub fn run(
                 let mut last_epoch: Option<u32> = None;
                 let mut truth = DepthMap::default();
                 let mut reason: heapless::String<96> = heapless::String::new();
+                let recorder = recorder;
                 while !stopping(&stop) {
                     let frame = match frame_r.take(Duration::from_millis(100)) {
                         Take::Item(f) => f,
@@ -210,6 +217,7 @@ pub fn run(
                         _ if meta.dropped_before > processor.max_gap() => Some("gap"),
                         _ => None,
                     };
+                    let mut segment_start = why.is_some();
                     if let Some(why) = why {
                         est.clear();
                         gt.clear();
@@ -245,11 +253,13 @@ pub fn run(
                     let us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
                     view.process_us = us;
                     view.abs_rel = None;
+                    let mut truth_ok = false;
                     if res.is_ok() && view.has_depth && frame.truth.present {
                         let (dw, dh) = (view.depth.width, view.depth.height);
                         if processor.resample_truth(&frame.truth, &mut truth)
                             && (truth.width, truth.height) == (dw, dh)
                         {
+                            truth_ok = true;
                             if let Ok(m) = depth_metrics(view.depth.values(), truth.values(), None)
                             {
                                 report.depth.add(&m);
@@ -260,6 +270,29 @@ pub fn run(
                     if res.is_ok() && view.reset.is_some() {
                         est.clear();
                         gt.clear();
+                        segment_start = true;
+                    }
+                    if let (Ok(()), true, Some(rec)) = (&res, view.has_depth, recorder.as_ref()) {
+                        if let Some(mut rf) = rec.take() {
+                            let (w, h) = (view.depth.width, view.depth.height);
+                            rf.set_size(w, h);
+                            let n = w as usize * h as usize;
+                            if processor.network_view(&mut rf.rgb[..3 * n]) {
+                                rf.timestamp_s = meta.timestamp_us as f64 * 1e-6;
+                                rf.sequence = meta.sequence;
+                                rf.depth_mm[..n].copy_from_slice(view.depth.values());
+                                rf.pose = view.world;
+                                rf.reset = segment_start;
+                                rf.has_truth_depth = truth_ok;
+                                if truth_ok {
+                                    rf.truth_depth_mm[..n].copy_from_slice(truth.values());
+                                }
+                                rf.truth_pose = frame.truth.pose;
+                                rec.submit(rf);
+                            } else {
+                                rec.give_back(rf);
+                            }
+                        }
                     }
                     if let (Ok(()), Some(w), Some(g)) = (&res, view.world, frame.truth.pose) {
                         if est.len() < MAX_TRACK {
@@ -297,6 +330,7 @@ pub fn run(
                     }
                 }
                 drop(view_w);
+                report.record = recorder.map(|r| r.finish());
                 if est.len() >= 3 {
                     report.ate_frames = est.len() as u64;
                     report.ate_rigid_mm = ate(&est, &gt, Alignment::Rigid).ok().map(|a| a.rmse_mm);
@@ -503,6 +537,9 @@ pub fn run(
         ate_frames: report.ate_frames,
         threads: proc_threads,
         tier: proc_tier,
+        recorded: report.record.map(|r| r.recorded),
+        record_dropped: report.record.map(|r| r.dropped),
+        record_write_errors: report.record.map(|r| r.write_errors),
     };
     telemetry.emit(&Event::Stop { summary: &summary });
     if opts.print_summary {
@@ -561,6 +598,12 @@ pub fn write_summary(out: &mut dyn std::io::Write, s: &Summary) -> std::io::Resu
             out,
             "  trajectory against the simulator's poses ({} poses since the last reset): ATE {:.2} mm rigid, {:.2} mm with scale",
             s.ate_frames, r, m
+        )?;
+    }
+    if let (Some(r), Some(d), Some(e)) = (s.recorded, s.record_dropped, s.record_write_errors) {
+        writeln!(
+            out,
+            "  recording: {r} frames written, {d} dropped (the disk fell behind), {e} write errors"
         )?;
     }
     Ok(())

@@ -16,6 +16,7 @@ pub mod display;
 pub mod frame;
 pub mod mailbox;
 pub mod processor;
+pub mod record;
 pub mod runtime_processor;
 pub mod seq;
 pub mod signals;

@@ -12,9 +12,9 @@ use dsn_board::capture::FrameSource;
 use dsn_board::config::{self, ConfigError, ConfigFile, SinkKind};
 use dsn_board::frame::PREFERRED_FORMATS;
 use dsn_board::processor::{FrameProcessor, Passthrough};
+use dsn_board::record::{RecordConfig, Recorder};
 use dsn_board::runtime_processor::{
-    bundled_model_paths, load_model, threads_from_env, tier_from_env, Calibration,
-    RuntimeProcessor,
+    bundled_model_paths, load_model, threads_from_env, tier_from_env, Calibration, RuntimeProcessor,
 };
 use dsn_board::sinks::fbdev::FbDevSink;
 use dsn_board::sinks::png::PngSink;
@@ -76,6 +76,14 @@ struct Cli {
     /// workers). Overrides DSN_THREADS; default: the CPUs available, at most 2.
     #[arg(long, global = true, value_name = "N")]
     threads: Option<String>,
+    /// Record the network-view frames, the predicted depth and trajectory (and the truth, when
+    /// the source has it) into this new folder, as a TUM RGB-D sequence (see board/README.md).
+    #[arg(long, global = true, value_name = "DIR")]
+    record: Option<PathBuf>,
+    /// Frames in flight to the recording's disk at most; beyond that frames are not recorded
+    /// (counted), inference never waits.
+    #[arg(long, global = true, value_name = "N", default_value_t = dsn_board::record::DEFAULT_QUEUE)]
+    record_queue: usize,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -406,7 +414,13 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         .clone()
         .or(file.model.processor.clone())
         .unwrap_or_else(|| "model".into());
+    let mut recorder = None;
     let processor: Box<dyn FrameProcessor> = match choice.as_str() {
+        "passthrough" if cli.record.is_some() => {
+            return Err(BoardError::Setup(
+                "--record needs the depth network (--processor model): passthrough computes nothing to record".into(),
+            ))
+        }
         "passthrough" => Box::new(Passthrough::new(640, 480)),
         "model" => {
             let path = match cli.model.clone().or(file.model.path.clone()) {
@@ -427,6 +441,27 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
                 policy.max_sequence_gap = g.max(1);
             }
             let tier = tier_from_env().map_err(BoardError::Setup)?;
+            if let Some(dir) = &cli.record {
+                let m = model.meta();
+                let k = dsn_runtime::model_intrinsics(m);
+                let cfg = RecordConfig {
+                    dir: dir.clone(),
+                    queue: cli.record_queue.max(1),
+                    width: u32::from(m.input_width),
+                    height: u32::from(m.input_height),
+                    intrinsics: [k.fx, k.fy, k.cx, k.cy],
+                    notes: vec![
+                        ("recorder".into(), format!("dsn-board {}", env!("CARGO_PKG_VERSION"))),
+                        ("mode".into(), mode.into()),
+                        ("model".into(), path.display().to_string()),
+                        ("source".into(), source.name().into()),
+                    ],
+                };
+                recorder = Some(
+                    Recorder::start(cfg, telemetry.clone())
+                        .map_err(|e| BoardError::Setup(format!("--record: {e}")))?,
+                );
+            }
             Box::new(
                 RuntimeProcessor::new(model, calibration, policy)
                     .with_tier(tier)
@@ -458,6 +493,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         print_summary: true,
         summary_on_stderr: tpath == Path::new("-"),
         lockstep,
+        recorder,
         ..RunOptions::default()
     };
     let summary = app::run(source, processor, sinks, telemetry, counters, opts);

@@ -167,6 +167,13 @@ pub trait FrameProcessor: Send {
         u32::MAX
     }
 
+    /// Copies the network-view image of the last processed frame (the model's input, RGB8
+    /// `[h, w, 3]`, the same grid as the depth map) into `out`; returns false when there is none
+    /// or `out` is not exactly its size.
+    fn network_view(&self, _out: &mut [u8]) -> bool {
+        false
+    }
+
     /// Resamples the true depth of a frame onto the grid of the depth this processor writes
     /// (for accuracy figures). Returns false when it cannot. The default accepts truth of the
     /// same size as the last depth map only.

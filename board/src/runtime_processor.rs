@@ -62,7 +62,11 @@ pub fn load_model(path: &Path) -> Result<Model<'static>, ModelError> {
 /// the f32 ones.
 pub fn bundled_model_paths() -> [std::path::PathBuf; 3] {
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data");
-    [data.join("edge-int8.dsn"), data.join("edge.dsn"), data.join("tiny.dsn")]
+    [
+        data.join("edge-int8.dsn"),
+        data.join("edge.dsn"),
+        data.join("tiny.dsn"),
+    ]
 }
 
 /// A camera calibration: intrinsics (pixels, OpenCV convention) at a frame size.
@@ -365,6 +369,18 @@ impl FrameProcessor for RuntimeProcessor {
         self.reset_pending = true;
     }
 
+    fn network_view(&self, out: &mut [u8]) -> bool {
+        let Some((_, p)) = self.pipeline.as_ref() else {
+            return false;
+        };
+        let img = p.input_image();
+        if img.len() != out.len() {
+            return false;
+        }
+        out.copy_from_slice(img);
+        true
+    }
+
     fn resample_truth(&self, truth: &TruthDepth, out: &mut DepthMap) -> bool {
         let Some(((fw, fh), p)) = self.pipeline.as_ref() else {
             return false;
@@ -398,8 +414,16 @@ mod tests {
 
     #[test]
     fn thread_counts_from_the_flag_the_environment_or_the_default() {
-        assert_eq!(threads_setting(Some("3"), Some("2")), Ok(3), "the flag wins");
-        assert_eq!(threads_setting(Some("1"), Some("junk")), Ok(1), "even over a bad variable");
+        assert_eq!(
+            threads_setting(Some("3"), Some("2")),
+            Ok(3),
+            "the flag wins"
+        );
+        assert_eq!(
+            threads_setting(Some("1"), Some("junk")),
+            Ok(1),
+            "even over a bad variable"
+        );
         assert_eq!(threads_setting(None, Some("2")), Ok(2));
         assert_eq!(threads_setting(None, Some(" 4 ")), Ok(4));
         assert_eq!(threads_setting(Some("16"), None), Ok(MAX_THREADS));
@@ -412,7 +436,16 @@ mod tests {
 
     #[test]
     fn bad_thread_counts_are_errors_that_name_their_origin() {
-        for bad in ["0", "17", "-1", "two", "", "2.5", "1e3", "99999999999999999999999"] {
+        for bad in [
+            "0",
+            "17",
+            "-1",
+            "two",
+            "",
+            "2.5",
+            "1e3",
+            "99999999999999999999999",
+        ] {
             let e = threads_setting(Some(bad), None).unwrap_err();
             assert!(e.starts_with("--threads "), "{e}");
             assert!(e.contains("from 1 to 16"), "{e}");

@@ -216,6 +216,12 @@ pub struct Summary {
     pub threads: u32,
     /// The network's int8 kernel tier, if it ran one.
     pub tier: Option<&'static str>,
+    /// With `--record`: frames written to the recording.
+    pub recorded: Option<u64>,
+    /// With `--record`: frames not recorded because the disk fell behind (the queue was full).
+    pub record_dropped: Option<u64>,
+    /// With `--record`: frames whose files could not be written.
+    pub record_write_errors: Option<u64>,
 }
 
 #[cfg(test)]

@@ -15,6 +15,7 @@ use dsn_board::capture::FrameSource;
 use dsn_board::display::Canvas;
 use dsn_board::frame::PixelFormat;
 use dsn_board::processor::{FrameProcessor, Passthrough};
+use dsn_board::record::{RecordConfig, Recorder};
 use dsn_board::runtime_processor::{load_model, load_model_bytes, RuntimeProcessor};
 use dsn_board::sinks::fbdev::{blit, FbLayout};
 use dsn_board::sinks::y4m::Y4mSink;
@@ -25,7 +26,6 @@ use dsn_runtime::PolicyConfig;
 use std::sync::atomic::{AtomicU64, Ordering::SeqCst};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-
 
 /// A framebuffer in memory, written the way the fbdev sink writes the real one.
 struct MemoryFb {
@@ -51,6 +51,15 @@ fn allocations_in_steady_state(
     processor: Box<dyn FrameProcessor>,
     source: Box<dyn FrameSource>,
     measured: u64,
+) -> u64 {
+    allocations_with(processor, source, measured, None)
+}
+
+fn allocations_with(
+    processor: Box<dyn FrameProcessor>,
+    source: Box<dyn FrameSource>,
+    measured: u64,
+    recorder: Option<Recorder>,
 ) -> u64 {
     const WARMUP: u64 = 100;
     let marks = Arc::new(Mutex::new((0u64, 0u64)));
@@ -86,6 +95,7 @@ fn allocations_in_steady_state(
         stats_every: Duration::from_millis(1),
         display: (w, h),
         probe: Some(probe),
+        recorder,
         ..RunOptions::default()
     };
     let summary = run(source, processor, sinks, telemetry, counters, opts);
@@ -109,11 +119,8 @@ fn steady_state_allocates_nothing_over_1000_frames() {
 
     // Passthrough; skipped sequence numbers exercise the drop accounting.
     let source = PatternSource::new(PixelFormat::Yuyv, 160, 120, None, 0.0).with_drops(7);
-    let n = allocations_in_steady_state(
-        Box::new(Passthrough::new(160, 120)),
-        Box::new(source),
-        1000,
-    );
+    let n =
+        allocations_in_steady_state(Box::new(Passthrough::new(160, 120)), Box::new(source), 1000);
     assert_eq!(
         n, 0,
         "allocations in 1000 steady-state frames with the passthrough"
@@ -144,4 +151,34 @@ fn steady_state_allocates_nothing_over_1000_frames() {
         n, 0,
         "allocations in 200 steady-state frames with the int8 network on 2 threads"
     );
+
+    // Recording (`--record`): the inference thread fills preallocated frames and the recording
+    // thread writes them (uncompressed PNGs, reused buffers) without allocating either.
+    let dir = std::env::temp_dir().join(format!("dsn-no-alloc-record-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let net = tinynet::TinyNet::new(192, 256, 2);
+    let blob = net.blob();
+    let model = load_model_bytes(tinynet::blob_bytes(&blob)).unwrap();
+    let k = dsn_runtime::model_intrinsics(model.meta());
+    let cfg = RecordConfig {
+        dir: dir.clone(),
+        // Enough room that this run records every frame on a normal disk.
+        queue: 64,
+        width: 256,
+        height: 192,
+        intrinsics: [k.fx, k.fy, k.cx, k.cy],
+        notes: vec![],
+    };
+    let rec = Recorder::start(cfg, Telemetry::new(Box::new(std::io::sink()), false)).unwrap();
+    let source = PatternSource::new(PixelFormat::Yuyv, 320, 240, None, 0.0);
+    let p = RuntimeProcessor::new(model, None, PolicyConfig::default());
+    let n = allocations_with(Box::new(p), Box::new(source), 200, Some(rec));
+    let listed = std::fs::read_to_string(dir.join("rgb.txt")).unwrap();
+    let frames = listed.lines().filter(|l| !l.starts_with('#')).count();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(
+        n, 0,
+        "allocations in 200 steady-state frames with the network and the recorder"
+    );
+    assert!(frames > 0, "the recording holds frames");
 }
