@@ -1,11 +1,29 @@
-"""dsn-sim sequences (TUM RGB-D layout) for training and evaluation.
+"""Sequences for training and evaluation: dsn-sim, camera-board recordings, TUM RGB-D, 7-Scenes.
 
-A sequence folder holds rgb/*.png (8-bit RGB), depth/*.png (16-bit, ``depth_scale.txt`` units per mm,
-0 = no depth), rgb.txt / depth.txt, groundtruth.txt (``t tx ty tz qx qy qz qw``, camera to world, mm)
-intrinsics.txt and jumps.txt (frame indices before which the camera jumped: a cut, where the runtime
-resets the state; a missing file means none). ``load_sequence`` reads one into arrays (cached beside
-it as a .npz) and optionally halves its resolution (2x2 means; a depth pixel is kept only where all
-four are valid; evaluation only: training keeps the model's intrinsics, see train.py).
+A dsn-sim sequence folder (``settings.txt`` and ``depth_scale.txt`` present; TUM RGB-D layout) holds
+rgb/*.png (8-bit RGB), depth/*.png (16-bit, ``depth_scale.txt`` units per mm, 0 = no depth), rgb.txt /
+depth.txt, groundtruth.txt (``t tx ty tz qx qy qz qw``, camera to world, mm) intrinsics.txt and
+jumps.txt (frame indices before which the camera jumped: a cut, where the runtime resets the state; a
+missing file means none). ``load_sequence`` reads one into arrays (cached beside it as a .npz) and
+optionally halves its resolution (2x2 means; a depth pixel is kept only where all four are valid;
+evaluation only: training keeps the model's intrinsics, see train.py).
+
+Other layouts (read by layouts.py, which states each one's units and conventions; ``load_sequence``
+detects the layout):
+
+* a camera-board recording (``recording.txt``): the network-view rgb, the true depth (gt_depth/,
+  zeros where not recorded) and the true poses (groundtruth.txt, mm; a recording without them is
+  refused), cuts at the trajectory's ``# reset`` marks;
+* TUM RGB-D as published (rgb.txt + depth.txt, no settings.txt): rgb and depth associated as TUM's
+  associate.py (0.02 s), depth at 5000 units per metre, groundtruth.txt in metres interpolated to the
+  rgb times; frames without depth or a pose are dropped (a printed note counts them);
+* 7-Scenes (frame-000000.pose.txt): colour, 16-bit mm depth, 4x4 poses in metres.
+
+Their frames are mapped onto the model's size and intrinsics (model.INPUT_SIZE, model.INTRINSICS) as
+the runtime does (crop and scale; RGB bilinear, depth nearest); a camera narrower than the model's view
+is refused, so TUM and 7-Scenes at their published intrinsics need ``intrinsics=`` of a wider camera.
+They are not cached. Bad input raises ``layouts.LayoutError`` naming the file and line; ``load_many``
+reads every sequence under a folder and reports the bad ones instead of stopping.
 
 Relative motion targets follow the model's pose output: rx, ry, rz (rad, R = Rz @ Ry @ Rx) and
 tx, ty, tz (mm) of the current camera in the previous camera's frame,
@@ -14,11 +32,21 @@ T_prev_cur = inv(T_world_prev) @ T_world_cur; the first frame of a window has th
 
 from __future__ import annotations
 
+import ast
 import os
+import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+try:
+    import layouts as L
+except ImportError:  # imported as part of a package
+    from . import layouts as L
+
+LayoutError = L.LayoutError
 
 CACHE_VERSION = 2
 
@@ -127,12 +155,48 @@ def halve(seq: Sequence) -> Sequence:
     return Sequence(seq.name, np.round(rgb).astype(np.uint8), depth, seq.poses, k, seq.jumps)
 
 
-def load_sequence(folder: Path, half: bool = False) -> Sequence:
+def _model_geometry() -> None:
+    """Checks that layouts.py's copy of model.INPUT_SIZE and model.INTRINSICS is model.py's, without
+    importing torch (model.py's literals are read from its source unless it is already imported)."""
+    if getattr(_model_geometry, "done", False):
+        return
+    m = sys.modules.get("model")
+    if m is not None and hasattr(m, "INPUT_SIZE") and hasattr(m, "INTRINSICS"):
+        vals = {"INPUT_SIZE": tuple(m.INPUT_SIZE), "INTRINSICS": tuple(m.INTRINSICS)}
+    else:
+        vals = {}
+        tree = ast.parse((Path(__file__).resolve().parent / "model.py").read_text())
+        for node in tree.body:
+            if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+                if node.targets[0].id in ("INPUT_SIZE", "INTRINSICS"):
+                    vals[node.targets[0].id] = tuple(ast.literal_eval(node.value))
+    want = {"INPUT_SIZE": tuple(L.MODEL_INPUT_SIZE), "INTRINSICS": tuple(L.MODEL_INTRINSICS)}
+    assert vals == want, f"layouts.py's model geometry {want} differs from model.py's {vals}"
+    _model_geometry.done = True
+
+
+def load_sequence(folder: Path, half: bool = False, *, intrinsics=None, max_difference: float = L.MAX_DIFFERENCE_S,
+                  note=print) -> Sequence:
+    """One sequence folder of any layout (see the module docs). ``intrinsics`` (fx, fy, cx, cy) and
+    ``max_difference`` (s, the rgb/depth association window) apply to the published layouts; ``note``
+    receives the notes on dropped frames."""
     folder = Path(folder)
+    # Only dsn-sim sequences are cached, so a cache means dsn-sim (read first, as always).
     cache = folder / f"cache_v{CACHE_VERSION}_{'half' if half else 'full'}.npz"
-    if cache.exists():
+    if cache.exists() and intrinsics is None:
         z = np.load(cache)
         return Sequence(folder.name, z["rgb"], z["depth"], z["poses"], tuple(float(v) for v in z["k"]), z["jumps"])
+    layout = L.detect_layout(folder)
+    if layout != "dsn-sim":
+        _model_geometry()
+        plan = L.plan_sequence(folder, layout, intrinsics=intrinsics, max_difference=max_difference)
+        for line in plan.notes:
+            note(line)
+        fr = L.load_frames(plan, model=True)
+        seq = Sequence(fr.name, fr.rgb, fr.depth, fr.poses, fr.intrinsics, fr.jumps)
+        return halve(seq) if half else seq
+    if intrinsics is not None:
+        raise LayoutError(f"{folder}: a dsn-sim folder: its intrinsics.txt holds its intrinsics (no override)")
     seq = _read_raw(folder)
     if half:
         seq = halve(seq)
@@ -146,6 +210,46 @@ def load_split(root: Path, split: str, half: bool = False) -> list[Sequence]:
     folders = sorted((Path(root) / split).glob("seq*"), key=lambda p: int(p.name[3:]))
     assert folders, f"no sequences under {Path(root) / split}"
     return [load_sequence(f, half) for f in folders]
+
+
+def _natural(p: Path):
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", p.as_posix())]
+
+
+def find_sequences(root: Path) -> list[Path]:
+    """Every sequence folder under root (root itself if it is one), in natural order; a sequence
+    folder's subfolders are not searched."""
+    root = Path(root)
+    if L.looks_like_sequence(root):
+        return [root]
+    found = []
+    for dirpath, dirnames, _ in os.walk(root):
+        d = Path(dirpath)
+        if d != root and L.looks_like_sequence(d):
+            found.append(d)
+            dirnames[:] = []
+            continue
+        dirnames[:] = [n for n in dirnames if not n.startswith(".")]
+    return sorted(found, key=_natural)
+
+
+def load_many(root: Path, half: bool = False, note=print, **options) -> tuple[list[Sequence], list[tuple[Path, str]]]:
+    """Every sequence under root (any layout): (the sequences read, [(folder, error message)] of those
+    that could not be, each also passed to ``note``). A sequence's name is its path below root.
+    ``options`` go to load_sequence (intrinsics, max_difference)."""
+    root = Path(root)
+    good, bad = [], []
+    for folder in find_sequences(root):
+        try:
+            seq = load_sequence(folder, half, note=note, **options)
+        except (ValueError, AssertionError, OSError) as e:  # LayoutError is a ValueError
+            bad.append((folder, str(e)))
+            note(f"skipped {folder}: {e}")
+            continue
+        if folder != root:
+            seq.name = folder.relative_to(root).as_posix()
+        good.append(seq)
+    return good, bad
 
 
 def window_motions(poses: np.ndarray, start: int, length: int) -> np.ndarray:
