@@ -252,9 +252,35 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), ConfigError> {
     Ok((w, h))
 }
 
+/// Parses intrinsics `FX,FY,CX,CY` (pixels): four finite numbers, focal lengths positive.
+pub fn parse_intrinsics(s: &str) -> Result<[f32; 4], ConfigError> {
+    let bad = || {
+        ConfigError::Value(format!(
+            "bad intrinsics {s:?} (want FX,FY,CX,CY in pixels, e.g. 525,525,319.5,239.5)"
+        ))
+    };
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f32>().map_err(|_| bad()))
+        .collect::<Result<_, _>>()?;
+    let [fx, fy, cx, cy] = <[f32; 4]>::try_from(v).map_err(|_| bad())?;
+    if !(fx > 0.0 && fy > 0.0 && fx.is_finite() && fy.is_finite() && cx.is_finite() && cy.is_finite()) {
+        return Err(bad());
+    }
+    Ok([fx, fy, cx, cy])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn intrinsics_parse_or_say_why_not() {
+        assert_eq!(parse_intrinsics("525, 525,319.5,239.5").unwrap(), [525.0, 525.0, 319.5, 239.5]);
+        for bad in ["", "1,2,3", "1,2,3,4,5", "0,1,2,3", "1,-1,2,3", "a,1,2,3", "1,1,nan,3"] {
+            assert!(parse_intrinsics(bad).unwrap_err().to_string().contains("FX,FY,CX,CY"), "{bad}");
+        }
+    }
 
     #[test]
     fn parses_the_documented_example() {

@@ -17,6 +17,7 @@ pub mod frame;
 pub mod mailbox;
 pub mod processor;
 pub mod record;
+pub mod score;
 pub mod runtime_processor;
 pub mod seq;
 pub mod signals;

@@ -12,6 +12,7 @@ use dsn_board::capture::FrameSource;
 use dsn_board::config::{self, ConfigError, ConfigFile, SinkKind};
 use dsn_board::frame::PREFERRED_FORMATS;
 use dsn_board::processor::{FrameProcessor, Passthrough};
+use dsn_board::capture::dataset::DatasetSource;
 use dsn_board::record::{RecordConfig, Recorder};
 use dsn_board::runtime_processor::{
     bundled_model_paths, load_model, threads_from_env, tier_from_env, Calibration, RuntimeProcessor,
@@ -94,8 +95,11 @@ enum Command {
     Run(RunArgs),
     /// Use the simulated endoscope as the camera (the default command).
     Sim(SimArgs),
-    /// Play a Y4M file as the camera.
+    /// Play a recorded sequence as the camera: a Y4M file, or a sequence folder (a dsn-sim
+    /// sequence, a `--record` recording, TUM RGB-D or 7-Scenes).
     Replay(ReplayArgs),
+    /// Score a `--record` recording's predictions against the truth it holds (depth, ATE, RPE).
+    Score(ScoreArgs),
     /// Use moving colour bars as the camera (no depth truth; for checking a display).
     Pattern(PatternArgs),
     /// List or set V4L2 controls by name.
@@ -154,14 +158,27 @@ struct SimArgs {
 
 #[derive(Args, Debug)]
 struct ReplayArgs {
-    /// The Y4M file.
+    /// The Y4M file or sequence folder.
     path: PathBuf,
-    /// Frames per second (default: the file's; 0 = as fast as possible).
+    /// Frames per second (default: the file's or the sequence's; 0 = as fast as possible).
     #[arg(long)]
     fps: Option<f64>,
+    /// The camera's intrinsics `FX,FY,CX,CY` in pixels at the frame size, for a sequence whose
+    /// folder lacks them (TUM without intrinsics.txt; 7-Scenes instead of the published values).
+    #[arg(long, value_name = "FX,FY,CX,CY")]
+    intrinsics: Option<String>,
     /// Start again at the end of the file.
     #[arg(long = "loop")]
     looping: bool,
+}
+
+#[derive(Args, Debug)]
+struct ScoreArgs {
+    /// The recording folder.
+    dir: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args, Debug)]
@@ -238,6 +255,9 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
     if let Some(Command::Ctl(args)) = &cli.command {
         return Ok(run_ctl(args));
     }
+    if let Some(Command::Score(a)) = &cli.command {
+        return run_score(a);
+    }
     if let Some(Command::Abi) = &cli.command {
         print!("{}", dsn_board::v4l2_abi::render());
         return Ok(ExitCode::SUCCESS);
@@ -256,7 +276,9 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         Some(Command::Replay(_)) => "replay",
         Some(Command::Pattern(_)) => "pattern",
         Some(Command::Sim(_)) | None => "sim",
-        Some(Command::Ctl(_)) | Some(Command::Abi) => unreachable!("handled above"),
+        Some(Command::Ctl(_)) | Some(Command::Abi) | Some(Command::Score(_)) => {
+            unreachable!("handled above")
+        }
     };
 
     // Output folder and telemetry.
@@ -373,6 +395,37 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
                     .map_err(|e| BoardError::Setup(e.to_string()))?,
             )
         }
+        Some(Command::Replay(a)) if a.path.is_dir() => {
+            let mut opts = dsn_dataset::Options::default();
+            if let Some(k) = &a.intrinsics {
+                let v = config::parse_intrinsics(k)?;
+                opts.intrinsics = Some(dsn_dataset::Intrinsics {
+                    fx: f64::from(v[0]),
+                    fy: f64::from(v[1]),
+                    cx: f64::from(v[2]),
+                    cy: f64::from(v[3]),
+                });
+            }
+            let src = DatasetSource::open(&a.path, a.fps, a.looping, &opts)
+                .map_err(|e| BoardError::Setup(format!("{}: {e}", a.path.display())))?;
+            let ds = src.dataset();
+            eprintln!(
+                "dsn-board: replaying {} ({} layout, {} frames, {}x{}){}",
+                a.path.display(),
+                ds.layout,
+                ds.frames.len(),
+                ds.width,
+                ds.height,
+                ds.notes.iter().map(|n| format!("\n  note: {n}")).collect::<String>()
+            );
+            calibration = Some(Calibration {
+                intrinsics: src.intrinsics(),
+                size: (ds.width, ds.height),
+            });
+            // Every frame of a recorded sequence is processed, as in `sim` without `--realtime`.
+            lockstep = true;
+            Box::new(src)
+        }
         Some(Command::Replay(a)) => Box::new(
             Y4mSource::open(&a.path, a.fps, a.looping)
                 .map_err(|e| BoardError::Setup(format!("{}: {e}", a.path.display())))?,
@@ -405,7 +458,9 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
             });
             Box::new(src)
         }
-        Some(Command::Ctl(_)) | Some(Command::Abi) => unreachable!("handled above"),
+        Some(Command::Ctl(_)) | Some(Command::Abi) | Some(Command::Score(_)) => {
+            unreachable!("handled above")
+        }
     };
 
     // Processor.
@@ -502,6 +557,21 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
     } else {
         ExitCode::SUCCESS
     })
+}
+
+fn run_score(a: &ScoreArgs) -> Result<ExitCode, BoardError> {
+    let ds = dsn_dataset::open(&a.dir, &dsn_dataset::Options::default())
+        .map_err(|e| BoardError::Setup(e.to_string()))?;
+    let s = dsn_board::score::score(&ds).map_err(BoardError::Setup)?;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&s).map_err(|e| BoardError::Setup(e.to_string()))?
+        );
+    } else {
+        let _ = dsn_board::score::write_score(&mut std::io::stdout(), &s);
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn split_list(items: &[String]) -> Vec<String> {
