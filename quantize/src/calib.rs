@@ -2,10 +2,12 @@
 //! the state resets the runtime would make.
 //!
 //! A calibration folder holds any mix of:
-//! - TUM RGB-D sequence folders (as `dsn-sim` writes them, or the TUM benchmark's own): `rgb.txt`
-//!   listing `timestamp filename` lines, 8-bit RGB or RGBA PNGs, and, when the frames are not at the
-//!   model's input size, `intrinsics.txt` (`width height fx fy cx cy` in pixels, pixel-centre
-//!   convention), so the runtime's crop and resize can map them onto the model's intrinsics;
+//! - sequence folders in a layout `dsn_dataset` reads (dsn-sim, a board recording, TUM RGB-D as
+//!   published, 7-Scenes; PNG or JPEG frames), their intrinsics mapped onto the model's by the
+//!   runtime's crop and resize ([`crate::data`]);
+//! - frame-list folders: only an `rgb.txt` listing `timestamp filename` lines of 8-bit RGB or RGBA
+//!   PNGs (no depth, no poses: all calibration needs), and, when the frames are not at the model's
+//!   input size, `intrinsics.txt` (`width height fx fy cx cy` in pixels, pixel-centre convention);
 //! - raw `*.rgb` files: RGB8 frames at the model's input size, concatenated, one sequence per file.
 //!
 //! The folder may itself be one TUM sequence. Every sequence starts from a zero state and is cut
@@ -53,13 +55,13 @@ pub fn read_calibration_dir(dir: &Path, spec: InputSpec) -> Result<(Vec<Sequence
         bail!("calibration folder {}: not a folder", dir.display());
     }
     let mut sources: Vec<PathBuf> = vec![];
-    if dir.join("rgb.txt").is_file() {
+    if dir.join("rgb.txt").is_file() || dsn_dataset::detect(dir).is_ok() {
         sources.push(dir.to_path_buf());
     } else {
         let entries = std::fs::read_dir(dir).map_err(|e| anyhow!("calibration folder {}: {e}", dir.display()))?;
         for e in entries.filter_map(|e| e.ok()) {
             let p = e.path();
-            if (p.is_dir() && p.join("rgb.txt").is_file()) || (p.is_file() && p.extension().is_some_and(|x| x == "rgb")) {
+            if (p.is_dir() && (p.join("rgb.txt").is_file() || dsn_dataset::detect(&p).is_ok())) || (p.is_file() && p.extension().is_some_and(|x| x == "rgb")) {
                 sources.push(p);
             }
         }
@@ -71,7 +73,13 @@ pub fn read_calibration_dir(dir: &Path, spec: InputSpec) -> Result<(Vec<Sequence
     let mut out = vec![];
     let mut summary = CalibSummary::default();
     for src in &sources {
-        let frames = if src.is_dir() { read_tum_rgb(src, spec)? } else { numbered(read_raw(src, spec)?) };
+        let frames = if !src.is_dir() {
+            numbered(read_raw(src, spec)?)
+        } else if dsn_dataset::detect(src).is_ok() {
+            read_dataset(src, spec)?
+        } else {
+            read_tum_rgb(src, spec)?
+        };
         summary.sequences += 1;
         summary.frames += frames.len();
         let runs = split_at_resets(frames, spec)?;
@@ -79,6 +87,18 @@ pub fn read_calibration_dir(dir: &Path, spec: InputSpec) -> Result<(Vec<Sequence
         out.extend(runs);
     }
     Ok((out, summary))
+}
+
+/// The frames of a sequence folder in a `dsn_dataset` layout on the model's grid, numbered from
+/// their timestamps (see [`sequence_numbers`]).
+fn read_dataset(dir: &Path, spec: InputSpec) -> Result<Vec<(u32, Vec<u8>)>> {
+    let ds = dsn_dataset::open(dir, &dsn_dataset::Options::default()).map_err(|e| anyhow!("{e}"))?;
+    if ds.frames.is_empty() {
+        bail!("{}: no frames", dir.display());
+    }
+    let frames = crate::data::view_frames(&ds, spec, false)?;
+    let times: Vec<f64> = frames.iter().map(|f| f.timestamp_s).collect();
+    Ok(sequence_numbers(&times).into_iter().zip(frames.into_iter().map(|f| f.rgb)).collect())
 }
 
 /// Frames numbered 0, 1, 2, ...

@@ -5,6 +5,7 @@
 //! [`plan::plan`] (arena offsets) -> [`write::write_f32`] (bytes, verified by parsing them back).
 
 pub mod calib;
+pub mod data;
 pub mod inspect;
 pub mod int8;
 pub mod ir;

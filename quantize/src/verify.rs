@@ -19,19 +19,10 @@ use tract_onnx::prelude::*;
 
 use crate::AlignedBlob;
 
-/// A verify data set: one sequence folder (dsn-sim's TUM layout, with depth and ground truth), or a
-/// folder of them.
+/// A verify data set: one sequence folder with depth and ground truth in a layout `dsn_dataset`
+/// reads (dsn-sim, a board recording, TUM RGB-D, 7-Scenes), or a folder of them.
 pub fn sequence_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
-    if dir.join("rgb.txt").is_file() {
-        return Ok(vec![dir.to_path_buf()]);
-    }
-    let entries = std::fs::read_dir(dir).map_err(|e| anyhow!("data folder {}: {e}", dir.display()))?;
-    let mut out: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.join("rgb.txt").is_file()).collect();
-    out.sort();
-    if out.is_empty() {
-        bail!("data folder {} holds no sequences (folders with rgb.txt)", dir.display());
-    }
-    Ok(out)
+    dsn_dataset::sequence_dirs(dir).map_err(|e| anyhow!("data folder {}: {e} (it holds no sequences)", dir.display()))
 }
 
 /// One step's outputs: disparity `[H*W]` in 1/mm and pose `[rx, ry, rz, tx, ty, tz]` (rad, mm).
@@ -193,11 +184,11 @@ pub struct EngineMetrics {
     pub sequence_abs_rel: f64,
     /// Sequence protocol sc-inv.
     pub sequence_sc_inv: f64,
-    /// RPE (delta 1) translation RMSE, mm, mean over sequences.
+    /// RPE (delta 1) translation RMSE, mm, mean over the segments between cuts (of at least three frames).
     pub rpe_t_mm: f64,
-    /// RPE rotation RMSE, degrees, mean over sequences.
+    /// RPE rotation RMSE, degrees, mean over segments.
     pub rpe_r_deg: f64,
-    /// ATE RMSE after a rigid alignment, mm, mean over sequences.
+    /// ATE RMSE after a rigid alignment, mm, mean over segments.
     pub ate_mm: f64,
 }
 
@@ -234,6 +225,17 @@ pub struct Verify {
     pub float: EngineMetrics,
     /// Each blob's.
     pub blobs: Vec<BlobResult>,
+    /// Sequences under the data folder that could not be read or scored, with why.
+    pub skipped: Vec<SkippedSequence>,
+}
+
+/// A sequence `verify` did not score.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SkippedSequence {
+    /// Its folder.
+    pub path: String,
+    /// Why (the reader's message, naming the file and line at fault).
+    pub reason: String,
 }
 
 /// What [`verify`] runs.
@@ -284,18 +286,28 @@ fn score(acc: &mut DepthMetricsMean, disp: &[f32], gt: &[f32]) -> Result<()> {
     Ok(())
 }
 
-fn pose_scores(acc: &mut Acc, steps: &[Step], gt: &[Pose]) -> Result<()> {
-    let mut traj = vec![Pose::IDENTITY];
-    for s in &steps[1..] {
-        let last = *traj.last().expect("non-empty");
-        traj.push(last.compose(&Pose::from_network(s.1)));
+/// RPE and ATE of one sequence, per segment between cuts (no motion is scored across a cut, where
+/// the state was reset): each segment of at least three frames counts once in the mean.
+fn pose_scores(acc: &mut Acc, steps: &[Step], gt: &[Pose], cuts: &[bool]) -> Result<()> {
+    let mut start = 0;
+    while start < steps.len() {
+        let end = (start + 1..steps.len()).find(|&i| cuts[i]).unwrap_or(steps.len());
+        if end - start >= 3 {
+            let mut traj = vec![Pose::IDENTITY];
+            for s in &steps[start + 1..end] {
+                let last = *traj.last().expect("non-empty");
+                traj.push(last.compose(&Pose::from_network(s.1)));
+            }
+            let g = &gt[start..end];
+            let r = rpe(&traj, g, 1).map_err(|e| anyhow!("RPE: {e:?}"))?;
+            let a = ate(&traj, g, Alignment::Rigid).map_err(|e| anyhow!("ATE: {e:?}"))?;
+            acc.rpe_t += r.trans_rmse_mm;
+            acc.rpe_r += r.rot_rmse_rad.to_degrees();
+            acc.ate += a.rmse_mm;
+            acc.n += 1;
+        }
+        start = end;
     }
-    let r = rpe(&traj, gt, 1).map_err(|e| anyhow!("RPE: {e:?}"))?;
-    let a = ate(&traj, gt, Alignment::Rigid).map_err(|e| anyhow!("ATE: {e:?}"))?;
-    acc.rpe_t += r.trans_rmse_mm;
-    acc.rpe_r += r.rot_rmse_rad.to_degrees();
-    acc.ate += a.rmse_mm;
-    acc.n += 1;
     Ok(())
 }
 
@@ -339,36 +351,58 @@ pub fn verify(blobs: &[PathBuf], onnx: &Path, data: &Path, opts: VerifyOptions) 
         engines.push(Box::new(FloatModel::new(onnx, &models[0])?));
     }
     engines.extend(blob_engines);
-    let dirs = sequence_dirs(data)?;
-    let mut seqs = vec![];
-    for d in &dirs {
-        let s = dsn_sim::read_sequence(d).map_err(|e| anyhow!("{}: {e}", d.display()))?;
-        if (s.size.width as usize, s.size.height as usize) != (w, h) {
-            bail!("{}: frames are {} x {}, the model needs {w} x {h}", d.display(), s.size.width, s.size.height);
+    let all_dirs = sequence_dirs(data)?;
+    let spec = crate::calib::InputSpec { height: h, width: w, intrinsics: Some([meta.intrinsics.fx, meta.intrinsics.fy, meta.intrinsics.cx, meta.intrinsics.cy]) };
+    let (mut dirs, mut seqs, mut skipped) = (vec![], vec![], vec![]);
+    for d in &all_dirs {
+        // A sequence that cannot be read or scored is reported and the others are verified.
+        let read = dsn_dataset::open(d, &dsn_dataset::Options::default())
+            .map_err(|e| anyhow!("{e}"))
+            .and_then(|ds| crate::data::view_frames(&ds, spec, true))
+            .and_then(|f| {
+                if f.is_empty() {
+                    bail!("{}: no frames", d.display())
+                } else if f.iter().any(|x| x.depth_mm.is_none() || x.pose.is_none()) {
+                    bail!("{}: verify needs true depth and a true pose for every frame, and some frame lacks one", d.display())
+                } else {
+                    Ok(f)
+                }
+            });
+        match read {
+            Ok(f) => {
+                dirs.push(d.clone());
+                seqs.push(f);
+            }
+            Err(e) => {
+                eprintln!("dsn-quantize verify: skipping {}: {e}", d.display());
+                skipped.push(SkippedSequence { path: d.display().to_string(), reason: e.to_string() });
+            }
         }
-        if s.frames.is_empty() {
-            bail!("{}: no frames", d.display());
-        }
-        seqs.push(s);
+    }
+    if seqs.is_empty() {
+        bail!("data folder {}: no sequence could be verified ({} skipped)", data.display(), skipped.len());
     }
     let per_seq = if opts.sequence { 2 } else { 1 };
-    let total: usize = seqs.iter().map(|s| per_seq * s.frames.len()).sum();
+    let total: usize = seqs.iter().map(|s| per_seq * s.len()).sum();
     let mut bar = crate::progress::Progress::new("verifying", total, opts.progress);
     let mut acc: Vec<Acc> = engines.iter().map(|_| Acc::default()).collect();
     let mut diffs: Vec<Vec<SequenceDiff>> = engines.iter().map(|_| vec![]).collect();
     let window = opts.window;
     for (dir, s) in dirs.iter().zip(&seqs) {
-        let n = s.frames.len();
+        let n = s.len();
         for start in (0..n.saturating_sub(window - 1)).step_by(window) {
             let mut last = vec![];
-            for e in engines.iter_mut() {
-                e.reset()?;
-            }
-            for fr in &s.frames[start..start + window] {
+            for (k, fr) in s[start..start + window].iter().enumerate() {
+                // The state starts from zero at the window and again at a cut inside it.
+                if k == 0 || fr.cut {
+                    for e in engines.iter_mut() {
+                        e.reset()?;
+                    }
+                }
                 last = engines.iter_mut().map(|e| e.step(&fr.rgb)).collect::<Result<Vec<_>>>()?;
                 bar.inc();
             }
-            let gt = &s.frames[start + window - 1].depth_mm;
+            let gt = s[start + window - 1].depth_mm.as_deref().expect("checked when read");
             for (a, step) in acc.iter_mut().zip(&last) {
                 score(&mut a.paper, &step.0, gt)?;
             }
@@ -376,15 +410,17 @@ pub fn verify(blobs: &[PathBuf], onnx: &Path, data: &Path, opts: VerifyOptions) 
         if !opts.sequence {
             continue;
         }
-        for e in engines.iter_mut() {
-            e.reset()?;
-        }
         let mut steps: Vec<Vec<Step>> = engines.iter().map(|_| vec![]).collect();
         let mut frames: Vec<Vec<FrameDiff>> = engines.iter().map(|_| vec![]).collect();
-        for fr in &s.frames {
+        for fr in s {
+            if fr.cut {
+                for e in engines.iter_mut() {
+                    e.reset()?;
+                }
+            }
             let out = engines.iter_mut().map(|e| e.step(&fr.rgb)).collect::<Result<Vec<_>>>()?;
             for (k, o) in out.iter().enumerate() {
-                score(&mut acc[k].seq, &o.0, &fr.depth_mm)?;
+                score(&mut acc[k].seq, &o.0, fr.depth_mm.as_deref().expect("checked when read"))?;
                 if k > 0 {
                     frames[k].push(diff(o, &out[0]));
                 }
@@ -394,15 +430,10 @@ pub fn verify(blobs: &[PathBuf], onnx: &Path, data: &Path, opts: VerifyOptions) 
             }
             bar.inc();
         }
-        let gt: Vec<Pose> = s
-            .frames
-            .iter()
-            .map(|f| Pose::from_quaternion(f.pose.q.map(|v| v as f32), f.pose.t.map(|v| v as f32)))
-            .collect();
-        if n >= 2 {
-            for (a, st) in acc.iter_mut().zip(&steps) {
-                pose_scores(a, st, &gt)?;
-            }
+        let gt: Vec<Pose> = s.iter().map(|f| f.pose.expect("checked when read")).collect();
+        let cuts: Vec<bool> = s.iter().map(|f| f.cut).collect();
+        for (a, st) in acc.iter_mut().zip(&steps) {
+            pose_scores(a, st, &gt, &cuts)?;
         }
         let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         for (d, f) in diffs.iter_mut().zip(frames) {
@@ -429,7 +460,7 @@ pub fn verify(blobs: &[PathBuf], onnx: &Path, data: &Path, opts: VerifyOptions) 
         FloatEngine::Tract => "tract (ONNX)",
         FloatEngine::Dsn => "dsn f32",
     };
-    Ok(Verify { float_engine: float_engine.into(), float, blobs })
+    Ok(Verify { float_engine: float_engine.into(), float, blobs, skipped })
 }
 
 impl Verify {
