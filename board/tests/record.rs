@@ -18,8 +18,9 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 fn run(args: &[&str]) -> Output {
+    let out = tmp("out");
     let mut c = Command::new(BIN);
-    c.arg("--model").arg(model()).args(["--sink", "none", "--threads", "1"]).args(args);
+    c.arg("--model").arg(model()).args(["--sink", "none", "--threads", "1", "--png-dir"]).arg(&out).args(args);
     c.env_remove("DSN_THREADS").env_remove("DSN_TIER");
     c.output().expect("dsn-board runs")
 }
