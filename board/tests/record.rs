@@ -18,7 +18,8 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 fn run(args: &[&str]) -> Output {
-    let out = tmp("out");
+    // Shared by the tests that run at once, so never removed here.
+    let out = std::env::temp_dir().join(format!("dsn-board-record-{}-out", std::process::id()));
     let mut c = Command::new(BIN);
     c.arg("--model").arg(model()).args(["--sink", "none", "--threads", "1", "--png-dir"]).arg(&out).args(args);
     c.env_remove("DSN_THREADS").env_remove("DSN_TIER");
