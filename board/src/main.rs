@@ -287,7 +287,14 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         .clone()
         .or(file.display.png_dir.clone())
         .unwrap_or_else(|| PathBuf::from("out/board"));
-    let default_telemetry = if mode == "run" {
+    // A recording keeps its telemetry beside it, unless a path is given.
+    if let Some(dir) = &cli.record {
+        dsn_board::record::check_new_folder(dir)
+            .map_err(|e| BoardError::Setup(format!("--record: {e}")))?;
+    }
+    let default_telemetry = if let Some(dir) = &cli.record {
+        dir.join(dsn_board::record::TELEMETRY_FILE)
+    } else if mode == "run" {
         PathBuf::from("-")
     } else {
         png_dir.join("telemetry.jsonl")

@@ -17,6 +17,8 @@
 //! depth_scale.txt      depth PNG units per mm (100: 0.01 mm steps, up to 655.35 mm)
 //! recording.txt        `key = value`: what was recorded and from what, frames recorded and
 //!                      dropped (rewritten when the recording ends)
+//! telemetry.jsonl      the run's telemetry (the board's default when it records and no
+//!                      `--telemetry` path is given)
 //! ```
 //!
 //! `<t>` is the capture timestamp in seconds with 6 decimals (the source's clock; V4L2:
@@ -137,6 +139,29 @@ impl core::fmt::Display for RecordError {
 
 impl std::error::Error for RecordError {}
 
+/// The name of the run's telemetry in a recording folder (when no other path is given).
+pub const TELEMETRY_FILE: &str = "telemetry.jsonl";
+
+/// Checks that `dir` can hold a new recording: absent, or empty but for [`TELEMETRY_FILE`] (the
+/// board opens its telemetry there before the recorder starts). A recording never overwrites one.
+pub fn check_new_folder(dir: &Path) -> Result<(), RecordError> {
+    if !dir.exists() {
+        return Ok(());
+    }
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| RecordError(format!("{}: {e}", dir.display())))?;
+    for e in entries {
+        let e = e.map_err(|e| RecordError(format!("{}: {e}", dir.display())))?;
+        if e.file_name() != TELEMETRY_FILE {
+            return Err(RecordError(format!(
+                "{}: the recording folder exists and is not empty (a recording never overwrites one)",
+                dir.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// The inference thread's end of a recording.
 pub struct Recorder {
     free: Receiver<Box<RecordFrame>>,
@@ -151,16 +176,7 @@ impl Recorder {
     /// exists and is not empty, or cannot be created or written.
     pub fn start(cfg: RecordConfig, telemetry: Telemetry) -> Result<Self, RecordError> {
         let dir = &cfg.dir;
-        if dir.exists()
-            && std::fs::read_dir(dir)
-                .map(|mut d| d.next().is_some())
-                .unwrap_or(true)
-        {
-            return Err(RecordError(format!(
-                "{}: the recording folder exists and is not empty (a recording never overwrites one)",
-                dir.display()
-            )));
-        }
+        check_new_folder(dir)?;
         let err =
             |what: &str, e: std::io::Error| RecordError(format!("{}: {what}: {e}", dir.display()));
         for sub in ["rgb", "depth", "gt_depth"] {
