@@ -289,6 +289,12 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         .unwrap_or_else(|| PathBuf::from("out/board"));
     // A recording keeps its telemetry beside it, unless a path is given.
     if let Some(dir) = &cli.record {
+        let choice = cli.processor.as_deref().or(file.model.processor.as_deref());
+        if choice == Some("passthrough") {
+            return Err(BoardError::Setup(
+                "--record needs the depth network (--processor model): passthrough computes nothing to record".into(),
+            ));
+        }
         dsn_board::record::check_new_folder(dir)
             .map_err(|e| BoardError::Setup(format!("--record: {e}")))?;
     }
@@ -478,11 +484,6 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         .unwrap_or_else(|| "model".into());
     let mut recorder = None;
     let processor: Box<dyn FrameProcessor> = match choice.as_str() {
-        "passthrough" if cli.record.is_some() => {
-            return Err(BoardError::Setup(
-                "--record needs the depth network (--processor model): passthrough computes nothing to record".into(),
-            ))
-        }
         "passthrough" => Box::new(Passthrough::new(640, 480)),
         "model" => {
             let path = match cli.model.clone().or(file.model.path.clone()) {
