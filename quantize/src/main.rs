@@ -60,9 +60,14 @@ enum Command {
         /// The float model.
         #[arg(long)]
         onnx: PathBuf,
-        /// A dsn-sim sequence folder, or a folder of them.
+        /// A sequence folder with true depth and poses (dsn-sim, a board recording, TUM RGB-D,
+        /// 7-Scenes), or a folder of them.
         #[arg(long)]
         data: PathBuf,
+        /// The camera's intrinsics `FX,FY,CX,CY` in pixels at the frame size, for sequences whose
+        /// folder lacks them (TUM without intrinsics.txt; 7-Scenes instead of the published values).
+        #[arg(long, value_name = "FX,FY,CX,CY")]
+        intrinsics: Option<String>,
         /// Frames per paper-protocol window.
         #[arg(long, default_value_t = 10)]
         window: usize,
@@ -127,8 +132,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 m.scratch_len()
             );
         }
-        Command::Verify { blobs, onnx, data, window, float, paper_only, per_frame, json, quiet } => {
-            let opts = dsn_quantize::verify::VerifyOptions { window, sequence: !paper_only, float, progress: !quiet };
+        Command::Verify { blobs, onnx, data, intrinsics, window, float, paper_only, per_frame, json, quiet } => {
+            let intrinsics = intrinsics.as_deref().map(parse_intrinsics).transpose()?;
+            let opts = dsn_quantize::verify::VerifyOptions { window, sequence: !paper_only, float, progress: !quiet, intrinsics };
             let v = dsn_quantize::verify::verify(&blobs, &onnx, &data, opts)?;
             print!("{}", v.table(per_frame));
             if let Some(path) = json {
@@ -153,4 +159,16 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `FX,FY,CX,CY` in pixels: four finite numbers, focal lengths positive.
+fn parse_intrinsics(s: &str) -> anyhow::Result<dsn_dataset::Intrinsics> {
+    let bad = || anyhow::anyhow!("bad intrinsics {s:?} (want FX,FY,CX,CY in pixels, e.g. 525,525,319.5,239.5)");
+    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>().map_err(|_| bad())).collect::<Result<_, _>>()?;
+    let [fx, fy, cx, cy] = <[f64; 4]>::try_from(v).map_err(|_| bad())?;
+    let k = dsn_dataset::Intrinsics { fx, fy, cx, cy };
+    if !k.is_valid() {
+        return Err(bad());
+    }
+    Ok(k)
 }

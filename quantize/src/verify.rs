@@ -250,6 +250,8 @@ pub struct VerifyOptions {
     pub float: FloatEngine,
     /// Draw a progress bar on a terminal.
     pub progress: bool,
+    /// Intrinsics for sequences whose folder lacks them (`dsn_dataset::Options::intrinsics`).
+    pub intrinsics: Option<dsn_dataset::Intrinsics>,
 }
 
 #[derive(Default)]
@@ -356,7 +358,7 @@ pub fn verify(blobs: &[PathBuf], onnx: &Path, data: &Path, opts: VerifyOptions) 
     let (mut dirs, mut seqs, mut skipped) = (vec![], vec![], vec![]);
     for d in &all_dirs {
         // A sequence that cannot be read or scored is reported and the others are verified.
-        let read = dsn_dataset::open(d, &dsn_dataset::Options::default())
+        let read = dsn_dataset::open(d, &dsn_dataset::Options { intrinsics: opts.intrinsics, ..Default::default() })
             .map_err(|e| anyhow!("{e}"))
             .and_then(|ds| crate::data::view_frames(&ds, spec, true))
             .and_then(|f| {

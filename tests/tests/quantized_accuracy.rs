@@ -19,7 +19,7 @@ const SEEDS: [u64; 3] = [2001, 2006, 2009];
 fn check(preset: &str) {
     let dir = render_split(&temp_dir(&format!("accuracy-{preset}")), &SEEDS);
     let blobs = [data_dir().join(format!("{preset}-int8.dsn")), data_dir().join(format!("{preset}-f16.dsn"))];
-    let opts = VerifyOptions { window: 10, sequence: false, float: FloatEngine::Dsn, progress: false };
+    let opts = VerifyOptions { window: 10, sequence: false, float: FloatEngine::Dsn, progress: false, intrinsics: None };
     let v = verify(&blobs, &onnx(preset), &dir, opts).expect("verify");
     println!("{preset}, test seeds {SEEDS:?}, paper protocol\n{}", v.table(false));
     let _ = std::fs::remove_dir_all(&dir);
