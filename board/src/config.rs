@@ -13,6 +13,9 @@
 //! poll_timeout_ms = 200  # longest wait for one frame before checking for a stop
 //! intrinsics = [500.0, 500.0, 319.5, 239.5]  # fx, fy, cx, cy at width x height (pixels);
 //!                        # absent = assume the model's field of view, centred
+//! ycbcr_encoding = "bt601"  # override the camera's Y'CbCr matrix: bt601, bt709, bt2020
+//!                        # (absent = what the camera reports; V4L2's rule where it says nothing)
+//! quantization = "limited"  # override the camera's range: limited or full (absent = the camera's)
 //!
 //! [model]
 //! path = "model.dsn"     # blob; absent = the bundled model (tests/data/edge-int8.dsn, else edge.dsn or tiny.dsn)
@@ -66,6 +69,12 @@ pub struct CameraSection {
     /// The camera's calibration at `width` x `height`: `[fx, fy, cx, cy]` in pixels (OpenCV
     /// convention). Without it, the model's field of view is assumed, centred.
     pub intrinsics: Option<[f32; 4]>,
+    /// Decode YUV with this Y'CbCr matrix whatever the camera reports: `bt601`, `bt709` or
+    /// `bt2020` (default: the camera's, V4L2's rule where it says nothing).
+    pub ycbcr_encoding: Option<String>,
+    /// Decode with this quantization whatever the camera reports: `limited` or `full` (for YUV,
+    /// RGB and grey formats alike; default: the camera's).
+    pub quantization: Option<String>,
 }
 
 /// `[model]`.

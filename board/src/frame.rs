@@ -1,6 +1,8 @@
 //! Camera frames: pixel formats, a borrowed view ([`FrameRef`]) and an owned, reusable buffer
 //! ([`FrameBuf`]), plus conversion of any supported format to RGB888 for display.
 
+use dsn_runtime::color::{decode_rgb, decode_yuv, expand_limited};
+use dsn_runtime::ColorEncoding;
 use std::time::Instant;
 
 /// A pixel format the board accepts from a camera (the ones the runtime takes).
@@ -165,6 +167,9 @@ pub struct FrameMeta {
     pub dropped_before: u32,
     /// When the board received the frame (for the latency figures).
     pub received_at: Instant,
+    /// How the source encodes colour (resolved from the V4L2 format, or configured); the
+    /// network input and the display both decode with it.
+    pub color: ColorEncoding,
 }
 
 impl FrameMeta {
@@ -180,6 +185,7 @@ impl FrameMeta {
             epoch: 0,
             dropped_before: 0,
             received_at: Instant::now(),
+            color: ColorEncoding::DEFAULT,
         }
     }
 
@@ -266,34 +272,37 @@ impl<'a> FrameRef<'a> {
         self.data
     }
 
-    /// The RGB888 colour of pixel (`x`, `y`); both must be inside the frame.
+    /// The RGB888 colour of pixel (`x`, `y`); both must be inside the frame. Decoded with the
+    /// runtime's decoder in the frame's [`FrameMeta::color`], as the network input is.
     #[inline]
     pub fn rgb_at(&self, x: u32, y: u32) -> [u8; 3] {
         let (x, y, s, d) = (x as usize, y as usize, self.meta.stride, self.data);
+        let enc = self.meta.color;
         match self.meta.format {
             PixelFormat::Yuyv => {
                 let p = y * s + (x & !1) * 2;
-                yuv_to_rgb(d[p + (x & 1) * 2], d[p + 1], d[p + 3])
+                decode_yuv(d[p + (x & 1) * 2], d[p + 1], d[p + 3], enc)
             }
             PixelFormat::Uyvy => {
                 let p = y * s + (x & !1) * 2;
-                yuv_to_rgb(d[p + 1 + (x & 1) * 2], d[p], d[p + 2])
+                decode_yuv(d[p + 1 + (x & 1) * 2], d[p], d[p + 2], enc)
             }
             PixelFormat::Nv12 => {
                 let luma = d[y * s + x];
                 let c = s * self.meta.height as usize + (y / 2) * s + (x & !1);
-                yuv_to_rgb(luma, d[c], d[c + 1])
+                decode_yuv(luma, d[c], d[c + 1], enc)
             }
             PixelFormat::Rgb24 => {
                 let p = y * s + x * 3;
-                [d[p], d[p + 1], d[p + 2]]
+                decode_rgb([d[p], d[p + 1], d[p + 2]], enc)
             }
             PixelFormat::Bgr24 => {
                 let p = y * s + x * 3;
-                [d[p + 2], d[p + 1], d[p]]
+                decode_rgb([d[p + 2], d[p + 1], d[p]], enc)
             }
             PixelFormat::Grey => {
                 let v = d[y * s + x];
+                let v = if enc.rgb_limited() { expand_limited(v) } else { v };
                 [v, v, v]
             }
         }
@@ -319,18 +328,10 @@ impl<'a> FrameRef<'a> {
     }
 }
 
-/// BT.601 limited-range YCbCr to RGB888, in integer arithmetic.
+/// BT.601 limited-range YCbCr to RGB888: the runtime's decoder ([`dsn_runtime::color`]).
 #[inline]
 pub fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [u8; 3] {
-    let c = 298 * (y as i32 - 16);
-    let d = u as i32 - 128;
-    let e = v as i32 - 128;
-    let clip = |x: i32| ((x + 128) >> 8).clamp(0, 255) as u8;
-    [
-        clip(c + 409 * e),
-        clip(c - 100 * d - 208 * e),
-        clip(c + 516 * d),
-    ]
+    dsn_runtime::color::yuv_to_rgb(y, u, v, dsn_runtime::YuvRange::Limited)
 }
 
 /// RGB888 to BT.601 limited-range YCbCr, in integer arithmetic.
@@ -453,6 +454,38 @@ mod tests {
 
     fn meta(format: PixelFormat, w: u32, h: u32) -> FrameMeta {
         FrameMeta::new(format, w, h)
+    }
+
+    #[test]
+    fn the_display_decodes_as_the_network_input_does() {
+        use dsn_runtime::{Quantization, YcbcrMatrix};
+        // Every format and encoding: the board's pixel equals the runtime's for the same bytes.
+        let (w, h) = (6u32, 4u32);
+        for format in [PixelFormat::Yuyv, PixelFormat::Uyvy, PixelFormat::Nv12, PixelFormat::Rgb24, PixelFormat::Bgr24, PixelFormat::Grey] {
+            let mut m = meta(format, w, h);
+            let n = m.required_bytes().unwrap();
+            let bytes: Vec<u8> = (0..n).map(|i| (i * 37 % 256) as u8).collect();
+            for matrix in [YcbcrMatrix::Bt601, YcbcrMatrix::Bt709, YcbcrMatrix::Bt2020] {
+                for quantization in [Quantization::Default, Quantization::Limited, Quantization::Full] {
+                    m.color = ColorEncoding { matrix, quantization };
+                    let f = FrameRef { meta: m, data: &bytes };
+                    let rt = match format {
+                        PixelFormat::Yuyv => dsn_runtime::PixelFormat::Yuyv,
+                        PixelFormat::Uyvy => dsn_runtime::PixelFormat::Uyvy,
+                        PixelFormat::Nv12 => dsn_runtime::PixelFormat::Nv12,
+                        PixelFormat::Rgb24 => dsn_runtime::PixelFormat::Rgb24,
+                        PixelFormat::Bgr24 => dsn_runtime::PixelFormat::Bgr24,
+                        PixelFormat::Grey => dsn_runtime::PixelFormat::Grey,
+                    };
+                    let rf = dsn_runtime::Frame::new(rt, w, h, m.stride, &bytes).unwrap();
+                    for y in 0..h {
+                        for x in 0..w {
+                            assert_eq!(Some(f.rgb_at(x, y)), rf.rgb_at(x, y, m.color), "{format:?} {matrix:?} {quantization:?} ({x}, {y})");
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -402,6 +402,23 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
                 ),
                 retry: Duration::from_millis(a.retry_ms.or(cam.retry_ms).unwrap_or(500)),
                 stall_after: Duration::from_secs(2),
+                matrix_override: match cam.ycbcr_encoding.as_deref() {
+                    None => None,
+                    Some(n) => Some(dsn_runtime::YcbcrMatrix::from_name(n).ok_or_else(|| {
+                        BoardError::Setup(format!(
+                            "[camera] ycbcr_encoding = {n:?}: want bt601, bt709 or bt2020"
+                        ))
+                    })?),
+                },
+                quantization_override: match cam.quantization.as_deref() {
+                    None => None,
+                    Some(n @ ("limited" | "full")) => dsn_runtime::Quantization::from_name(n),
+                    Some(n) => {
+                        return Err(BoardError::Setup(format!(
+                            "[camera] quantization = {n:?}: want limited or full"
+                        )))
+                    }
+                },
             };
             Box::new(
                 V4l2Source::new(cfg, telemetry.clone(), counters.clone())

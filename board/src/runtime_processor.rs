@@ -326,6 +326,10 @@ impl FrameProcessor for RuntimeProcessor {
             p.request_reset();
             self.reset_pending = false;
         }
+        // The frame's colour encoding (the camera may renegotiate), decoded as the display does.
+        if p.config().color != frame.meta().color {
+            p.set_color(frame.meta().color);
+        }
         let rf = Frame::new(
             runtime_format(frame.format()),
             w,

@@ -68,6 +68,17 @@ pub enum Event<'a> {
         buffers: u32,
         /// True when this is a reopening after the camera had been lost.
         reconnect: bool,
+        /// The colorspace the driver reported (`smpte170m`, `rec709`, `srgb`, ...).
+        colorspace: &'a str,
+        /// The Y'CbCr matrix the frames are decoded with (`bt601`, `bt709`, `bt2020`).
+        ycbcr_encoding: &'a str,
+        /// Their quantization (`limited`, `full`).
+        quantization: &'a str,
+        /// Where the matrix and the quantization came from: `driver`, `default` (the driver
+        /// said DEFAULT; the V4L2 rule resolved it) or `config`.
+        color_origin: [&'a str; 2],
+        /// True when the driver's encoding has no exact decoder and the nearest is used.
+        color_approximated: bool,
     },
     /// Streaming started (first start, restart or reopen).
     Streaming {

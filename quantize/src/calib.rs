@@ -18,7 +18,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
-use dsn_runtime::{CropResize, Frame, Intrinsics, PixelFormat, PolicyConfig, RuntimeError, StatePolicy, Thumbnail, YuvRange};
+use dsn_runtime::{CropResize, Frame, Intrinsics, PixelFormat, PolicyConfig, RuntimeError, StatePolicy, Thumbnail, ColorEncoding};
 
 use crate::int8::Sequence;
 
@@ -239,7 +239,7 @@ fn read_tum_rgb(dir: &Path, spec: InputSpec) -> Result<Vec<(u32, Vec<u8>)>> {
         let frame = Frame::new(PixelFormat::Rgb24, w, h, 3 * w as usize, &rgb).map_err(|e| anyhow!("{}: {e:?}", path.display()))?;
         let mut out = vec![0u8; spec.width * spec.height * 3];
         for (y, row) in out.chunks_exact_mut(3 * spec.width).enumerate() {
-            r.resize_row(&frame, YuvRange::Full, y as u32, row).map_err(|e| anyhow!("{}: {e:?}", path.display()))?;
+            r.resize_row(&frame, ColorEncoding::FULL, y as u32, row).map_err(|e| anyhow!("{}: {e:?}", path.display()))?;
         }
         frames.push(out);
     }

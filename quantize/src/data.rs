@@ -10,7 +10,7 @@
 
 use anyhow::{anyhow, bail, Result};
 use dsn_dataset::Dataset;
-use dsn_runtime::{CropResize, Frame, Intrinsics, PixelFormat, Pose, RuntimeError, YuvRange};
+use dsn_runtime::{CropResize, Frame, Intrinsics, PixelFormat, Pose, RuntimeError, ColorEncoding};
 
 use crate::calib::InputSpec;
 
@@ -84,7 +84,7 @@ pub fn view_frames(ds: &Dataset, spec: InputSpec, with_depth: bool) -> Result<Ve
                 let frame = Frame::new(PixelFormat::Rgb24, w, h, 3 * w as usize, &img.rgb).map_err(|e| anyhow!("{}: {e:?}", f.rgb.display()))?;
                 let mut rgb = vec![0u8; spec.width * spec.height * 3];
                 for (y, row) in rgb.chunks_exact_mut(3 * spec.width).enumerate() {
-                    r.resize_row(&frame, YuvRange::Full, y as u32, row).map_err(|e| anyhow!("{}: {e:?}", f.rgb.display()))?;
+                    r.resize_row(&frame, ColorEncoding::FULL, y as u32, row).map_err(|e| anyhow!("{}: {e:?}", f.rgb.display()))?;
                 }
                 let depth_mm = depth.map(|d| {
                     let mut m = vec![0f32; spec.width * spec.height];

@@ -2,7 +2,7 @@
 //!
 //! A [`Frame`] is checked once when it is built; after that every pixel read is in bounds.
 
-use crate::color::{yuv_to_rgb, YuvRange};
+use crate::color::{decode_rgb, decode_yuv, expand_limited, ColorEncoding};
 use crate::error::RuntimeError;
 
 /// The largest frame width or height accepted, in pixels. Keeps every fixed-point coordinate
@@ -38,7 +38,7 @@ impl PixelFormat {
         }
     }
 
-    /// Whether the format stores YCbCr (and so depends on [`YuvRange`]).
+    /// Whether the format stores YCbCr (and so depends on the Y'CbCr matrix of a [`ColorEncoding`]).
     pub const fn is_yuv(self) -> bool {
         matches!(
             self,
@@ -232,20 +232,21 @@ impl<'a> Frame<'a> {
     }
 
     /// The RGB8 value `[R, G, B]` of pixel (`x`, `y`) (column, row, from the top-left), or `None`
-    /// outside the frame. YUV formats use BT.601 in `range`; 4:2:0 and 4:2:2 chroma is taken from the
-    /// sample that covers the pixel (no chroma interpolation).
-    pub fn rgb_at(&self, x: u32, y: u32, range: YuvRange) -> Option<[u8; 3]> {
+    /// outside the frame, decoded as `enc` says (YUV formats: its matrix and range; RGB and grey:
+    /// limited range expanded); 4:2:0 and 4:2:2 chroma is taken from the sample that covers the
+    /// pixel (no chroma interpolation).
+    pub fn rgb_at(&self, x: u32, y: u32, enc: ColorEncoding) -> Option<[u8; 3]> {
         if x >= self.width || y >= self.height {
             return None;
         }
         let rows = self.rows(y as usize);
         Some(match self.format {
-            PixelFormat::Yuyv => Yuyv::fetch(rows, x as usize, range),
-            PixelFormat::Uyvy => Uyvy::fetch(rows, x as usize, range),
-            PixelFormat::Nv12 => Nv12::fetch(rows, x as usize, range),
-            PixelFormat::Rgb24 => Rgb24::fetch(rows, x as usize, range),
-            PixelFormat::Bgr24 => Bgr24::fetch(rows, x as usize, range),
-            PixelFormat::Grey => Grey::fetch(rows, x as usize, range),
+            PixelFormat::Yuyv => Yuyv::fetch(rows, x as usize, enc),
+            PixelFormat::Uyvy => Uyvy::fetch(rows, x as usize, enc),
+            PixelFormat::Nv12 => Nv12::fetch(rows, x as usize, enc),
+            PixelFormat::Rgb24 => Rgb24::fetch(rows, x as usize, enc),
+            PixelFormat::Bgr24 => Bgr24::fetch(rows, x as usize, enc),
+            PixelFormat::Grey => Grey::fetch(rows, x as usize, enc),
         })
     }
 
@@ -280,7 +281,7 @@ fn byte(s: &[u8], i: usize) -> u8 {
 /// Reads one RGB8 pixel of a format from a row. Monomorphised per format so the resize loops carry
 /// no per-pixel format branch.
 pub(crate) trait Fetch {
-    fn fetch(row: RowRef<'_>, x: usize, range: YuvRange) -> [u8; 3];
+    fn fetch(row: RowRef<'_>, x: usize, enc: ColorEncoding) -> [u8; 3];
 }
 
 pub(crate) struct Yuyv;
@@ -292,64 +293,71 @@ pub(crate) struct Grey;
 
 impl Fetch for Yuyv {
     #[inline]
-    fn fetch(row: RowRef<'_>, x: usize, range: YuvRange) -> [u8; 3] {
+    fn fetch(row: RowRef<'_>, x: usize, enc: ColorEncoding) -> [u8; 3] {
         let pair = (x & !1) * 2;
-        yuv_to_rgb(
+        decode_yuv(
             byte(row.p0, 2 * x),
             byte(row.p0, pair + 1),
             byte(row.p0, pair + 3),
-            range,
+            enc,
         )
     }
 }
 
 impl Fetch for Uyvy {
     #[inline]
-    fn fetch(row: RowRef<'_>, x: usize, range: YuvRange) -> [u8; 3] {
+    fn fetch(row: RowRef<'_>, x: usize, enc: ColorEncoding) -> [u8; 3] {
         let pair = (x & !1) * 2;
-        yuv_to_rgb(
+        decode_yuv(
             byte(row.p0, 2 * x + 1),
             byte(row.p0, pair),
             byte(row.p0, pair + 2),
-            range,
+            enc,
         )
     }
 }
 
 impl Fetch for Nv12 {
     #[inline]
-    fn fetch(row: RowRef<'_>, x: usize, range: YuvRange) -> [u8; 3] {
+    fn fetch(row: RowRef<'_>, x: usize, enc: ColorEncoding) -> [u8; 3] {
         let c = x & !1;
-        yuv_to_rgb(byte(row.p0, x), byte(row.p1, c), byte(row.p1, c + 1), range)
+        decode_yuv(byte(row.p0, x), byte(row.p1, c), byte(row.p1, c + 1), enc)
     }
 }
 
 impl Fetch for Rgb24 {
     #[inline]
-    fn fetch(row: RowRef<'_>, x: usize, _: YuvRange) -> [u8; 3] {
-        [
-            byte(row.p0, 3 * x),
-            byte(row.p0, 3 * x + 1),
-            byte(row.p0, 3 * x + 2),
-        ]
+    fn fetch(row: RowRef<'_>, x: usize, enc: ColorEncoding) -> [u8; 3] {
+        decode_rgb(
+            [
+                byte(row.p0, 3 * x),
+                byte(row.p0, 3 * x + 1),
+                byte(row.p0, 3 * x + 2),
+            ],
+            enc,
+        )
     }
 }
 
 impl Fetch for Bgr24 {
     #[inline]
-    fn fetch(row: RowRef<'_>, x: usize, _: YuvRange) -> [u8; 3] {
-        [
-            byte(row.p0, 3 * x + 2),
-            byte(row.p0, 3 * x + 1),
-            byte(row.p0, 3 * x),
-        ]
+    fn fetch(row: RowRef<'_>, x: usize, enc: ColorEncoding) -> [u8; 3] {
+        decode_rgb(
+            [
+                byte(row.p0, 3 * x + 2),
+                byte(row.p0, 3 * x + 1),
+                byte(row.p0, 3 * x),
+            ],
+            enc,
+        )
     }
 }
 
 impl Fetch for Grey {
     #[inline]
-    fn fetch(row: RowRef<'_>, x: usize, _: YuvRange) -> [u8; 3] {
+    fn fetch(row: RowRef<'_>, x: usize, enc: ColorEncoding) -> [u8; 3] {
         let g = byte(row.p0, x);
+        let g = if enc.rgb_limited() { expand_limited(g) } else { g };
         [g, g, g]
     }
 }
@@ -405,9 +413,9 @@ mod tests {
     fn out_of_frame_reads_are_none() {
         let buf = [7u8; 48];
         let f = Frame::new(PixelFormat::Grey, 4, 4, 4, &buf).unwrap();
-        assert_eq!(f.rgb_at(3, 3, YuvRange::Limited), Some([7, 7, 7]));
-        assert_eq!(f.rgb_at(4, 0, YuvRange::Limited), None);
-        assert_eq!(f.rgb_at(0, 4, YuvRange::Limited), None);
+        assert_eq!(f.rgb_at(3, 3, ColorEncoding::DEFAULT), Some([7, 7, 7]));
+        assert_eq!(f.rgb_at(4, 0, ColorEncoding::DEFAULT), None);
+        assert_eq!(f.rgb_at(0, 4, ColorEncoding::DEFAULT), None);
     }
 
     #[test]

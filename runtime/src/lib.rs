@@ -36,8 +36,9 @@
 //!   states its principal point from the first pixel's edge; [`model_intrinsics`] converts.
 //! - Images are row-major `[H, W, C]`, RGB8 order; depth and validity maps are `[H, W]` at the
 //!   model's input size.
-//! - YUV formats (YUYV, UYVY, NV12) are BT.601, limited range by default ([`YuvRange`]), converted
-//!   in integers ([`color`]); 4:2:2 and 4:2:0 chroma is used as sampled, without interpolation.
+//! - Colour is decoded as the frame's [`ColorEncoding`] says: YUV formats (YUYV, UYVY, NV12) in
+//!   BT.601, BT.709 or BT.2020, limited range by default; RGB and grey full range by default,
+//!   limited range expanded; converted in integers ([`color`]); 4:2:2 and 4:2:0 chroma is used as sampled, without interpolation.
 //!   Colour conversion happens per source pixel, before the bilinear resize.
 //! - Errors are [`RuntimeError`]; no call panics on any input, and a refused frame leaves every
 //!   piece of state as it was.
@@ -63,7 +64,7 @@ pub mod se3;
 pub mod timing;
 pub mod trajectory;
 
-pub use color::YuvRange;
+pub use color::{ColorEncoding, Quantization, YcbcrMatrix, YuvRange};
 pub use error::RuntimeError;
 pub use fov::{DetectConfig, FovConfig, FovDetector, FovEllipse, FovMask};
 pub use frame::{Frame, PixelFormat};

@@ -20,7 +20,7 @@
 
 use dsn_core::{ExecError, Executor, Meta, Model, Parallel, Sequential};
 
-use crate::color::YuvRange;
+use crate::color::ColorEncoding;
 use crate::error::RuntimeError;
 use crate::fov::{FovConfig, FovDetector, FovEllipse, FovMask, Observation};
 use crate::frame::Frame;
@@ -53,8 +53,11 @@ pub struct Config {
     pub frame_width: u32,
     /// Frame height the camera delivers, pixels.
     pub frame_height: u32,
-    /// Quantisation range of YUV formats (ignored for RGB24, BGR24, GREY).
-    pub yuv_range: YuvRange,
+    /// How the camera encodes colour: the Y'CbCr matrix of YUV formats and the quantization of
+    /// every format (default: BT.601, limited range for YUV and full for RGB and grey, V4L2's rule
+    /// for a camera that says nothing). Can be changed between frames with
+    /// [`Pipeline::set_color`].
+    pub color: ColorEncoding,
     /// Where the scope's round field of view comes from.
     pub fov: FovConfig,
     /// The mask is shrunk by this many model-input pixels on each semi-axis, so that the dim rim of
@@ -78,7 +81,7 @@ impl Config {
             camera,
             frame_width,
             frame_height,
-            yuv_range: YuvRange::Limited,
+            color: ColorEncoding::DEFAULT,
             fov: FovConfig::default(),
             fov_margin_px: 2.0,
             policy: PolicyConfig::default(),
@@ -423,7 +426,7 @@ impl<'m, 'a> Pipeline<'m, 'a> {
 
         for (y, out) in self.image.chunks_exact_mut(row).enumerate() {
             self.crop
-                .resize_row(frame, self.config.yuv_range, y as u32, out)?;
+                .resize_row(frame, self.config.color, y as u32, out)?;
         }
         let resize_us = sw.lap();
 
@@ -707,6 +710,12 @@ impl<'m, 'a> Pipeline<'m, 'a> {
     /// The configuration.
     pub fn config(&self) -> &Config {
         &self.config
+    }
+
+    /// Decodes the following frames' colour as `color` says (a camera renegotiated, or a
+    /// configuration override). The state is kept: the scene has not changed.
+    pub fn set_color(&mut self, color: ColorEncoding) {
+        self.config.color = color;
     }
 
     /// The masked RGB8 image of the last processed frame as the network saw it, `[H, W, 3]`.

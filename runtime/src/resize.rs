@@ -11,7 +11,7 @@
 //! `f64` and kept in Q16.16; sampling is bilinear with Q11 weights and a single rounding, so every
 //! target produces the same bytes.
 
-use crate::color::YuvRange;
+use crate::color::ColorEncoding;
 use crate::error::RuntimeError;
 use crate::frame::{Bgr24, Fetch, Frame, Grey, Nv12, PixelFormat, Rgb24, Uyvy, Yuyv};
 
@@ -222,7 +222,7 @@ impl CropResize {
     pub fn resize_row(
         &self,
         frame: &Frame<'_>,
-        range: YuvRange,
+        color: ColorEncoding,
         row: u32,
         out: &mut [u8],
     ) -> Result<(), RuntimeError> {
@@ -239,17 +239,17 @@ impl CropResize {
             .get_mut(..need)
             .ok_or(RuntimeError::BufferTooShort { needed: need, got })?;
         match frame.format() {
-            PixelFormat::Yuyv => self.row_for::<Yuyv>(frame, range, row, out),
-            PixelFormat::Uyvy => self.row_for::<Uyvy>(frame, range, row, out),
-            PixelFormat::Nv12 => self.row_for::<Nv12>(frame, range, row, out),
-            PixelFormat::Rgb24 => self.row_for::<Rgb24>(frame, range, row, out),
-            PixelFormat::Bgr24 => self.row_for::<Bgr24>(frame, range, row, out),
-            PixelFormat::Grey => self.row_for::<Grey>(frame, range, row, out),
+            PixelFormat::Yuyv => self.row_for::<Yuyv>(frame, color, row, out),
+            PixelFormat::Uyvy => self.row_for::<Uyvy>(frame, color, row, out),
+            PixelFormat::Nv12 => self.row_for::<Nv12>(frame, color, row, out),
+            PixelFormat::Rgb24 => self.row_for::<Rgb24>(frame, color, row, out),
+            PixelFormat::Bgr24 => self.row_for::<Bgr24>(frame, color, row, out),
+            PixelFormat::Grey => self.row_for::<Grey>(frame, color, row, out),
         }
         Ok(())
     }
 
-    fn row_for<F: Fetch>(&self, frame: &Frame<'_>, range: YuvRange, row: u32, out: &mut [u8]) {
+    fn row_for<F: Fetch>(&self, frame: &Frame<'_>, color: ColorEncoding, row: u32, out: &mut [u8]) {
         let (y0, y1, wy) = self.y.tap(row);
         let r0 = frame.rows(y0);
         let r1 = frame.rows(y1);
@@ -257,10 +257,10 @@ impl CropResize {
         for (i, px) in out.chunks_exact_mut(3).enumerate() {
             let (x0, x1, wx) = self.x.tap(i as u32);
             let wx0 = WONE - wx;
-            let a = F::fetch(r0, x0, range);
-            let b = F::fetch(r0, x1, range);
-            let c = F::fetch(r1, x0, range);
-            let d = F::fetch(r1, x1, range);
+            let a = F::fetch(r0, x0, color);
+            let b = F::fetch(r0, x1, color);
+            let c = F::fetch(r1, x0, color);
+            let d = F::fetch(r1, x1, color);
             let (w00, w01, w10, w11) = (wx0 * wy0, wx * wy0, wx0 * wy, wx * wy);
             for ch in 0..3 {
                 let acc = u32::from(a[ch]) * w00
@@ -373,16 +373,16 @@ mod tests {
         let m = CropResize::from_rect(5, 4, 0.0, 0.0, 5.0, 4.0, 5, 4).unwrap();
         let mut row = [0u8; 15];
         for y in 0..4 {
-            m.resize_row(&f, YuvRange::Limited, y, &mut row).unwrap();
+            m.resize_row(&f, ColorEncoding::DEFAULT, y, &mut row).unwrap();
             assert_eq!(&row[..], &buf[y as usize * 15..][..15]);
         }
-        assert!(m.resize_row(&f, YuvRange::Limited, 4, &mut row).is_err());
+        assert!(m.resize_row(&f, ColorEncoding::DEFAULT, 4, &mut row).is_err());
         assert!(m
-            .resize_row(&f, YuvRange::Limited, 0, &mut row[..14])
+            .resize_row(&f, ColorEncoding::DEFAULT, 0, &mut row[..14])
             .is_err());
         let other = Frame::new(PixelFormat::Rgb24, 4, 4, 15, &buf).unwrap();
         assert!(matches!(
-            m.resize_row(&other, YuvRange::Limited, 0, &mut row),
+            m.resize_row(&other, ColorEncoding::DEFAULT, 0, &mut row),
             Err(RuntimeError::FrameGeometry { .. })
         ));
     }

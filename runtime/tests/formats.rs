@@ -3,7 +3,7 @@
 mod common;
 
 use common::{rgb_to_yuv, test_image, yuv_to_rgb_plain};
-use dsn_runtime::{CropResize, Frame, PixelFormat, YuvRange};
+use dsn_runtime::{CropResize, Frame, PixelFormat, ColorEncoding};
 
 const W: usize = 38;
 const H: usize = 22;
@@ -133,7 +133,7 @@ fn every_format_matches_the_plain_conversion() {
             for y in 0..H {
                 for x in 0..W {
                     assert_eq!(
-                        f.rgb_at(x as u32, y as u32, YuvRange::Limited).unwrap(),
+                        f.rgb_at(x as u32, y as u32, ColorEncoding::DEFAULT).unwrap(),
                         plain(format, &data, stride, x, y),
                         "{format:?} pad {pad} ({x}, {y})"
                     );
@@ -146,7 +146,7 @@ fn every_format_matches_the_plain_conversion() {
             .unwrap();
             let mut row = vec![0u8; 3 * W];
             for y in 0..H {
-                m.resize_row(&f, YuvRange::Limited, y as u32, &mut row)
+                m.resize_row(&f, ColorEncoding::DEFAULT, y as u32, &mut row)
                     .unwrap();
                 for x in 0..W {
                     assert_eq!(
@@ -177,7 +177,7 @@ fn yuv_round_trip_stays_close_to_the_source() {
         let f = Frame::new(format, W as u32, H as u32, stride, &data).unwrap();
         for y in 0..H {
             for x in 0..W {
-                let got = f.rgb_at(x as u32, y as u32, YuvRange::Limited).unwrap();
+                let got = f.rgb_at(x as u32, y as u32, ColorEncoding::DEFAULT).unwrap();
                 let want = &rgb[3 * (y * W + x)..][..3];
                 for k in 0..3 {
                     assert!(
@@ -200,8 +200,8 @@ fn nv12_in_two_planes_equals_one_buffer() {
     for yy in 0..H as u32 {
         for xx in 0..W as u32 {
             assert_eq!(
-                one.rgb_at(xx, yy, YuvRange::Limited),
-                two.rgb_at(xx, yy, YuvRange::Limited)
+                one.rgb_at(xx, yy, ColorEncoding::DEFAULT),
+                two.rgb_at(xx, yy, ColorEncoding::DEFAULT)
             );
         }
     }
@@ -227,8 +227,8 @@ fn resizing_any_format_equals_resizing_its_plain_rgb() {
         let mut a = vec![0u8; 3 * 23];
         let mut b = vec![0u8; 3 * 23];
         for y in 0..13 {
-            m.resize_row(&f, YuvRange::Limited, y, &mut a).unwrap();
-            m.resize_row(&g, YuvRange::Limited, y, &mut b).unwrap();
+            m.resize_row(&f, ColorEncoding::DEFAULT, y, &mut a).unwrap();
+            m.resize_row(&g, ColorEncoding::DEFAULT, y, &mut b).unwrap();
             assert_eq!(a, b, "{format:?} row {y}");
         }
     }

@@ -4,7 +4,7 @@
 mod common;
 
 use common::test_image;
-use dsn_runtime::{CropResize, Frame, Intrinsics, PixelFormat, RuntimeError, YuvRange};
+use dsn_runtime::{CropResize, Frame, Intrinsics, PixelFormat, RuntimeError, ColorEncoding};
 
 /// Bilinear sampling in f64 at the mapping's exact (not fixed-point) positions, edge-clamped.
 fn oracle(img: &[u8], w: usize, h: usize, x: f64, y: f64) -> [f64; 3] {
@@ -50,7 +50,7 @@ fn crop_and_resize_match_the_oracle() {
         let mut row = vec![0u8; 3 * mw as usize];
         let mut worst = 0.0f64;
         for v in 0..mh {
-            m.resize_row(&f, YuvRange::Limited, v, &mut row).unwrap();
+            m.resize_row(&f, ColorEncoding::DEFAULT, v, &mut row).unwrap();
             for u in 0..mw as usize {
                 let x = cx as f64 + (u as f64 - mcx as f64) * sx;
                 let y = cy as f64 + (v as f64 - mcy as f64) * sy;
@@ -73,7 +73,7 @@ fn exact_crops_copy_pixels() {
     let m = CropResize::from_rect(w as u32, h as u32, 7.0, 5.0, 30.0, 20.0, 30, 20).unwrap();
     let mut row = vec![0u8; 90];
     for v in 0..20usize {
-        m.resize_row(&f, YuvRange::Limited, v as u32, &mut row)
+        m.resize_row(&f, ColorEncoding::DEFAULT, v as u32, &mut row)
             .unwrap();
         assert_eq!(&row[..], &img[3 * ((v + 5) * w + 7)..][..90]);
     }
@@ -134,7 +134,7 @@ fn check_mapping(cam: Intrinsics, mapped_as: Intrinsics, model: Intrinsics) -> (
     let mut row = vec![0u8; 3 * mw];
     let (mut exact, mut far, mut mad) = (0usize, 0usize, 0.0f64);
     for v in 0..mh {
-        m.resize_row(&f, YuvRange::Limited, v as u32, &mut row)
+        m.resize_row(&f, ColorEncoding::DEFAULT, v as u32, &mut row)
             .unwrap();
         for u in 0..mw {
             let nx = (u as f64 - model.cx as f64) / model.fx as f64;

@@ -3,6 +3,7 @@
 //! A source fills a reusable [`FrameBuf`] and says whether it did. It waits at most a short,
 //! bounded time per call, so the capture thread can notice a stop request between calls.
 
+pub mod color;
 pub mod dataset;
 pub mod pattern;
 pub mod sim;

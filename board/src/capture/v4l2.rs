@@ -58,6 +58,10 @@ pub struct CameraConfig {
     pub retry: Duration,
     /// After this long without a frame while streaming, a `stall` event is written.
     pub stall_after: Duration,
+    /// Decode with this Y'CbCr matrix whatever the driver says (`[camera] ycbcr_encoding`).
+    pub matrix_override: Option<dsn_runtime::YcbcrMatrix>,
+    /// Decode with this quantization whatever the driver says (`[camera] quantization`).
+    pub quantization_override: Option<dsn_runtime::Quantization>,
 }
 
 impl Default for CameraConfig {
@@ -72,6 +76,8 @@ impl Default for CameraConfig {
             poll_timeout: Duration::from_millis(200),
             retry: Duration::from_millis(500),
             stall_after: Duration::from_secs(2),
+            matrix_override: None,
+            quantization_override: None,
         }
     }
 }
@@ -143,6 +149,8 @@ pub struct Negotiated {
     pub interval: [u32; 2],
     /// Buffers in the queue.
     pub buffers: u32,
+    /// How the frames encode colour, resolved from the format (and the configuration).
+    pub color: super::color::ResolvedColor,
 }
 
 /// Why opening failed: the errno (or a name like `format`) and the step.
@@ -209,6 +217,7 @@ impl Stream {
                 frame_bytes: 0,
                 interval: [0, 0],
                 buffers: 0,
+                color: super::color::resolve(PixelFormat::Grey, 0, 0, 0, false, None, None),
             },
             driver: [0; 16],
             card: [0; 32],
@@ -260,10 +269,15 @@ impl Stream {
         f.fmt.pix.height = cfg.height;
         f.fmt.pix.pixelformat = u32::from_le_bytes(want.fourcc());
         f.fmt.pix.field = sys::v4l2_field_V4L2_FIELD_NONE;
+        // The extended fields (Y'CbCr encoding, quantization) are valid only with the magic;
+        // zero in them asks for the driver's defaults.
+        f.fmt.pix.priv_ = sys::V4L2_PIX_FMT_PRIV_MAGIC;
         ioctl(fd, vidioc::VIDIOC_S_FMT, &mut f).map_err(|e| OpenError::os(&e, "s_fmt"))?;
         // SAFETY: the kernel filled the `pix` member for a VIDEO_CAPTURE format; all its
         // fields are plain integers, valid for any bit pattern.
         let pix = unsafe { f.fmt.pix };
+        // SAFETY: both members of this union are plain `u32`s, valid for any bit pattern.
+        let ycbcr_enc = unsafe { pix.__bindgen_anon_1.ycbcr_enc };
         let format = PixelFormat::from_fourcc(pix.pixelformat.to_le_bytes()).ok_or(
             OpenError::usable("format", "driver substituted an unsupported format"),
         )?;
@@ -347,6 +361,15 @@ impl Stream {
             frame_bytes,
             interval,
             buffers: rb.count,
+            color: super::color::resolve(
+                format,
+                pix.colorspace,
+                ycbcr_enc,
+                pix.quantization,
+                pix.priv_ == sys::V4L2_PIX_FMT_PRIV_MAGIC,
+                cfg.matrix_override,
+                cfg.quantization_override,
+            ),
         };
         Ok(())
     }
@@ -559,6 +582,11 @@ impl V4l2Source {
                     interval: f.interval,
                     buffers: f.buffers,
                     reconnect: self.ever_opened,
+                    colorspace: f.color.colorspace,
+                    ycbcr_encoding: f.color.encoding.matrix.name(),
+                    quantization: f.color.encoding.quantization.name(),
+                    color_origin: [f.color.matrix_origin.name(), f.color.quantization_origin.name()],
+                    color_approximated: f.color.approximated,
                 });
                 if self.ever_opened {
                     self.counters.reconnects.fetch_add(1, Relaxed);
@@ -720,6 +748,7 @@ impl V4l2Source {
                 epoch: self.epoch,
                 dropped_before: step.dropped,
                 received_at,
+                color: f.color.encoding,
             };
             dst.fill(meta, &bytes[..f.frame_bytes]);
             out = Next::Frame;
