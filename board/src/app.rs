@@ -437,7 +437,11 @@ pub fn run(
                 }
             }
             Take::Closed => {
-                reason = if source_failed.load(Relaxed) {
+                // The mailbox also closes when a signal stopped the capture thread first: the
+                // signal is the reason then, not the source.
+                reason = if signals::stop_requested() {
+                    "signal"
+                } else if source_failed.load(Relaxed) {
                     "error"
                 } else {
                     "source_ended"
