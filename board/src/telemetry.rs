@@ -80,6 +80,19 @@ pub enum Event<'a> {
         /// True when the driver's encoding has no exact decoder and the nearest is used.
         color_approximated: bool,
     },
+    /// A pixel format or size the camera offered that the board cannot read (it then asks for
+    /// an even size or the next format of its list); said when the refusals change.
+    FormatRefused {
+        /// The format (fourcc).
+        format: &'a str,
+        /// Width in pixels.
+        width: u32,
+        /// Height in pixels.
+        height: u32,
+        /// Why: `odd width for a 4:2:x format`, `odd height for NV12`, `bad size or stride`,
+        /// `driver substituted an unsupported format`.
+        reason: &'a str,
+    },
     /// Streaming started (first start, restart or reopen).
     Streaming {
         /// The stream epoch (increments on every start).

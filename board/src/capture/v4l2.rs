@@ -197,8 +197,69 @@ struct Stream {
 const BUF_TYPE: u32 = sys::v4l2_buf_type_V4L2_BUF_TYPE_VIDEO_CAPTURE;
 const MEMORY: u32 = sys::v4l2_memory_V4L2_MEMORY_MMAP;
 
+/// The formats refused while opening the camera once.
+pub type Refusals = heapless::Vec<Refusal, 16>;
+
+/// A format the driver was asked for and the board could not use, and why.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Refusal {
+    /// The format asked for (or the one the driver gave instead).
+    pub format: PixelFormat,
+    /// The size the driver gave (or was asked for, when it refused the request).
+    pub width: u32,
+    /// See `width`.
+    pub height: u32,
+    /// Why it was not used.
+    pub reason: &'static str,
+}
+
+/// Asks for `want` at `w` x `h`. Outer error: the ioctl failed (the device is unusable); inner
+/// error: the driver substituted a format the board does not read.
+fn set_format(
+    fd: c_int,
+    want: PixelFormat,
+    w: u32,
+    h: u32,
+) -> Result<Result<(sys::v4l2_pix_format, PixelFormat), &'static str>, OpenError> {
+    let mut f: sys::v4l2_format = zeroed();
+    f.type_ = BUF_TYPE;
+    // `pix` is the union member the kernel reads for a VIDEO_CAPTURE format.
+    f.fmt.pix.width = w;
+    f.fmt.pix.height = h;
+    f.fmt.pix.pixelformat = u32::from_le_bytes(want.fourcc());
+    f.fmt.pix.field = sys::v4l2_field_V4L2_FIELD_NONE;
+    // The extended fields (Y'CbCr encoding, quantization) are valid only with the magic; zero
+    // in them asks for the driver's defaults.
+    f.fmt.pix.priv_ = sys::V4L2_PIX_FMT_PRIV_MAGIC;
+    ioctl(fd, vidioc::VIDIOC_S_FMT, &mut f).map_err(|e| OpenError::os(&e, "s_fmt"))?;
+    // SAFETY: the kernel filled the `pix` member for a VIDEO_CAPTURE format; all its fields are
+    // plain integers, valid for any bit pattern.
+    let pix = unsafe { f.fmt.pix };
+    Ok(match PixelFormat::from_fourcc(pix.pixelformat.to_le_bytes()) {
+        Some(format) => Ok((pix, format)),
+        None => Err("driver substituted an unsupported format"),
+    })
+}
+
+/// The stride and frame size of a negotiated format, if the board and the runtime can read it:
+/// a size within limits, a stride that holds a row, an even width for 4:2:2 and 4:2:0 formats
+/// and an even height for NV12 (their chroma is shared by pixel pairs).
+pub fn usable_size(format: PixelFormat, pix: &sys::v4l2_pix_format) -> Result<(usize, usize), &'static str> {
+    let yuv = matches!(format, PixelFormat::Yuyv | PixelFormat::Uyvy | PixelFormat::Nv12);
+    if yuv && pix.width % 2 == 1 {
+        return Err("odd width for a 4:2:x format");
+    }
+    if format == PixelFormat::Nv12 && pix.height % 2 == 1 {
+        return Err("odd height for NV12");
+    }
+    let stride = if pix.bytesperline == 0 { format.min_stride(pix.width) } else { pix.bytesperline as usize };
+    let meta = FrameMeta { stride, ..FrameMeta::new(format, pix.width, pix.height) };
+    let frame_bytes = meta.required_bytes().map_err(|_| "bad size or stride")?;
+    Ok((stride, frame_bytes))
+}
+
 impl Stream {
-    fn open(cfg: &CameraConfig) -> Result<Stream, OpenError> {
+    fn open(cfg: &CameraConfig, refusals: &mut Refusals) -> Result<Stream, OpenError> {
         let fd = v4l2::open(
             &cfg.device,
             libc::O_RDWR | libc::O_NONBLOCK | libc::O_CLOEXEC,
@@ -222,11 +283,11 @@ impl Stream {
             driver: [0; 16],
             card: [0; 32],
         };
-        s.configure(cfg)?;
+        s.configure(cfg, refusals)?;
         Ok(s)
     }
 
-    fn configure(&mut self, cfg: &CameraConfig) -> Result<(), OpenError> {
+    fn configure(&mut self, cfg: &CameraConfig, refusals: &mut Refusals) -> Result<(), OpenError> {
         let fd = self.fd.0;
         let mut cap: sys::v4l2_capability = zeroed();
         ioctl(fd, vidioc::VIDIOC_QUERYCAP, &mut cap).map_err(|e| OpenError::os(&e, "querycap"))?;
@@ -252,47 +313,57 @@ impl Stream {
             }
             let _ = offered.push(d.pixelformat.to_le_bytes());
         }
-        let want = cfg
-            .formats
-            .iter()
-            .copied()
-            .find(|f| offered.contains(&f.fourcc()))
-            .ok_or(OpenError::usable(
+        // Our formats the device offers, in our order of preference; the first that gives a
+        // usable size wins. A 4:2:x format at an odd width (or NV12 at an odd height) is asked
+        // for again at the even size below; if the driver still gives an unusable one, the next
+        // format is tried. Each refusal is kept for a `format_refused` event.
+        refusals.clear();
+        let candidates = cfg.formats.iter().copied().filter(|f| offered.contains(&f.fourcc()));
+        let mut chosen = None;
+        for want in candidates {
+            let (mut w, mut h) = (cfg.width, cfg.height);
+            let mut tries = 0;
+            loop {
+                tries += 1;
+                let (pix, format) = match set_format(fd, want, w, h)? {
+                    Ok(v) => v,
+                    Err(reason) => {
+                        let _ = refusals.push(Refusal { format: want, width: w, height: h, reason });
+                        break;
+                    }
+                };
+                match usable_size(format, &pix) {
+                    Ok((stride, frame_bytes)) => {
+                        chosen = Some((pix, format, stride, frame_bytes));
+                        break;
+                    }
+                    Err(reason) => {
+                        let _ = refusals.push(Refusal { format, width: pix.width, height: pix.height, reason });
+                        let even_w = pix.width & !1;
+                        let even_h = if format == PixelFormat::Nv12 { pix.height & !1 } else { pix.height };
+                        if tries >= 2 || even_w == 0 || even_h == 0 || (even_w, even_h) == (pix.width, pix.height) {
+                            break;
+                        }
+                        (w, h) = (even_w, even_h);
+                    }
+                }
+            }
+            if chosen.is_some() {
+                break;
+            }
+        }
+        let Some((pix, format, stride, frame_bytes)) = chosen else {
+            return Err(OpenError::usable(
                 "format",
-                "no supported pixel format offered",
-            ))?;
-
-        let mut f: sys::v4l2_format = zeroed();
-        f.type_ = BUF_TYPE;
-        // `pix` is the union member the kernel reads for a VIDEO_CAPTURE format.
-        f.fmt.pix.width = cfg.width;
-        f.fmt.pix.height = cfg.height;
-        f.fmt.pix.pixelformat = u32::from_le_bytes(want.fourcc());
-        f.fmt.pix.field = sys::v4l2_field_V4L2_FIELD_NONE;
-        // The extended fields (Y'CbCr encoding, quantization) are valid only with the magic;
-        // zero in them asks for the driver's defaults.
-        f.fmt.pix.priv_ = sys::V4L2_PIX_FMT_PRIV_MAGIC;
-        ioctl(fd, vidioc::VIDIOC_S_FMT, &mut f).map_err(|e| OpenError::os(&e, "s_fmt"))?;
-        // SAFETY: the kernel filled the `pix` member for a VIDEO_CAPTURE format; all its
-        // fields are plain integers, valid for any bit pattern.
-        let pix = unsafe { f.fmt.pix };
+                if refusals.is_empty() {
+                    "no supported pixel format offered"
+                } else {
+                    "no offered format gives a usable size"
+                },
+            ));
+        };
         // SAFETY: both members of this union are plain `u32`s, valid for any bit pattern.
         let ycbcr_enc = unsafe { pix.__bindgen_anon_1.ycbcr_enc };
-        let format = PixelFormat::from_fourcc(pix.pixelformat.to_le_bytes()).ok_or(
-            OpenError::usable("format", "driver substituted an unsupported format"),
-        )?;
-        let stride = if pix.bytesperline == 0 {
-            format.min_stride(pix.width)
-        } else {
-            pix.bytesperline as usize
-        };
-        let meta = FrameMeta {
-            stride,
-            ..FrameMeta::new(format, pix.width, pix.height)
-        };
-        let frame_bytes = meta
-            .required_bytes()
-            .map_err(|_| OpenError::usable("format", "bad size or stride"))?;
 
         // Frame interval: best effort (not every driver can set one).
         let mut interval = [0, 0];
@@ -510,6 +581,8 @@ pub struct V4l2Source {
     stalled: bool,
     /// Polls that reported an error condition but dequeued nothing, in a row.
     idle_errors: u32,
+    /// The formats refused at the last opening attempt (reported when they change).
+    last_refusals: Refusals,
 }
 
 impl V4l2Source {
@@ -545,6 +618,7 @@ impl V4l2Source {
             last_frame: Instant::now(),
             stalled: false,
             idle_errors: 0,
+            last_refusals: Refusals::new(),
         })
     }
 
@@ -564,10 +638,23 @@ impl V4l2Source {
             std::thread::sleep((self.next_attempt - now).min(self.cfg.poll_timeout));
             return Next::Idle;
         }
-        let result = Stream::open(&self.cfg).and_then(|mut s| {
+        let mut refusals = Refusals::new();
+        let result = Stream::open(&self.cfg, &mut refusals).and_then(|mut s| {
             s.start().map_err(|e| OpenError::os(&e, "streamon"))?;
             Ok(s)
         });
+        // Said once per distinct refusal, not at every retry of a camera that stays unusable.
+        if refusals != self.last_refusals {
+            for r in &refusals {
+                self.telemetry.emit(&Event::FormatRefused {
+                    format: r.format.name(),
+                    width: r.width,
+                    height: r.height,
+                    reason: r.reason,
+                });
+            }
+            self.last_refusals = refusals;
+        }
         match result {
             Ok(s) => {
                 let f = s.fmt;
@@ -833,6 +920,27 @@ impl Drop for V4l2Source {
 mod tests {
     use super::*;
 
+    fn pix(w: u32, h: u32, bpl: u32) -> sys::v4l2_pix_format {
+        let mut p: sys::v4l2_pix_format = zeroed();
+        p.width = w;
+        p.height = h;
+        p.bytesperline = bpl;
+        p
+    }
+
+    #[test]
+    fn odd_sizes_of_subsampled_formats_are_refused_with_a_reason() {
+        // vivid's scaled TV input: 333 x 251.
+        assert_eq!(usable_size(PixelFormat::Yuyv, &pix(333, 251, 666)), Err("odd width for a 4:2:x format"));
+        assert_eq!(usable_size(PixelFormat::Uyvy, &pix(333, 251, 668)), Err("odd width for a 4:2:x format"));
+        assert_eq!(usable_size(PixelFormat::Nv12, &pix(332, 251, 332)), Err("odd height for NV12"));
+        // The even size the board asks for next, and formats without shared chroma, are fine.
+        assert_eq!(usable_size(PixelFormat::Yuyv, &pix(332, 251, 664)), Ok((664, 664 * 251)));
+        assert_eq!(usable_size(PixelFormat::Rgb24, &pix(333, 251, 999)), Ok((999, 999 * 251)));
+        assert_eq!(usable_size(PixelFormat::Grey, &pix(333, 251, 0)), Ok((333, 333 * 251)));
+        assert_eq!(usable_size(PixelFormat::Rgb24, &pix(333, 251, 998)), Err("bad size or stride"));
+    }
+
     #[test]
     fn c_text_stops_at_nul_and_survives_bad_utf8() {
         assert_eq!(c_text(b"vivid\0\0\0"), "vivid");
@@ -881,7 +989,7 @@ mod tests {
             device: PathBuf::from("/dev/null"),
             ..CameraConfig::default()
         };
-        let e = Stream::open(&cfg).err().expect("must fail");
+        let e = Stream::open(&cfg, &mut Refusals::new()).err().expect("must fail");
         assert_eq!(e.during, "querycap");
         assert_eq!(e.errno, "ENOTTY");
     }
