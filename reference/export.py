@@ -22,7 +22,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import model as M  # noqa: E402
 
-EXPORT_VERSION = "2"
+EXPORT_VERSION = "3"
 OPSET = 17
 
 
@@ -64,6 +64,10 @@ def main() -> None:
     ap.add_argument("--no-lstm", action="store_true", help="CNN-SINGLE: plain convs instead of cells")
     ap.add_argument("--pose-from", choices=M.POSE_FROM, default="lstm",
                     help="the pose head without a checkpoint (a checkpoint's own is used otherwise)")
+    ap.add_argument("--max-stride", type=int, default=1,
+                    help="the largest frame stride the checkpoint was trained on (train.py --stride's largest); "
+                         "written as dsn.max_stride, how far a board may decimate its camera")
+    ap.add_argument("--fps", type=float, default=30.0, help="frame rate of the training videos (dsn-sim renders 30)")
     ap.add_argument("-o", "--out", type=Path, required=True)
     args = ap.parse_args()
     torch.manual_seed(args.seed)
@@ -87,6 +91,8 @@ def main() -> None:
         "dsn.intrinsics": ",".join(repr(v) for v in M.INTRINSICS),
         "dsn.pose_from": pose_from,
         "dsn.lstm_levels": ",".join(str(v) for v in levels),
+        "dsn.frame_interval_us": str(round(1e6 / args.fps)),
+        "dsn.max_stride": str(args.max_stride),
         "dsn.params": str(params),
         "dsn.macs": str(macs),
     }

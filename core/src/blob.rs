@@ -165,6 +165,13 @@ pub struct Meta {
     pub pose_tensor: u16,
     /// Number of state tensors (the persistent ones, in table order: h0, c0, h1, c1, ...).
     pub state_count: u16,
+    /// The frame spacing of the training videos, microseconds (33,333 for 30 fps); 0 = not
+    /// stated (read as 30 fps).
+    pub frame_interval_us: u32,
+    /// The largest frame stride the model was trained on: it was shown every frame, every
+    /// second, ... up to every `max_stride`-th frame of those videos, so a board may decimate its
+    /// camera that far; 0 = not stated (read as 1, every frame).
+    pub max_stride: u16,
 }
 
 impl Meta {
@@ -183,13 +190,30 @@ impl Meta {
         out[58..60].copy_from_slice(&self.disparity_tensor.to_le_bytes());
         out[60..62].copy_from_slice(&self.pose_tensor.to_le_bytes());
         out[62..64].copy_from_slice(&self.state_count.to_le_bytes());
+        out[64..68].copy_from_slice(&self.frame_interval_us.to_le_bytes());
+        out[68..70].copy_from_slice(&self.max_stride.to_le_bytes());
+    }
+
+    /// The training videos' frame spacing in microseconds ([`Meta::frame_interval_us`], 30 fps
+    /// when not stated).
+    pub fn frame_interval_us_or_default(&self) -> u32 {
+        if self.frame_interval_us == 0 {
+            33_333
+        } else {
+            self.frame_interval_us
+        }
+    }
+
+    /// The largest trained frame stride ([`Meta::max_stride`], 1 when not stated).
+    pub fn max_stride_or_default(&self) -> u16 {
+        self.max_stride.max(1)
     }
 
     fn decode(m: &[u8]) -> Result<Meta, BlobError> {
         let m: &[u8; META_LEN] = m.try_into().map_err(|_| BlobError::Truncated { what: "metadata" })?;
         let u16_at = |o: usize| u16::from_le_bytes([m[o], m[o + 1]]);
         let f = |k: usize| f32::from_le_bytes([m[8 + 4 * k], m[9 + 4 * k], m[10 + 4 * k], m[11 + 4 * k]]);
-        if m[6..8].iter().chain(m[64..].iter()).any(|&b| b != 0) {
+        if m[6..8].iter().chain(m[70..].iter()).any(|&b| b != 0) {
             return Err(BlobError::BadMeta { why: "reserved bytes not zero" });
         }
         Ok(Meta {
@@ -204,6 +228,8 @@ impl Meta {
             disparity_tensor: u16_at(58),
             pose_tensor: u16_at(60),
             state_count: u16_at(62),
+            frame_interval_us: u32::from_le_bytes([m[64], m[65], m[66], m[67]]),
+            max_stride: u16_at(68),
         })
     }
 }
@@ -439,4 +465,40 @@ pub(crate) fn fusable(act: Activation) -> bool {
 /// Checks a precision is one this build runs.
 pub(crate) fn supported(p: Precision) -> bool {
     matches!(p, Precision::F32 | Precision::F16 | Precision::I8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metadata_round_trips_with_and_without_the_timing_fields() {
+        let mut meta = Meta {
+            input_height: 192,
+            input_width: 256,
+            input_channels: 3,
+            intrinsics: Intrinsics { fx: 128.0, fy: 128.0, cx: 127.5, cy: 95.5 },
+            disp_a: 0.3,
+            disp_b: 0.005,
+            pose_scale: [0.01, 0.01, 0.01, 1.0, 1.0, 1.0],
+            input_tensor: 0,
+            disparity_tensor: 1,
+            pose_tensor: 2,
+            state_count: 6,
+            frame_interval_us: 0,
+            max_stride: 0,
+        };
+        let mut out = [0u8; META_LEN];
+        meta.encode(&mut out);
+        assert!(out[64..].iter().all(|&b| b == 0), "unstated timing leaves the old bytes");
+        assert_eq!(Meta::decode(&out).unwrap(), meta);
+        assert_eq!((meta.frame_interval_us_or_default(), meta.max_stride_or_default()), (33_333, 1));
+        meta.frame_interval_us = 40_000;
+        meta.max_stride = 3;
+        meta.encode(&mut out);
+        assert_eq!(Meta::decode(&out).unwrap(), meta);
+        assert_eq!((meta.frame_interval_us_or_default(), meta.max_stride_or_default()), (40_000, 3));
+        out[70] = 1;
+        assert!(matches!(Meta::decode(&out), Err(BlobError::BadMeta { .. })));
+    }
 }

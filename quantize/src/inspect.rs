@@ -26,6 +26,15 @@ pub fn summary(m: &Model<'_>) -> String {
     let _ = writeln!(s, "intrinsics fx {} fy {} cx {} cy {} (pixels)", i.fx, i.fy, i.cx, i.cy);
     let _ = writeln!(s, "disparity  sigmoid(x) * {} + {} (1/mm)", meta.disp_a, meta.disp_b);
     let _ = writeln!(s, "pose scale {:?} (rad, rad, rad, mm, mm, mm)", meta.pose_scale);
+    let stated = |v: u64| if v == 0 { " (not stated)" } else { "" };
+    let _ = writeln!(
+        s,
+        "training frame spacing {} us{}, largest trained frame stride {}{}",
+        meta.frame_interval_us_or_default(),
+        stated(u64::from(meta.frame_interval_us)),
+        meta.max_stride_or_default(),
+        stated(u64::from(meta.max_stride))
+    );
     let _ = writeln!(s, "state      {} tensors", meta.state_count);
     let _ = writeln!(s);
     let _ = writeln!(

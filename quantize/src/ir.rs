@@ -88,6 +88,10 @@ pub struct Graph {
     pub pose_scale: [f32; 6],
     /// Training camera intrinsics at the input size: fx, fy, cx, cy (pixels).
     pub intrinsics: [f32; 4],
+    /// The training videos' frame spacing, microseconds (`dsn.frame_interval_us`; 0 = not stated).
+    pub frame_interval_us: u32,
+    /// The largest frame stride trained on (`dsn.max_stride`; 0 = not stated).
+    pub max_stride: u16,
 }
 
 impl Graph {

@@ -31,6 +31,8 @@ pub fn micro_graph() -> Graph {
         disp_ab: (0.3, 0.005),
         pose_scale: [0.01, 0.01, 0.01, 1.0, 1.0, 1.0],
         intrinsics: [8.0, 8.0, 3.5, 3.5],
+        frame_interval_us: 0,
+        max_stride: 0,
     };
     let h0 = g.add_tensor("lstm0_h", [4, 4, 4], TensorRole::State);
     let c0 = g.add_tensor("lstm0_c", [4, 4, 4], TensorRole::State);

@@ -542,6 +542,8 @@ pub fn import(path: &Path, intrinsics: Option<[f32; 4]>) -> Result<Graph, Import
         disp_ab: (0.0, 0.0),
         pose_scale: [0.0; 6],
         intrinsics: [0.0; 4],
+        frame_interval_us: 0,
+        max_stride: 0,
     };
     let mut values = HashMap::new();
     g.input = g.add_tensor(&image.name, [h, w, 3], TensorRole::Input);
@@ -592,6 +594,14 @@ pub fn import(path: &Path, intrinsics: Option<[f32; 4]>) -> Result<Graph, Import
             parse_intrinsics(&meta.value).map_err(ImportError::Interface)?
         }
     };
+    // Optional timing metadata (reference/export.py from version 3): absent means not stated.
+    let prop = |key: &str| proto.metadata_props.iter().find(|p| p.key == key).map(|p| p.value.trim().to_string());
+    if let Some(v) = prop("dsn.frame_interval_us") {
+        g.frame_interval_us = v.parse().map_err(|_| ImportError::Interface(format!("dsn.frame_interval_us '{v}' is not a whole number of microseconds")))?;
+    }
+    if let Some(v) = prop("dsn.max_stride") {
+        g.max_stride = v.parse().ok().filter(|&s: &u16| s >= 1).ok_or_else(|| ImportError::Interface(format!("dsn.max_stride '{v}' is not a stride from 1 to 65535")))?;
+    }
     Ok(g)
 }
 

@@ -285,6 +285,8 @@ fn write_impl(g: &Graph, plan: &Plan, precision: Precision, int8: Option<&Int8Pa
         disparity_tensor: index_of[g.disparity],
         pose_tensor: index_of[g.pose],
         state_count: u16::try_from(g.states.len()).map_err(|_| WriteError::TooLarge("state count"))?,
+        frame_interval_us: g.frame_interval_us,
+        max_stride: g.max_stride,
     };
     // Sections.
     let meta_offset = HEADER_LEN;

@@ -181,6 +181,8 @@ impl TinyNet {
             disparity_tensor: 4,
             pose_tensor: 5,
             state_count: 2,
+            frame_interval_us: 0,
+            max_stride: 0,
         };
         let meta_offset = HEADER_LEN;
         let tensors_offset = up(meta_offset + META_LEN);
