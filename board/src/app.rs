@@ -24,9 +24,25 @@ use crate::telemetry::{Event, Telemetry};
 use core::fmt::Write as _;
 use dsn_runtime::metrics::{ate, depth_metrics, Alignment, DepthMetricsMean};
 use dsn_runtime::Pose;
-use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering::Relaxed};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// How many camera frames the network is shown.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Decimation {
+    /// Every `n`-th camera frame (1: every frame).
+    Fixed(u32),
+    /// The smallest stride at which the network keeps up with the camera, measured as it runs
+    /// (processing time against the camera's frame interval), changed only after it held for
+    /// [`DECIMATION_HOLD`] frames.
+    Auto,
+}
+
+/// Frames a new automatic stride must be wanted for before it is used.
+pub const DECIMATION_HOLD: u32 = 10;
+/// The largest decimation stride.
+pub const MAX_DECIMATION: u32 = 16;
 
 /// Called after each drawn frame with the count of frames drawn so far.
 pub type FrameProbe = Box<dyn FnMut(u64) + Send>;
@@ -60,6 +76,8 @@ pub struct RunOptions {
     pub lockstep: bool,
     /// Record what the network saw and computed (`--record DIR`), written by its own thread.
     pub recorder: Option<crate::record::Recorder>,
+    /// How many camera frames the network is shown.
+    pub decimation: Decimation,
 }
 
 impl Default for RunOptions {
@@ -77,6 +95,7 @@ impl Default for RunOptions {
             summary_on_stderr: false,
             lockstep: false,
             recorder: None,
+            decimation: Decimation::Fixed(1),
         }
     }
 }
@@ -141,18 +160,41 @@ pub fn run(
     let source_failed = Arc::new(AtomicBool::new(false));
     let lockstep = opts.lockstep;
     let recorder = opts.recorder.take();
+    // The decimation stride in force: the capture thread reads it, the inference thread sets it
+    // in automatic mode.
+    let stride = Arc::new(AtomicU32::new(match opts.decimation {
+        Decimation::Fixed(n) => n.clamp(1, MAX_DECIMATION),
+        Decimation::Auto => 1,
+    }));
+    let auto_stride = opts.decimation == Decimation::Auto;
+    let trained_max_stride = processor.trained_max_stride();
+    if let Decimation::Fixed(n) = opts.decimation {
+        if n > 1 {
+            telemetry.emit(&Event::Decimation {
+                stride: stride.load(Relaxed),
+                camera_interval_ms: 0.0,
+                process_ms: 0.0,
+                trained_max_stride,
+                beyond_training: stride.load(Relaxed) > trained_max_stride,
+            });
+        }
+    }
 
     // Capture.
     let capture = {
-        let (stop, counters, telemetry, failed) = (
+        let (stop, counters, telemetry, failed, stride) = (
             stop.clone(),
             counters.clone(),
             telemetry.clone(),
             source_failed.clone(),
+            stride.clone(),
         );
         std::thread::Builder::new()
             .name("capture".into())
             .spawn(move || {
+                // The last frame passed on (epoch, sequence) and the camera's losses since.
+                let mut last_passed: Option<(u32, u32)> = None;
+                let mut lost_since = 0u32;
                 while !stopping(&stop) {
                     if lockstep && !frame_w.wait_done(Duration::from_millis(100)) {
                         continue;
@@ -167,7 +209,27 @@ pub fn run(
                             if counters.state() != SourceState::Streaming {
                                 counters.set_state(SourceState::Streaming);
                             }
-                            frame_w.publish();
+                            // Decimation: a frame is passed on once the stride has passed since
+                            // the last one (so a lost frame shifts the pattern, it does not
+                            // cost a whole stride); the first frame of an epoch always is.
+                            let n = stride.load(Relaxed).max(1);
+                            let mut slot = frame_w.slot();
+                            let (epoch, seq) = (slot.meta.epoch, slot.meta.sequence);
+                            let pass = match last_passed {
+                                Some((e, s)) if e == epoch && n > 1 => seq.wrapping_sub(s) >= n,
+                                _ => true,
+                            };
+                            if pass {
+                                slot.meta.decimation = n;
+                                slot.meta.dropped_before = slot.meta.dropped_before.saturating_add(lost_since);
+                                lost_since = 0;
+                                last_passed = Some((epoch, seq));
+                                drop(slot);
+                                frame_w.publish();
+                            } else {
+                                lost_since = lost_since.saturating_add(slot.meta.dropped_before);
+                                counters.decimated.fetch_add(1, Relaxed);
+                            }
                         }
                         Ok(Next::Idle) => {}
                         Ok(Next::Ended) => break,
@@ -194,6 +256,7 @@ pub fn run(
     // Inference.
     let inference = {
         let (stop, counters, telemetry) = (stop.clone(), counters.clone(), telemetry.clone());
+        let stride = stride.clone();
         std::thread::Builder::new()
             .name("inference".into())
             .spawn(move || {
@@ -204,6 +267,11 @@ pub fn run(
                 let mut truth = DepthMap::default();
                 let mut reason: heapless::String<96> = heapless::String::new();
                 let recorder = recorder;
+                // Automatic decimation: means of the processing time and of the camera's frame
+                // interval (from the arrival of consecutive passed frames), in us.
+                let (mut proc_mean, mut interval_mean) = (0f64, 0f64);
+                let mut last_ts: Option<(u32, u32, Instant)> = None;
+                let (mut wanted, mut wanted_for) = (1u32, 0u32);
                 while !stopping(&stop) {
                     let frame = match frame_r.take(Duration::from_millis(100)) {
                         Take::Item(f) => f,
@@ -252,6 +320,42 @@ pub fn run(
                     let res = processor.process(&f, &mut view);
                     let us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
                     view.process_us = us;
+                    if auto_stride {
+                        let a = 0.2;
+                        proc_mean = if proc_mean == 0.0 { f64::from(us) } else { proc_mean + a * (f64::from(us) - proc_mean) };
+                        // The camera's interval from when its frames arrived (a source's own
+                        // timestamps may be in another clock, or nominal).
+                        if let Some((e, s, t)) = last_ts {
+                            let steps = meta.sequence.wrapping_sub(s);
+                            let dt = meta.received_at.saturating_duration_since(t).as_micros() as f64;
+                            if e == meta.epoch && steps > 0 && steps < 1000 && dt > 0.0 {
+                                let iv = dt / f64::from(steps);
+                                interval_mean = if interval_mean == 0.0 { iv } else { interval_mean + a * (iv - interval_mean) };
+                            }
+                        }
+                        last_ts = Some((meta.epoch, meta.sequence, meta.received_at));
+                        if interval_mean > 0.0 {
+                            // 5 % headroom, so a network right at the camera's rate is not
+                            // always a frame behind.
+                            let want = ((proc_mean * 1.05 / interval_mean).ceil() as u32).clamp(1, MAX_DECIMATION);
+                            if want == wanted {
+                                wanted_for += 1;
+                            } else {
+                                (wanted, wanted_for) = (want, 1);
+                            }
+                            let current = stride.load(Relaxed);
+                            if wanted != current && wanted_for >= DECIMATION_HOLD {
+                                stride.store(wanted, Relaxed);
+                                telemetry.emit(&Event::Decimation {
+                                    stride: wanted,
+                                    camera_interval_ms: interval_mean / 1000.0,
+                                    process_ms: proc_mean / 1000.0,
+                                    trained_max_stride,
+                                    beyond_training: wanted > trained_max_stride,
+                                });
+                            }
+                        }
+                    }
                     view.abs_rel = None;
                     let mut truth_ok = false;
                     if res.is_ok() && view.has_depth && frame.truth.present {
@@ -522,6 +626,8 @@ pub fn run(
         seq_wraps: c.seq_wraps.load(Relaxed),
         state_resets: c.state_resets.load(Relaxed),
         sink_errors: c.sink_errors.load(Relaxed),
+        decimated: c.decimated.load(Relaxed),
+        decimation_stride: stride.load(Relaxed),
         display_fps: displayed as f64 / seconds.max(1e-9),
         process_fps: processed as f64 / seconds.max(1e-9),
         latency_ms_mean: hist.mean_ms(),

@@ -39,7 +39,11 @@
 //!
 //! [run]
 //! frames = 0             # stop after N drawn frames (0 = no limit)
-//! max_gap = 3            # largest sequence step that keeps the recurrent state (1 = any drop resets)
+//! max_gap = 3            # largest step, in frames the network missed, that keeps the recurrent state
+//!                        # (1 = any drop resets); frames skipped on purpose (decimate) do not count
+//! decimate = "auto"      # show the network every N-th camera frame ("1", "2", ...), or "auto": the
+//!                        # smallest stride at which it keeps up (default: auto for `run` and
+//!                        # `sim --realtime`, 1 where every frame is processed)
 //! ```
 
 use crate::frame::PixelFormat;
@@ -131,6 +135,22 @@ pub struct RunSection {
     pub frames: Option<u64>,
     /// Largest step between sequence numbers that keeps the recurrent state.
     pub max_gap: Option<u32>,
+    /// `auto` or a stride `1` .. `16` (see [`parse_decimation`]).
+    pub decimate: Option<String>,
+}
+
+/// Parses a decimation setting: `auto`, or a stride from 1 to 16 (every N-th camera frame).
+pub fn parse_decimation(s: &str) -> Result<crate::app::Decimation, ConfigError> {
+    if s.trim() == "auto" {
+        return Ok(crate::app::Decimation::Auto);
+    }
+    match s.trim().parse::<u32>() {
+        Ok(n) if (1..=crate::app::MAX_DECIMATION).contains(&n) => Ok(crate::app::Decimation::Fixed(n)),
+        _ => Err(ConfigError::Value(format!(
+            "bad decimation {s:?} (want auto or a stride from 1 to {})",
+            crate::app::MAX_DECIMATION
+        ))),
+    }
 }
 
 /// The whole file.

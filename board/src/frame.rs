@@ -170,6 +170,10 @@ pub struct FrameMeta {
     /// How the source encodes colour (resolved from the V4L2 format, or configured); the
     /// network input and the display both decode with it.
     pub color: ColorEncoding,
+    /// The board's decimation stride when this frame was passed on: the network is shown every
+    /// `decimation`-th camera frame on purpose (1: every frame). Sequence steps of about
+    /// `decimation` are the plan, not lost frames.
+    pub decimation: u32,
 }
 
 impl FrameMeta {
@@ -186,6 +190,7 @@ impl FrameMeta {
             dropped_before: 0,
             received_at: Instant::now(),
             color: ColorEncoding::DEFAULT,
+            decimation: 1,
         }
     }
 

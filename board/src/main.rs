@@ -77,6 +77,10 @@ struct Cli {
     /// workers). Overrides DSN_THREADS; default: the CPUs available, at most 2.
     #[arg(long, global = true, value_name = "N")]
     threads: Option<String>,
+    /// Show the network every N-th camera frame, or `auto`: the smallest stride at which it
+    /// keeps up with the camera (default: auto for `run` and `sim --realtime`, else 1).
+    #[arg(long, global = true, value_name = "N|auto")]
+    decimate: Option<String>,
     /// Record the network-view frames, the predicted depth and trajectory (and the truth, when
     /// the source has it) into this new folder, as a TUM RGB-D sequence (see board/README.md).
     #[arg(long, global = true, value_name = "DIR")]
@@ -556,6 +560,11 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         }
     };
 
+    let decimation = match cli.decimate.as_deref().or(file.run.decimate.as_deref()) {
+        Some(s) => config::parse_decimation(s)?,
+        None if lockstep => dsn_board::app::Decimation::Fixed(1),
+        None => dsn_board::app::Decimation::Auto,
+    };
     let opts = RunOptions {
         mode,
         max_frames: cli.frames.or(file.run.frames).filter(|&n| n > 0),
@@ -574,6 +583,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
         summary_on_stderr: tpath == Path::new("-"),
         lockstep,
         recorder,
+        decimation,
         ..RunOptions::default()
     };
     let summary = app::run(source, processor, sinks, telemetry, counters, opts);

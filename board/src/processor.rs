@@ -161,6 +161,12 @@ pub trait FrameProcessor: Send {
     /// sequence numbers larger than the processor can bridge.
     fn reset(&mut self);
 
+    /// The largest frame stride the network was trained on (the blob's `max_stride`; 1 for a
+    /// processor without a network): how far the board may decimate the camera for it.
+    fn trained_max_stride(&self) -> u32 {
+        1
+    }
+
     /// The largest number of lost frames after which the recurrent state is still kept
     /// (`u32::MAX`: the processor decides itself and reports it in [`ProcessedView::reset`]).
     fn max_gap(&self) -> u32 {

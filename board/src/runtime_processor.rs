@@ -206,6 +206,11 @@ pub struct RuntimeProcessor {
     tier: Option<dsn_core::Tier>,
     /// Worker threads for the layer parts; `None` runs everything on the inference thread.
     pool: Option<WorkerPool>,
+    /// The last camera sequence number and the network-frame count given to the runtime: with
+    /// a decimation stride N, a camera step of about N is one network frame, so the runtime's
+    /// gap policy counts frames the network missed, not the ones skipped on purpose.
+    last_camera_seq: Option<u32>,
+    network_seq: u32,
 }
 
 impl RuntimeProcessor {
@@ -227,6 +232,8 @@ impl RuntimeProcessor {
             clock: StdClock::default(),
             tier: None,
             pool: None,
+            last_camera_seq: None,
+            network_seq: 0,
         }
     }
 
@@ -325,7 +332,20 @@ impl FrameProcessor for RuntimeProcessor {
         if self.reset_pending {
             p.request_reset();
             self.reset_pending = false;
+            self.last_camera_seq = None;
         }
+        let stride = frame.meta().decimation.max(1);
+        self.network_seq = match self.last_camera_seq {
+            None => 0,
+            Some(last) => {
+                let step = frame.sequence().wrapping_sub(last);
+                // Nearest whole number of strides, at least one (a repeat or a step back is left
+                // to the runtime's policy, as a step of 0 or a huge one).
+                let frames = if step == 0 || step > u32::MAX / 2 { step } else { ((step + stride / 2) / stride).max(1) };
+                self.network_seq.wrapping_add(frames)
+            }
+        };
+        self.last_camera_seq = Some(frame.sequence());
         // The frame's colour encoding (the camera may renegotiate), decoded as the display does.
         if p.config().color != frame.meta().color {
             p.set_color(frame.meta().color);
@@ -338,7 +358,7 @@ impl FrameProcessor for RuntimeProcessor {
             frame.data(),
         )
         .map_err(|_| ProcessError::Unsupported("frame refused by the runtime"))?
-        .with_sequence(frame.sequence())
+        .with_sequence(self.network_seq)
         .with_timestamp_us(frame.timestamp_us());
         let o = match p.process_timed_with(&rf, clock, par) {
             Ok(o) => o,
@@ -371,6 +391,10 @@ impl FrameProcessor for RuntimeProcessor {
 
     fn reset(&mut self) {
         self.reset_pending = true;
+    }
+
+    fn trained_max_stride(&self) -> u32 {
+        u32::from(self.model.meta().max_stride_or_default())
     }
 
     fn network_view(&self, out: &mut [u8]) -> bool {

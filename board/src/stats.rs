@@ -68,6 +68,8 @@ pub struct Counters {
     pub state_resets: AtomicU32,
     /// Writes a sink failed.
     pub sink_errors: AtomicU64,
+    /// Camera frames not passed to the network on purpose (decimation).
+    pub decimated: AtomicU64,
     state: AtomicU8,
 }
 
@@ -185,6 +187,10 @@ pub struct Summary {
     pub state_resets: u32,
     /// Failed sink writes.
     pub sink_errors: u64,
+    /// Camera frames not passed to the network on purpose (decimation; not losses).
+    pub decimated: u64,
+    /// The decimation stride in force at the end (1: every frame).
+    pub decimation_stride: u32,
     /// Frames drawn per second over the whole run.
     pub display_fps: f64,
     /// Frames processed per second over the whole run.

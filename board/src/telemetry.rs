@@ -93,6 +93,21 @@ pub enum Event<'a> {
         /// `driver substituted an unsupported format`.
         reason: &'a str,
     },
+    /// The network is shown every `stride`-th camera frame from now on (set by `--decimate N`,
+    /// or chosen because the network is slower than the camera).
+    Decimation {
+        /// The stride (1: every frame).
+        stride: u32,
+        /// The camera's mean frame interval, ms (0 when not measured: a fixed stride).
+        camera_interval_ms: f64,
+        /// The network's mean time per frame, ms (0 when not measured).
+        process_ms: f64,
+        /// The largest stride the model was trained on (its blob's `max_stride`).
+        trained_max_stride: u32,
+        /// True when the stride is beyond that: the frames are further apart than the model
+        /// ever saw, so its motion and state may suffer.
+        beyond_training: bool,
+    },
     /// Streaming started (first start, restart or reopen).
     Streaming {
         /// The stream epoch (increments on every start).

@@ -836,6 +836,7 @@ impl V4l2Source {
                 dropped_before: step.dropped,
                 received_at,
                 color: f.color.encoding,
+                decimation: 1,
             };
             dst.fill(meta, &bytes[..f.frame_bytes]);
             out = Next::Frame;
