@@ -272,6 +272,7 @@ pub fn run(
                 let (mut proc_mean, mut interval_mean) = (0f64, 0f64);
                 let mut last_ts: Option<(u32, u32, Instant)> = None;
                 let (mut wanted, mut wanted_for) = (1u32, 0u32);
+                let mut last_fov: Option<dsn_runtime::FovMask> = None;
                 while !stopping(&stop) {
                     let frame = match frame_r.take(Duration::from_millis(100)) {
                         Take::Item(f) => f,
@@ -369,6 +370,16 @@ pub fn run(
                                 report.depth.add(&m);
                                 view.abs_rel = Some(m.abs_rel as f32);
                             }
+                        }
+                    }
+                    if let (Ok(()), Some(f)) = (&res, view.fov) {
+                        if last_fov != Some(f) {
+                            last_fov = Some(f);
+                            telemetry.emit(&Event::Fov {
+                                region: if f.is_some() { "ellipse" } else { "full" },
+                                ellipse: f.map(|e| [e.cx, e.cy, e.rx, e.ry]),
+                                sequence: meta.sequence,
+                            });
                         }
                     }
                     if res.is_ok() && view.reset.is_some() {

@@ -77,6 +77,10 @@ struct Cli {
     /// workers). Overrides DSN_THREADS; default: the CPUs available, at most 2.
     #[arg(long, global = true, value_name = "N")]
     threads: Option<String>,
+    /// The scope's field of view: `detect` (from the black border, the default) or `full` (the
+    /// whole picture is valid: a camera without a round field of view).
+    #[arg(long, global = true, value_name = "detect|full")]
+    fov: Option<String>,
     /// Show the network every N-th camera frame, or `auto`: the smallest stride at which it
     /// keeps up with the camera (default: auto for `run` and `sim --realtime`, else 1).
     #[arg(long, global = true, value_name = "N|auto")]
@@ -546,9 +550,18 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
                         .map_err(|e| BoardError::Setup(format!("--record: {e}")))?,
                 );
             }
+            let mut rp = RuntimeProcessor::new(model, calibration, policy);
+            match cli.fov.as_deref() {
+                None | Some("detect") => {}
+                Some("full") => rp = rp.with_fov(dsn_runtime::FovConfig::Full),
+                Some(other) => {
+                    return Err(BoardError::Setup(format!(
+                        "--fov {other:?}: want detect or full"
+                    )))
+                }
+            }
             Box::new(
-                RuntimeProcessor::new(model, calibration, policy)
-                    .with_tier(tier)
+                rp.with_tier(tier)
                     .with_threads(threads)
                     .map_err(BoardError::Setup)?,
             )

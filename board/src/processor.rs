@@ -111,6 +111,10 @@ pub struct ProcessedView {
     /// Why the processor reset its recurrent state on this frame by its own policy (a sequence
     /// gap, a restarted sequence, a scene cut), if it did.
     pub reset: Option<&'static str>,
+    /// The valid region of the network's view in force for this frame (model-input pixels):
+    /// `Some(None)` the whole view, `Some(Some(e))` inside the ellipse `e`; `None` without a
+    /// network. Depth outside it is invalid (0).
+    pub fov: Option<dsn_runtime::FovMask>,
 }
 
 impl ProcessedView {
@@ -126,6 +130,7 @@ impl ProcessedView {
             process_us: 0,
             abs_rel: None,
             reset: None,
+            fov: None,
         }
     }
 }

@@ -211,6 +211,8 @@ pub struct RuntimeProcessor {
     /// gap policy counts frames the network missed, not the ones skipped on purpose.
     last_camera_seq: Option<u32>,
     network_seq: u32,
+    /// Where the field of view comes from (`None`: the runtime's default, detection).
+    fov: Option<dsn_runtime::FovConfig>,
 }
 
 impl RuntimeProcessor {
@@ -234,6 +236,7 @@ impl RuntimeProcessor {
             pool: None,
             last_camera_seq: None,
             network_seq: 0,
+            fov: None,
         }
     }
 
@@ -249,6 +252,13 @@ impl RuntimeProcessor {
             self.pool = Some(pool);
         }
         Ok(self)
+    }
+
+    /// Takes the field of view from `fov` instead of detecting it (`FovConfig::Full`: the whole
+    /// picture is valid).
+    pub fn with_fov(mut self, fov: dsn_runtime::FovConfig) -> Self {
+        self.fov = Some(fov);
+        self
     }
 
     /// Forces the core's int8 kernel tier (default: the fastest this CPU runs). Call
@@ -274,6 +284,9 @@ impl RuntimeProcessor {
         };
         let mut cfg = Config::new(camera, w, h);
         cfg.policy = self.policy;
+        if let Some(f) = self.fov {
+            cfg.fov = f;
+        }
         let len = Pipeline::arena_len(&self.model, &cfg)
             .map_err(|_| ProcessError::Unsupported("model or configuration"))?;
         let blocks = vec![Block64([0; 64]); blocks_for(len)];
@@ -383,6 +396,7 @@ impl FrameProcessor for RuntimeProcessor {
         out.position_mm = Some(o.world.t);
         out.world = Some(o.world);
         out.reset = o.reset.and_then(reset_name);
+        out.fov = Some(p.fov());
         let (iw, ih) = fit_size(w, h, self.max_image.0, self.max_image.1);
         out.image.set_size(iw, ih);
         frame.to_rgb_scaled(out.image.pixels_mut(), iw, ih);

@@ -108,6 +108,17 @@ pub enum Event<'a> {
         /// ever saw, so its motion and state may suffer.
         beyond_training: bool,
     },
+    /// The valid region of the network's view changed (detected from the scope's black border,
+    /// or the whole view when there is none or the fit was implausible): depth is drawn,
+    /// scored and recorded only inside it. Model-input pixels.
+    Fov {
+        /// `full` or `ellipse`.
+        region: &'a str,
+        /// Centre and semi-axes `[cx, cy, rx, ry]` of the ellipse (absent for `full`).
+        ellipse: Option<[f32; 4]>,
+        /// The camera frame's sequence number.
+        sequence: u32,
+    },
     /// Streaming started (first start, restart or reopen).
     Streaming {
         /// The stream epoch (increments on every start).

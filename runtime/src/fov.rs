@@ -156,6 +156,10 @@ pub enum Observation {
     Found(FovEllipse),
     /// Lit, with edges, but not enough consistent ones to fit.
     Unfit,
+    /// An ellipse was fitted but cannot be a scope's field of view (the reason says which test
+    /// it failed: `too small`, `centre off the frame`, `one-sided`): the whole input is taken
+    /// as valid instead, as for [`Observation::NoBorder`].
+    Implausible(&'static str),
 }
 
 /// Temporal state of the detector.
@@ -213,7 +217,7 @@ impl FovDetector {
     pub fn commit(&mut self, obs: &Observation) {
         let seen: FovMask = match *obs {
             Observation::Dark | Observation::Unfit => return,
-            Observation::NoBorder => None,
+            Observation::NoBorder | Observation::Implausible(_) => None,
             Observation::Found(e) => Some(e),
         };
         if !self.initialised {
@@ -364,7 +368,43 @@ fn observe(cfg: &DetectConfig, rgb: &[u8], width: usize, height: usize) -> Obser
     if inliers < usize::from(cfg.min_points) {
         return Observation::Unfit;
     }
+    if let Some(why) = implausible(cfg, &e, rgb, width, height) {
+        return Observation::Implausible(why);
+    }
     Observation::Found(e)
+}
+
+/// Smallest share of the frame a field of view covers (a fit to a text overlay or a small bright
+/// object on black covers less).
+const MIN_AREA_SHARE: f32 = 0.15;
+
+/// Why a fitted ellipse cannot be the field of view, if it cannot: its centre is off the frame,
+/// it covers less than [`MIN_AREA_SHARE`] of the frame, or its edge points lie on one side of it
+/// only (fewer than three of the four quadrants around the centre hold inliers). A circle clipped
+/// by the frame's edges, or off-centre, passes all three.
+fn implausible(cfg: &DetectConfig, e: &FovEllipse, rgb: &[u8], width: usize, height: usize) -> Option<&'static str> {
+    if e.cx < 0.0 || e.cy < 0.0 || e.cx > width as f32 - 1.0 || e.cy > height as f32 - 1.0 {
+        return Some("centre off the frame");
+    }
+    let inside: u32 = (0..height as u32)
+        .map(|v| {
+            let (a, b) = e.span(v, width as u32);
+            b - a
+        })
+        .sum();
+    if (inside as f32) < MIN_AREA_SHARE * (width * height) as f32 {
+        return Some("too small");
+    }
+    let mut quadrants = [false; 4];
+    edges(cfg, rgb, width, height, |x, y| {
+        if residual(e, x, y) <= 2.0 {
+            quadrants[usize::from(x >= e.cx) + 2 * usize::from(y >= e.cy)] = true;
+        }
+    });
+    if quadrants.iter().filter(|&&q| q).count() < 3 {
+        return Some("one-sided");
+    }
+    None
 }
 
 /// Approximate geometric distance of a point from the ellipse, pixels.
@@ -528,6 +568,60 @@ mod tests {
                 o => panic!("{o:?} for {truth:?}"),
             }
         }
+    }
+
+    #[test]
+    fn clipped_and_off_centre_fields_are_found() {
+        for truth in [
+            // Cut flat at the top and bottom by the sensor (a scope on a 16:9 sensor).
+            FovEllipse { cx: 63.5, cy: 47.5, rx: 58.0, ry: 58.0 },
+            // Off-centre, wholly inside.
+            FovEllipse { cx: 45.0, cy: 40.0, rx: 32.0, ry: 32.0 },
+            // Off-centre and clipped on the right.
+            FovEllipse { cx: 90.0, cy: 50.0, rx: 45.0, ry: 45.0 },
+        ] {
+            let img = scope_image(&truth, 120);
+            let d = FovDetector::new(DetectConfig::default()).unwrap();
+            match d.observe(&img, W, H) {
+                Observation::Found(e) => assert!(e.distance(&truth) < 1.5, "{e:?} vs {truth:?}"),
+                o => panic!("{o:?} for {truth:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn a_text_overlay_or_a_small_blob_is_not_a_field_of_view() {
+        // A lit picture to every border (colour bars) with a black box holding white text in
+        // the top-left corner, as a test pattern's caption.
+        let mut img = [0u8; 3 * W * H];
+        for y in 0..H {
+            for x in 0..W {
+                let v = if x < 36 && y < 14 {
+                    if (x / 2 + y / 3) % 3 == 0 && x > 3 && y > 3 && y < 11 { 230 } else { 0 }
+                } else {
+                    60 + (x as u8 / 16) * 20
+                };
+                img[3 * (y * W + x)..][..3].copy_from_slice(&[v, v, v]);
+            }
+        }
+        let mut d = FovDetector::new(DetectConfig::default()).unwrap();
+        let o = d.observe(&img, W, H);
+        assert!(matches!(o, Observation::NoBorder | Observation::Implausible(_) | Observation::Unfit), "{o:?}");
+        d.commit(&o);
+        assert_eq!(d.current(), None, "the whole picture stays valid");
+        // A small lit disc on black (a lamp, a bright instrument tip): too small.
+        let blob = scope_image(&FovEllipse { cx: 30.0, cy: 30.0, rx: 12.0, ry: 12.0 }, 120);
+        assert_eq!(d.observe(&blob, W, H), Observation::Implausible("too small"));
+        // A lit half-plane: its edge is one line; no ellipse fitted to it is a field of view.
+        let mut half = [0u8; 3 * W * H];
+        for y in 0..H {
+            for x in 0..W {
+                let v = if (x as f32) < 40.0 + 0.3 * y as f32 { 120 } else { 0 };
+                half[3 * (y * W + x)..][..3].copy_from_slice(&[v, v, v]);
+            }
+        }
+        let o = d.observe(&half, W, H);
+        assert!(!matches!(o, Observation::Found(_)), "{o:?}");
     }
 
     #[test]
