@@ -35,12 +35,15 @@ pub enum Decimation {
     Fixed(u32),
     /// The smallest stride at which the network keeps up with the camera, measured as it runs
     /// (processing time against the camera's frame interval), changed only after it held for
-    /// [`DECIMATION_HOLD`] frames.
+    /// [`DECIMATION_HOLD`] frames, or for two frames and [`DECIMATION_HOLD_TIME`] (a network
+    /// that takes seconds a frame).
     Auto,
 }
 
 /// Frames a new automatic stride must be wanted for before it is used.
 pub const DECIMATION_HOLD: u32 = 10;
+/// ... or this long, over at least two frames.
+pub const DECIMATION_HOLD_TIME: Duration = Duration::from_secs(1);
 /// The largest decimation stride.
 pub const MAX_DECIMATION: u32 = 16;
 
@@ -271,7 +274,7 @@ pub fn run(
                 // interval (from the arrival of consecutive passed frames), in us.
                 let (mut proc_mean, mut interval_mean) = (0f64, 0f64);
                 let mut last_ts: Option<(u32, u32, Instant)> = None;
-                let (mut wanted, mut wanted_for) = (1u32, 0u32);
+                let (mut wanted, mut wanted_for, mut wanted_since) = (1u32, 0u32, Instant::now());
                 let mut last_fov: Option<dsn_runtime::FovMask> = None;
                 while !stopping(&stop) {
                     let frame = match frame_r.take(Duration::from_millis(100)) {
@@ -342,10 +345,12 @@ pub fn run(
                             if want == wanted {
                                 wanted_for += 1;
                             } else {
-                                (wanted, wanted_for) = (want, 1);
+                                (wanted, wanted_for, wanted_since) = (want, 1, Instant::now());
                             }
                             let current = stride.load(Relaxed);
-                            if wanted != current && wanted_for >= DECIMATION_HOLD {
+                            let held = wanted_for >= DECIMATION_HOLD
+                                || (wanted_for >= 2 && wanted_since.elapsed() >= DECIMATION_HOLD_TIME);
+                            if wanted != current && held {
                                 stride.store(wanted, Relaxed);
                                 telemetry.emit(&Event::Decimation {
                                     stride: wanted,

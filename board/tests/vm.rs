@@ -237,20 +237,28 @@ fn board_survives_vivid_faults_in_a_vm() {
         match rx.recv_timeout(Duration::from_secs(1)) {
             Ok(line) => {
                 if line.contains("DSN-VM: screendump") && !line.contains("acknowledged") {
+                    // `screendump` (the fault phases) or `screendump NAME` (a later phase).
+                    let target = match line.rsplit_once("DSN-VM: screendump ") {
+                        Some((_, name)) if !name.trim().is_empty() => {
+                            out.join(format!("screendump-{}.ppm", name.trim()))
+                        }
+                        _ => dump.clone(),
+                    };
+                    let _ = std::fs::remove_file(&target);
                     let mut m = UnixStream::connect(&sock).expect("connect to the QEMU monitor");
-                    writeln!(m, "screendump {}", dump.display()).unwrap();
+                    writeln!(m, "screendump {}", target.display()).unwrap();
                     // Wait until QEMU has written the whole file.
                     let mut last = 0;
                     for _ in 0..100 {
                         std::thread::sleep(Duration::from_millis(100));
-                        let len = std::fs::metadata(&dump).map(|m| m.len()).unwrap_or(0);
+                        let len = std::fs::metadata(&target).map(|m| m.len()).unwrap_or(0);
                         if len > 0 && len == last {
                             break;
                         }
                         last = len;
                     }
                     drop(m);
-                    dumped = true;
+                    dumped |= target == dump;
                     stdin.write_all(b"ok\n").unwrap();
                     stdin.flush().unwrap();
                 }
@@ -459,6 +467,120 @@ fn board_survives_vivid_faults_in_a_vm() {
         "camera panel shows {} colours: no camera picture",
         colours.len()
     );
+
+    // 8. Cameras that are merely different (each phase its own telemetry).
+    let phase = |name: &str| -> Events {
+        let b = lines
+            .iter()
+            .position(|l| l.ends_with(&format!("DSN-VM: telemetry {name} begin")))
+            .unwrap_or_else(|| panic!("no telemetry for phase {name}"));
+        let e = lines[b..]
+            .iter()
+            .position(|l| l.ends_with(&format!("DSN-VM: telemetry {name} end")))
+            .unwrap_or_else(|| panic!("phase {name}: telemetry not ended"))
+            + b;
+        let v: Vec<Value> = lines[b + 1..e]
+            .iter()
+            .filter_map(|l| l.find('{').map(|i| serde_json::from_str(&l[i..]).unwrap()))
+            .collect();
+        assert!(
+            lines.iter().any(|l| l == &format!("DSN-VM: board exit {name} 0")),
+            "phase {name}: dsn-board did not exit 0"
+        );
+        Events(v)
+    };
+    let pixel = |name: &str| -> [u8; 3] {
+        let l = lines
+            .iter()
+            .find(|l| l.contains(&format!("DSN-VM: pixel {name} ")))
+            .unwrap_or_else(|| panic!("no pixel {name}"));
+        let v: Vec<u8> = l
+            .rsplit_once(&format!("pixel {name} "))
+            .unwrap()
+            .1
+            .split_whitespace()
+            .map(|t| t.parse().unwrap())
+            .collect();
+        v.try_into().unwrap_or_else(|_| panic!("bad pixel line {l:?}"))
+    };
+    let near = |got: [u8; 3], want: [u8; 3]| got.iter().zip(want).all(|(&g, w)| g.abs_diff(w) <= 3);
+    // The camera panel of a phase's screen dump at camera pixel (x, y) of a w x h frame.
+    let screen_at = |name: &str, w: u32, h: u32, x: u32, y: u32| -> [u8; 3] {
+        let shot = read_ppm(&out.join(format!("screendump-{name}.ppm")));
+        shot.save_png(&out.join(format!("screendump-{name}.png")));
+        let d = Display::new(shot.width, shot.height, 5.0, 120.0);
+        let cam = d.layout().camera;
+        // The board shows the camera image fitted into the panel, centred (display::fit_into),
+        // after scaling it to at most 640 x 480 (processor::fit_size).
+        let sc = (cam.size.width as f64 / w as f64).min(cam.size.height as f64 / h as f64);
+        let (fw, fh) = ((w as f64 * sc) as u32, (h as f64 * sc) as u32);
+        let x0 = cam.top_left.x as u32 + (cam.size.width - fw) / 2;
+        let y0 = cam.top_left.y as u32 + (cam.size.height - fh) / 2;
+        shot.at(x0 + x * fw / w, y0 + y * fh / h)
+    };
+    let checks = |name: &str, p: &Events| {
+        let (_, s) = p.first("stop");
+        assert_eq!(s["summary"]["reason"], "signal", "phase {name}: {s}");
+    };
+    let p709 = phase("rec709");
+    let (_, o) = p709.first("camera_opened");
+    assert_eq!((o["width"].as_u64(), o["height"].as_u64()), (Some(1280), Some(720)), "{o}");
+    assert_eq!(o["colorspace"], "rec709", "{o}");
+    assert_eq!(o["ycbcr_encoding"], "bt709", "{o}");
+    assert_eq!(o["quantization"], "limited", "{o}");
+    checks("rec709", &p709);
+    let bars_709 = [
+        ("yellow", [191, 191, 0]),
+        ("cyan", [0, 191, 191]),
+        ("green", [0, 191, 0]),
+        ("magenta", [191, 0, 191]),
+        ("blue", [0, 0, 191]),
+    ];
+    for (bar, want) in bars_709 {
+        let got = pixel(&format!("rec709-{bar}"));
+        assert!(near(got, want), "Rec. 709 {bar} in the network input: {got:?}, want {want:?}");
+    }
+    for (bar, want, x) in [("yellow", [191, 191, 0], 240), ("cyan", [0, 191, 191], 400), ("green", [0, 191, 0], 560), ("blue", [0, 0, 191], 1040)] {
+        let got = screen_at("rec709", 1280, 720, x, 360);
+        assert!(near(got, want), "Rec. 709 {bar} on the screen: {got:?}, want {want:?}");
+    }
+    let pfull = phase("full");
+    let (_, o) = pfull.first("camera_opened");
+    assert_eq!(o["quantization"], "full", "{o}");
+    assert_eq!(o["color_origin"][1], "driver", "{o}");
+    checks("full", &pfull);
+    for (bar, want, x) in [("white", [191, 191, 191], 40), ("green", [0, 191, 0], 280), ("blue", [0, 0, 191], 520)] {
+        let got = pixel(&format!("full-{bar}"));
+        assert!(near(got, want), "full-range {bar} in the network input: {got:?}, want {want:?}");
+        let got = screen_at("full", 640, 480, x, 240);
+        assert!(near(got, want), "full-range {bar} on the screen: {got:?}, want {want:?}");
+    }
+    let podd = phase("odd");
+    let (io, o) = podd.first("camera_opened");
+    let w = o["width"].as_u64().unwrap();
+    assert!(
+        w % 2 == 0 || o["format"] == "RGB3",
+        "an odd width for {}: {o}",
+        o["format"]
+    );
+    // The driver may round the odd request itself; when it gave an odd size, the board said so.
+    for (_, r) in podd.named("format_refused") {
+        assert!(r["reason"].as_str().unwrap().contains("odd"), "{r}");
+    }
+    eprintln!("VM odd-size phase: asked 333x251, streamed {} {}x{} after {} refusals", o["format"], w, o["height"], podd.count("format_refused"));
+    assert!(podd.named("stats").any(|(i, e)| i > io && e["processed"].as_u64().unwrap() > 0), "nothing processed");
+    checks("odd", &podd);
+    // The network (tiny int8 under emulation, seconds a frame) against a 1 fps webcam: decimated,
+    // and the state kept from the stride's declaration on (the frame then in flight aside).
+    let pslow = phase("slow");
+    checks("slow", &pslow);
+    let (id, d) = pslow.first("decimation");
+    assert!(d["stride"].as_u64().unwrap() >= 2, "{d}");
+    let later: Vec<_> = pslow.named("state_reset").filter(|(i, _)| *i > id).map(|(_, e)| e).collect();
+    assert!(later.len() <= 1, "state resets after decimation: {later:?}");
+    let (_, stop) = pslow.first("stop");
+    assert!(stop["summary"]["processed"].as_u64().unwrap() >= 7, "{stop}");
+    eprintln!("VM slow phase: {d}; summary {}", stop["summary"]);
 
     let stats: Vec<&Value> = ev.named("stats").map(|(_, e)| e).collect();
     let fps: Vec<f64> = stats

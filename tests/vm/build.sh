@@ -41,6 +41,8 @@ mkdir -p "$root/bin" "$root/lib/modules" "$root/dev" "$root/proc" "$root/sys" "$
 cp "$busybox" "$root/bin/busybox"
 cp "$bin" "$root/bin/dsn-board"
 cp "$here/init.sh" "$root/init"
+# The committed tiny int8 model: the depth network for the colour, size and speed phases.
+cp "$repo/tests/data/tiny-int8.dsn" "$root/tiny-int8.dsn"
 chmod 755 "$root/init" "$root/bin/busybox" "$root/bin/dsn-board"
 
 # Modules in load order; vivid itself is loaded (and reloaded) by init.

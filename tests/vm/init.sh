@@ -120,5 +120,91 @@ wait "$BOARD_PID"
 log "board exit $?"
 BOARD_PID=
 dump
+
+# 8. Cameras that are merely different, each a freshly loaded vivid, with the depth network
+#    (much slower than the camera under emulation, so the board decimates): the network view is
+#    recorded and sampled at a few pixels, the screen dumped, then SIGTERM.
+reload_vivid() {
+	rmmod vivid || fail "rmmod vivid"
+	insmod /lib/modules/vivid.ko n_devs=1 node_types=0x1 num_inputs=1 input_types="$1" \
+		multiplanar=1 || fail "insmod vivid $1"
+	i=0
+	while [ ! -e /dev/video0 ]; do
+		i=$((i + 1))
+		[ "$i" -gt 100 ] && fail "no /dev/video0 after reloading vivid"
+		sleep 0.1
+	done
+}
+
+# px NAME FILE U V: the RGB of pixel (U, V) of a recorded 256 x 192 network view. The recorder
+# writes stored (uncompressed) PNGs: 43 bytes of signature (8), IHDR chunk (25), IDAT length and
+# type (8) and zlib header (2), then blocks of at most 65535 bytes, each after a 5-byte header,
+# of rows of 1 + 3 * 256 bytes.
+px() {
+	r=$(( $4 * 769 + 1 + 3 * $3 ))
+	off=$(( 43 + 5 * (r / 65535 + 1) + r ))
+	v=$(dd if="$2" bs=1 skip="$off" count=3 2>/dev/null | od -An -tu1)
+	log "pixel $1 $v"
+}
+
+# phase NAME FRAMES BOARD-ARGS...: records until FRAMES network frames exist, dumps the screen,
+# stops; F is then the last recorded network view.
+phase() {
+	name=$1
+	frames=$2
+	shift 2
+	T=/tmp/t_$name.jsonl
+	/bin/dsn-board --model /tiny-int8.dsn --fov full --threads 1 --record "/tmp/rec_$name" \
+		--telemetry "$T" --sink fbdev --stats-ms 500 "$@" &
+	BOARD_PID=$!
+	wait_count camera_opened 1 60
+	i=0
+	while [ "$(ls "/tmp/rec_$name/rgb" 2>/dev/null | wc -l)" -lt "$frames" ]; do
+		i=$((i + 1))
+		[ "$i" -gt 3000 ] && fail "$name: no $frames recorded frames in 300 s"
+		sleep 0.1
+	done
+	log "screendump $name"
+	read -t 120 ack || fail "no screendump acknowledgement"
+	kill -TERM "$BOARD_PID"
+	wait "$BOARD_PID"
+	log "board exit $name $?"
+	BOARD_PID=
+	log "telemetry $name begin"
+	cat "$T"
+	log "telemetry $name end"
+	F=/tmp/rec_$name/rgb/$(ls "/tmp/rec_$name/rgb" | tail -n 1)
+}
+
+# 8a. HDMI input: 1280 x 720, Rec. 709 colorspace. The 75 % colour bars span the 1280 columns;
+#     the network view is the centred 4:3 part (u = (x - 161.9) / 3.746).
+reload_vivid 0x3
+phase rec709 3 run --device /dev/video0 --formats YUYV --width 1280 --height 720 --fps 30
+f=$F
+px rec709-yellow "$f" 21 96
+px rec709-cyan "$f" 64 96
+px rec709-green "$f" 106 96
+px rec709-magenta "$f" 149 96
+px rec709-blue "$f" 234 96
+
+# 8b. Webcam input with vivid's quantization control at full range (menu index 1): 640 x 480,
+#     the network view is the whole frame (u = x / 2.5).
+reload_vivid 0x0
+ctl "Quantization=1"
+phase full 3 run --device /dev/video0 --formats YUYV --width 640 --height 480 --fps 30
+f=$F
+px full-white "$f" 16 96
+px full-green "$f" 112 96
+px full-blue "$f" 208 96
+
+# 8c. TV input with the scaler, an odd size asked for: the board must stream anyway.
+reload_vivid 0x1
+phase odd 2 run --device /dev/video0 --formats YUYV,UYVY,RGB3 --width 333 --height 251 --fps 30
+
+# 8d. A network much slower than the camera (seconds a frame under emulation) against a webcam at
+#     1 fps: the board decimates and the state is kept.
+reload_vivid 0x0
+phase slow 7 run --device /dev/video0 --formats YUYV --width 320 --height 240 --fps 1
+
 log "done"
 poweroff -f
