@@ -529,6 +529,16 @@ fn board_survives_vivid_faults_in_a_vm() {
     assert_eq!(o["ycbcr_encoding"], "bt709", "{o}");
     assert_eq!(o["quantization"], "limited", "{o}");
     checks("rec709", &p709);
+    // Detected field of view at 1280 x 720: the bars reach every edge of the network's view, so
+    // the whole view is valid (a small ellipse fitted to the caption was the old failure), and
+    // the depth is there, the centre included.
+    let regions: Vec<&Value> = p709.named("fov").map(|(_, e)| e).collect();
+    assert!(!regions.is_empty(), "no fov event");
+    assert!(regions.iter().all(|e| e["region"] == "full"), "fov regions at 1280x720: {regions:?}");
+    assert!(
+        p709.named("stats").any(|(_, e)| e["centre_depth_mm"].as_f64().is_some_and(|d| d > 0.0)),
+        "no centre depth in any stats line"
+    );
     let bars_709 = [
         ("yellow", [191, 191, 0]),
         ("cyan", [0, 191, 191]),

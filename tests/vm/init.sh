@@ -154,7 +154,7 @@ phase() {
 	frames=$2
 	shift 2
 	T=/tmp/t_$name.jsonl
-	/bin/dsn-board --model /tiny-int8.dsn --fov full --threads 1 --record "/tmp/rec_$name" \
+	/bin/dsn-board --model /tiny-int8.dsn --threads 1 --record "/tmp/rec_$name" \
 		--telemetry "$T" --sink fbdev --stats-ms 500 "$@" &
 	BOARD_PID=$!
 	wait_count camera_opened 1 60
@@ -177,7 +177,8 @@ phase() {
 }
 
 # 8a. HDMI input: 1280 x 720, Rec. 709 colorspace. The 75 % colour bars span the 1280 columns;
-#     the network view is the centred 4:3 part (u = (x - 161.9) / 3.746).
+#     the network view is the centred 4:3 part (u = (x - 161.9) / 3.746). The field of view is
+#     detected (the later phases set it to the whole view): bars to every edge, no black border.
 reload_vivid 0x3
 phase rec709 3 run --device /dev/video0 --formats YUYV --width 1280 --height 720 --fps 30
 f=$F
@@ -191,7 +192,7 @@ px rec709-blue "$f" 234 96
 #     the network view is the whole frame (u = x / 2.5).
 reload_vivid 0x0
 ctl "Quantization=1"
-phase full 3 run --device /dev/video0 --formats YUYV --width 640 --height 480 --fps 30
+phase full 3 run --device /dev/video0 --formats YUYV --width 640 --height 480 --fps 30 --fov full
 f=$F
 px full-white "$f" 16 96
 px full-green "$f" 112 96
@@ -199,12 +200,12 @@ px full-blue "$f" 208 96
 
 # 8c. TV input with the scaler, an odd size asked for: the board must stream anyway.
 reload_vivid 0x1
-phase odd 2 run --device /dev/video0 --formats YUYV,UYVY,RGB3 --width 333 --height 251 --fps 30
+phase odd 2 run --device /dev/video0 --formats YUYV,UYVY,RGB3 --width 333 --height 251 --fps 30 --fov full
 
 # 8d. A network much slower than the camera (seconds a frame under emulation) against a webcam at
 #     1 fps: the board decimates and the state is kept.
 reload_vivid 0x0
-phase slow 7 run --device /dev/video0 --formats YUYV --width 320 --height 240 --fps 1
+phase slow 7 run --device /dev/video0 --formats YUYV --width 320 --height 240 --fps 1 --fov full
 
 log "done"
 poweroff -f
