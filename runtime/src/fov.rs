@@ -20,7 +20,8 @@ use crate::color::luma;
 use crate::error::RuntimeError;
 
 /// An axis-aligned ellipse in model-input pixels: pixel (u, v) is inside when
-/// `((u - cx) / rx)^2 + ((v - cy) / ry)^2 <= 1`.
+/// `((u - cx) / rx)^2 + ((v - cy) / ry)^2 <= 1`; or, with `rect`, the axis-aligned rectangle
+/// `|u - cx| <= rx`, `|v - cy| <= ry` (a scope image letterboxed or pillarboxed on the sensor).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FovEllipse {
     /// Centre x, pixels.
@@ -31,6 +32,8 @@ pub struct FovEllipse {
     pub rx: f32,
     /// Semi-axis along y, pixels (> 0).
     pub ry: f32,
+    /// The region is the rectangle of these half-sizes, not the ellipse.
+    pub rect: bool,
 }
 
 impl FovEllipse {
@@ -38,6 +41,9 @@ impl FovEllipse {
     pub fn contains(&self, u: f32, v: f32) -> bool {
         let a = (u - self.cx) / self.rx;
         let b = (v - self.cy) / self.ry;
+        if self.rect {
+            return a.abs() <= 1.0 && b.abs() <= 1.0;
+        }
         a * a + b * b <= 1.0
     }
 
@@ -49,7 +55,7 @@ impl FovEllipse {
         if q.is_nan() || q < 0.0 {
             return (0, 0);
         }
-        let half = self.rx * libm::sqrtf(q);
+        let half = if self.rect { self.rx } else { self.rx * libm::sqrtf(q) };
         let lo = libm::ceilf(self.cx - half).max(0.0);
         let hi = (libm::floorf(self.cx + half) + 1.0).min(width as f32);
         if hi.is_nan() || lo.is_nan() || hi <= lo {
@@ -77,6 +83,9 @@ impl FovEllipse {
     }
 
     fn distance(&self, o: &FovEllipse) -> f32 {
+        if self.rect != o.rect {
+            return f32::INFINITY;
+        }
         (self.cx - o.cx)
             .abs()
             .max((self.cy - o.cy).abs())
@@ -347,6 +356,12 @@ fn observe(cfg: &DetectConfig, rgb: &[u8], width: usize, height: usize) -> Obser
             Observation::Unfit
         };
     }
+    if let Some(r) = fit_rect(cfg, rgb, width, height) {
+        return match implausible_area(&r, width, height) {
+            Some(why) => Observation::Implausible(why),
+            None => Observation::Found(r),
+        };
+    }
     let pass = |keep: Option<(FovEllipse, f32)>| {
         let mut acc = Normal::default();
         edges(cfg, rgb, width, height, |x, y| acc.add(x, y, keep));
@@ -386,14 +401,8 @@ fn implausible(cfg: &DetectConfig, e: &FovEllipse, rgb: &[u8], width: usize, hei
     if e.cx < 0.0 || e.cy < 0.0 || e.cx > width as f32 - 1.0 || e.cy > height as f32 - 1.0 {
         return Some("centre off the frame");
     }
-    let inside: u32 = (0..height as u32)
-        .map(|v| {
-            let (a, b) = e.span(v, width as u32);
-            b - a
-        })
-        .sum();
-    if (inside as f32) < MIN_AREA_SHARE * (width * height) as f32 {
-        return Some("too small");
+    if let Some(why) = implausible_area(e, width, height) {
+        return Some(why);
     }
     let mut quadrants = [false; 4];
     edges(cfg, rgb, width, height, |x, y| {
@@ -405,6 +414,120 @@ fn implausible(cfg: &DetectConfig, e: &FovEllipse, rgb: &[u8], width: usize, hei
         return Some("one-sided");
     }
     None
+}
+
+/// `too small` when the region covers less than [`MIN_AREA_SHARE`] of the frame.
+fn implausible_area(e: &FovEllipse, width: usize, height: usize) -> Option<&'static str> {
+    let inside: u32 = (0..height as u32)
+        .map(|v| {
+            let (a, b) = e.span(v, width as u32);
+            b - a
+        })
+        .sum();
+    ((inside as f32) < MIN_AREA_SHARE * (width * height) as f32).then_some("too small")
+}
+
+/// The lit run of a line: the first and last pixels at or above `high`, widened while `low`
+/// holds (as [`scan_line`] finds them); `None` when nothing reaches `high`.
+fn line_extent(cfg: &DetectConfig, n: usize, lum_at: impl Fn(usize) -> u8) -> Option<(usize, usize)> {
+    let first = (0..n).find(|&i| lum_at(i) >= cfg.high)?;
+    let last = (0..n).rev().find(|&i| lum_at(i) >= cfg.high).unwrap_or(first);
+    let (mut a, mut b) = (first, last);
+    while a > 0 && lum_at(a - 1) >= cfg.low {
+        a -= 1;
+    }
+    while b + 1 < n && lum_at(b + 1) >= cfg.low {
+        b += 1;
+    }
+    Some((a, b))
+}
+
+/// Frames wider or taller than this are not scanned for a rectangle (bounds the stack buffers:
+/// 5 x 320 `u16`, 3.2 KiB; the presets' inputs are 256 x 192).
+const MAX_RECT_LINES: usize = 320;
+
+/// One side of a rectangle from the lit runs' last pixels along it: `Some(Some(pixel))` when at
+/// least 90 % of the lines end within one pixel of their median, `Some(None)` when (almost)
+/// every line reaches the frame there, `None` when the ends scatter (not a straight side: a
+/// circle, a scene). Sorts `ends` in place.
+fn side(ends: &mut [u16], lines: usize) -> Option<Option<u16>> {
+    if ends.len() * 10 <= lines {
+        return Some(None);
+    }
+    if ends.len() * 2 < lines {
+        return None;
+    }
+    ends.sort_unstable();
+    let m = ends[ends.len() / 2];
+    let near = ends.iter().filter(|&&v| v.abs_diff(m) <= 1).count();
+    (near * 10 >= ends.len() * 9).then_some(Some(m))
+}
+
+/// An axis-aligned lit rectangle on black (letterbox, pillarbox, or a rectangular scope image):
+/// every row's lit run starts and ends at the same columns and every column's at the same rows,
+/// with at least one side inside the frame. `None` when the picture is not such a rectangle.
+fn fit_rect(cfg: &DetectConfig, rgb: &[u8], width: usize, height: usize) -> Option<FovEllipse> {
+    if width > MAX_RECT_LINES || height > MAX_RECT_LINES {
+        return None;
+    }
+    let mut buf = [[0u16; MAX_RECT_LINES]; 4];
+    let [left, right, top, bottom] = &mut buf;
+    let (mut nl, mut nr, mut nt, mut nb, mut rows, mut cols) = (0, 0, 0, 0, 0, 0);
+    let (mut first_row, mut last_row) = (usize::MAX, 0);
+    for y in 0..height {
+        if let Some((a, b)) = line_extent(cfg, width, |x| lum(rgb, y * width + x)) {
+            rows += 1;
+            first_row = first_row.min(y);
+            last_row = y;
+            if a > 0 {
+                left[nl] = a as u16;
+                nl += 1;
+            }
+            if b + 1 < width {
+                right[nr] = b as u16;
+                nr += 1;
+            }
+        }
+    }
+    for x in 0..width {
+        if let Some((a, b)) = line_extent(cfg, height, |y| lum(rgb, y * width + x)) {
+            cols += 1;
+            if a > 0 {
+                top[nt] = a as u16;
+                nt += 1;
+            }
+            if b + 1 < height {
+                bottom[nb] = b as u16;
+                nb += 1;
+            }
+        }
+    }
+    if rows == 0 || cols == 0 {
+        return None;
+    }
+    let l = side(&mut left[..nl], rows)?;
+    let r = side(&mut right[..nr], rows)?;
+    let t = side(&mut top[..nt], cols)?;
+    let b = side(&mut bottom[..nb], cols)?;
+    if l.is_none() && r.is_none() && t.is_none() && b.is_none() {
+        return None;
+    }
+    // Boundaries between pixels: the first lit pixel's left edge, the last one's right edge.
+    let (x0, x1) = (l.map_or(0.0, f32::from) - 0.5, r.map_or(width as f32 - 1.0, f32::from) + 0.5);
+    let (y0, y1) = (t.map_or(0.0, f32::from) - 0.5, b.map_or(height as f32 - 1.0, f32::from) + 0.5);
+    // The lit rows must fill the rectangle's height (a rectangle, not a shape with straight
+    // sides and holes or a ragged top).
+    let rect_rows = libm::roundf(y1 - y0) as usize;
+    if x1 <= x0 || y1 <= y0 || (last_row + 1 - first_row).abs_diff(rect_rows) > 2 || rows + 2 < rect_rows {
+        return None;
+    }
+    Some(FovEllipse {
+        cx: (x0 + x1) / 2.0,
+        cy: (y0 + y1) / 2.0,
+        rx: (x1 - x0) / 2.0,
+        ry: (y1 - y0) / 2.0,
+        rect: true,
+    })
 }
 
 /// Approximate geometric distance of a point from the ellipse, pixels.
@@ -470,6 +593,7 @@ impl Normal {
             cy: (cy * FIT_SCALE + FIT_ORIGIN) as f32,
             rx: (rx * FIT_SCALE) as f32,
             ry: (ry * FIT_SCALE) as f32,
+            rect: false,
         };
         out.valid().then_some(out)
     }
@@ -544,12 +668,14 @@ mod tests {
                 cy: 47.5,
                 rx: 44.0,
                 ry: 44.0,
+                rect: false,
             },
             FovEllipse {
                 cx: 60.0,
                 cy: 50.0,
                 rx: 50.0,
                 ry: 40.0,
+                rect: false,
             },
             // Wider than the image: only the top and bottom arcs and the sides are visible.
             FovEllipse {
@@ -557,6 +683,7 @@ mod tests {
                 cy: 48.0,
                 rx: 70.0,
                 ry: 46.0,
+                rect: false,
             },
         ] {
             let img = scope_image(&truth, 120);
@@ -574,11 +701,11 @@ mod tests {
     fn clipped_and_off_centre_fields_are_found() {
         for truth in [
             // Cut flat at the top and bottom by the sensor (a scope on a 16:9 sensor).
-            FovEllipse { cx: 63.5, cy: 47.5, rx: 58.0, ry: 58.0 },
+            FovEllipse { cx: 63.5, cy: 47.5, rx: 58.0, ry: 58.0, rect: false },
             // Off-centre, wholly inside.
-            FovEllipse { cx: 45.0, cy: 40.0, rx: 32.0, ry: 32.0 },
+            FovEllipse { cx: 45.0, cy: 40.0, rx: 32.0, ry: 32.0, rect: false },
             // Off-centre and clipped on the right.
-            FovEllipse { cx: 90.0, cy: 50.0, rx: 45.0, ry: 45.0 },
+            FovEllipse { cx: 90.0, cy: 50.0, rx: 45.0, ry: 45.0, rect: false },
         ] {
             let img = scope_image(&truth, 120);
             let d = FovDetector::new(DetectConfig::default()).unwrap();
@@ -610,7 +737,7 @@ mod tests {
         d.commit(&o);
         assert_eq!(d.current(), None, "the whole picture stays valid");
         // A small lit disc on black (a lamp, a bright instrument tip): too small.
-        let blob = scope_image(&FovEllipse { cx: 30.0, cy: 30.0, rx: 12.0, ry: 12.0 }, 120);
+        let blob = scope_image(&FovEllipse { cx: 30.0, cy: 30.0, rx: 12.0, ry: 12.0, rect: false }, 120);
         assert_eq!(d.observe(&blob, W, H), Observation::Implausible("too small"));
         // A lit half-plane: its edge is one line; no ellipse fitted to it is a field of view.
         let mut half = [0u8; 3 * W * H];
@@ -622,6 +749,44 @@ mod tests {
         }
         let o = d.observe(&half, W, H);
         assert!(!matches!(o, Observation::Found(_)), "{o:?}");
+    }
+
+    /// A lit rectangle (columns x0..x1, rows y0..y1, pixel centres) on black, with texture.
+    fn boxed_image(x0: usize, x1: usize, y0: usize, y1: usize) -> [u8; 3 * W * H] {
+        let mut img = [0u8; 3 * W * H];
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let v = 60 + ((x * 7 + y * 13) % 90) as u8;
+                img[3 * (y * W + x)..][..3].copy_from_slice(&[v, v / 2 + 30, v / 3 + 20]);
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn rectangles_are_found_and_circles_are_not_taken_for_them() {
+        // Pillarbox, letterbox, and a rectangle inside the frame on every side.
+        for (x0, x1, y0, y1) in [(16, 111, 0, H - 1), (0, W - 1, 12, 83), (10, 100, 8, 80)] {
+            let img = boxed_image(x0, x1, y0, y1);
+            let mut d = FovDetector::new(DetectConfig::default()).unwrap();
+            let o = d.observe(&img, W, H);
+            let Observation::Found(e) = o else { panic!("{o:?} for {x0}..{x1} x {y0}..{y1}") };
+            assert!(e.rect, "{e:?}");
+            d.commit(&o);
+            for y in 0..H {
+                for x in 0..W {
+                    let inside = (x0..=x1).contains(&x) && (y0..=y1).contains(&y);
+                    assert_eq!(e.contains(x as f32, y as f32), inside, "({x}, {y}) for {e:?}");
+                    let (a, b) = e.span(y as u32, W as u32);
+                    assert_eq!((a as usize..b as usize).contains(&x), inside, "span ({x}, {y}) for {e:?}");
+                }
+            }
+        }
+        let circle = FovEllipse { cx: 63.5, cy: 47.5, rx: 44.0, ry: 44.0, rect: false };
+        let Observation::Found(e) = FovDetector::new(DetectConfig::default()).unwrap().observe(&scope_image(&circle, 120), W, H) else {
+            panic!("the circle")
+        };
+        assert!(!e.rect && e.distance(&circle) < 1.0, "{e:?}");
     }
 
     #[test]
@@ -640,6 +805,7 @@ mod tests {
             cy: 47.5,
             rx: 44.0,
             ry: 44.0,
+            rect: false,
         };
         let near = FovEllipse { cx: 64.3, ..a };
         let far = FovEllipse {
@@ -690,6 +856,7 @@ mod tests {
             cy: 11.7,
             rx: 15.2,
             ry: 9.1,
+            rect: false,
         };
         for v in 0..24u32 {
             let (a, b) = e.span(v, 40);

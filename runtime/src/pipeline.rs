@@ -782,6 +782,7 @@ fn circle_to_input(
         cy: ((f64::from(cy) - y0) / sy) as f32,
         rx: (f64::from(radius) / sx) as f32,
         ry: (f64::from(radius) / sy) as f32,
+        rect: false,
     })
 }
 
