@@ -381,8 +381,13 @@ pub fn run(
                         if last_fov != Some(f) {
                             last_fov = Some(f);
                             telemetry.emit(&Event::Fov {
-                                region: if f.is_some() { "ellipse" } else { "full" },
+                                region: match f {
+                                    None => "full",
+                                    Some(e) if e.rect => "rectangle",
+                                    Some(_) => "ellipse",
+                                },
                                 ellipse: f.map(|e| [e.cx, e.cy, e.rx, e.ry]),
+                                why: view.fov_why,
                                 sequence: meta.sequence,
                             });
                         }

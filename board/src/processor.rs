@@ -115,6 +115,9 @@ pub struct ProcessedView {
     /// `Some(None)` the whole view, `Some(Some(e))` inside the ellipse `e`; `None` without a
     /// network. Depth outside it is invalid (0).
     pub fov: Option<dsn_runtime::FovMask>,
+    /// Why the region is what it is: `configured`, `detected`, `no border`, `dark` (the last
+    /// region kept), `unfit` (kept) or the reason a fit was implausible (`too small`, ...).
+    pub fov_why: &'static str,
 }
 
 impl ProcessedView {
@@ -131,6 +134,7 @@ impl ProcessedView {
             abs_rel: None,
             reset: None,
             fov: None,
+            fov_why: "",
         }
     }
 }

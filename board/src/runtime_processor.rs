@@ -396,7 +396,15 @@ impl FrameProcessor for RuntimeProcessor {
         out.position_mm = Some(o.world.t);
         out.world = Some(o.world);
         out.reset = o.reset.and_then(reset_name);
-        out.fov = Some(p.fov());
+        out.fov = Some(o.fov);
+        out.fov_why = match o.fov_observation {
+            None => "configured",
+            Some(dsn_runtime::Observation::Found(_)) => "detected",
+            Some(dsn_runtime::Observation::NoBorder) => "no border",
+            Some(dsn_runtime::Observation::Dark) => "dark",
+            Some(dsn_runtime::Observation::Unfit) => "unfit",
+            Some(dsn_runtime::Observation::Implausible(why)) => why,
+        };
         let (iw, ih) = fit_size(w, h, self.max_image.0, self.max_image.1);
         out.image.set_size(iw, ih);
         frame.to_rgb_scaled(out.image.pixels_mut(), iw, ih);

@@ -112,10 +112,14 @@ pub enum Event<'a> {
     /// or the whole view when there is none or the fit was implausible): depth is drawn,
     /// scored and recorded only inside it. Model-input pixels.
     Fov {
-        /// `full` or `ellipse`.
+        /// `full`, `ellipse` or `rectangle`.
         region: &'a str,
-        /// Centre and semi-axes `[cx, cy, rx, ry]` of the ellipse (absent for `full`).
+        /// Centre and semi-axes `[cx, cy, rx, ry]` of the ellipse, or centre and half-sizes of
+        /// the rectangle (absent for `full`).
         ellipse: Option<[f32; 4]>,
+        /// Why: `configured`, `detected`, `no border`, or why a fit was implausible (`too
+        /// small`, `centre off the frame`, `one-sided`: the whole view is used instead).
+        why: &'a str,
         /// The camera frame's sequence number.
         sequence: u32,
     },

@@ -66,7 +66,7 @@ pub mod trajectory;
 
 pub use color::{ColorEncoding, Quantization, YcbcrMatrix, YuvRange};
 pub use error::RuntimeError;
-pub use fov::{DetectConfig, FovConfig, FovDetector, FovEllipse, FovMask};
+pub use fov::{DetectConfig, FovConfig, FovDetector, FovEllipse, FovMask, Observation};
 pub use frame::{Frame, PixelFormat};
 pub use pipeline::{model_intrinsics, ArenaLayout, Config, DepthMap, Output, Pipeline};
 pub use dsn_core::{Parallel, Sequential};

@@ -245,6 +245,10 @@ pub struct Output<'p> {
     pub reset: Option<ResetReason>,
     /// The field-of-view mask applied (model-input pixels); `None` = the whole input.
     pub fov: FovMask,
+    /// What this frame's field-of-view detection saw (`None` with a configured field of view):
+    /// why the mask is what it is (e.g. [`Observation::Implausible`] with its reason when the
+    /// whole input is used because the fit could not be a scope's).
+    pub fov_observation: Option<Observation>,
     /// Per-stage timings, microseconds (zero without a clock).
     pub timings: StageTimings,
 }
@@ -518,6 +522,7 @@ impl<'m, 'a> Pipeline<'m, 'a> {
             segment: self.trajectory.segment(),
             reset,
             fov: mask,
+            fov_observation: obs,
             timings: StageTimings {
                 resize_us,
                 mask_us,
