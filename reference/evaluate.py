@@ -26,6 +26,8 @@ RMS position error of the trajectory chained within each segment (cuts split seg
 sequences. corr rx/ry/rz: Pearson correlation of predicted against true rotation angles, pooled over
 the frames of all sequences. Beside the models, two baselines: zero motion (the identity every frame)
 and mean step (the oracle constant: every frame predicts its sequence's mean true relative motion).
+``--stride K`` scores every sequence as a board decimating its camera by K would show it: every
+K-th frame (a cut between two kept frames resets the state at the second), baselines included.
 
     python reference/evaluate.py --data ../dsn-data --run tiny:dsn:runs/tiny-dsn [--run ...] \
         [--res full] [--json out.json] [--plot docs/training/sc_inv_by_depth.png]
@@ -189,6 +191,18 @@ def evaluate(net, variant, seqs, window=10):
             "frames_paper": len(paper), "frames_sequence": len(whole)}
 
 
+def decimate(seq: D.Sequence, k: int) -> D.Sequence:
+    """Every ``k``-th frame of ``seq`` (frame 0, k, 2k, ...); a jump anywhere between two kept
+    frames becomes a jump before the second."""
+    if k == 1:
+        return seq
+    kept = np.arange(0, len(seq.rgb), k)
+    cut = seq.cut_mask()
+    jumps = [j for j in range(1, len(kept)) if cut[kept[j - 1] + 1 : kept[j] + 1].any()]
+    return D.Sequence(f"{seq.name}@{k}", seq.rgb[kept], seq.depth[kept], seq.poses[kept], seq.intrinsics,
+                      np.array(jumps, dtype=np.int64))
+
+
 def constant_baseline(seqs, train_median_disp: float):
     """A model that predicts one constant depth (the training median) and zero motion."""
     paper, whole = [], []
@@ -214,9 +228,11 @@ def main():
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path, help="PNG of sc-inv per depth range")
     ap.add_argument("--baseline", action="store_true", help="also score a constant-depth, zero-motion baseline")
+    ap.add_argument("--stride", type=int, default=1,
+                    help="score every K-th frame of each sequence, as a board decimating by K shows them")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    seqs = D.load_split(args.data, args.split, args.res == "half")
+    seqs = [decimate(s, args.stride) for s in D.load_split(args.data, args.split, args.res == "half")]
     print(f"{len(seqs)} {args.split} sequences, {sum(len(s.rgb) for s in seqs)} frames, "
           f"{seqs[0].rgb.shape[1]}x{seqs[0].rgb.shape[2]}", flush=True)
     results = {}
