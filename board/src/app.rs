@@ -17,6 +17,7 @@ use crate::display::{Display, HudInfo};
 use crate::frame::{FrameBuf, FrameMeta, PixelFormat};
 use crate::mailbox::{mailbox, Take};
 use crate::processor::{DepthMap, FrameProcessor, ProcessedView};
+use crate::decimation::{AutoStride, Decimator};
 use crate::signals;
 use crate::sinks::Sink;
 use crate::stats::{Counters, LatencyHistogram, SourceState, Summary};
@@ -28,24 +29,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering::Relaxed};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// How many camera frames the network is shown.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Decimation {
-    /// Every `n`-th camera frame (1: every frame).
-    Fixed(u32),
-    /// The smallest stride at which the network keeps up with the camera, measured as it runs
-    /// (processing time against the camera's frame interval), changed only after it held for
-    /// [`DECIMATION_HOLD`] frames, or for two frames and [`DECIMATION_HOLD_TIME`] (a network
-    /// that takes seconds a frame).
-    Auto,
-}
-
-/// Frames a new automatic stride must be wanted for before it is used.
-pub const DECIMATION_HOLD: u32 = 10;
-/// ... or this long, over at least two frames.
-pub const DECIMATION_HOLD_TIME: Duration = Duration::from_secs(1);
-/// The largest decimation stride.
-pub const MAX_DECIMATION: u32 = 16;
+pub use crate::decimation::{Decimation, DECIMATION_HOLD, DECIMATION_HOLD_TIME, MAX_DECIMATION};
 
 /// Called after each drawn frame with the count of frames drawn so far.
 pub type FrameProbe = Box<dyn FnMut(u64) + Send>;
@@ -195,9 +179,7 @@ pub fn run(
         std::thread::Builder::new()
             .name("capture".into())
             .spawn(move || {
-                // The last frame passed on (epoch, sequence) and the camera's losses since.
-                let mut last_passed: Option<(u32, u32)> = None;
-                let mut lost_since = 0u32;
+                let mut decimator = Decimator::default();
                 while !stopping(&stop) {
                     if lockstep && !frame_w.wait_done(Duration::from_millis(100)) {
                         continue;
@@ -212,26 +194,19 @@ pub fn run(
                             if counters.state() != SourceState::Streaming {
                                 counters.set_state(SourceState::Streaming);
                             }
-                            // Decimation: a frame is passed on once the stride has passed since
-                            // the last one (so a lost frame shifts the pattern, it does not
-                            // cost a whole stride); the first frame of an epoch always is.
                             let n = stride.load(Relaxed).max(1);
                             let mut slot = frame_w.slot();
-                            let (epoch, seq) = (slot.meta.epoch, slot.meta.sequence);
-                            let pass = match last_passed {
-                                Some((e, s)) if e == epoch && n > 1 => seq.wrapping_sub(s) >= n,
-                                _ => true,
-                            };
-                            if pass {
-                                slot.meta.decimation = n;
-                                slot.meta.dropped_before = slot.meta.dropped_before.saturating_add(lost_since);
-                                lost_since = 0;
-                                last_passed = Some((epoch, seq));
-                                drop(slot);
-                                frame_w.publish();
-                            } else {
-                                lost_since = lost_since.saturating_add(slot.meta.dropped_before);
-                                counters.decimated.fetch_add(1, Relaxed);
+                            let m = slot.meta;
+                            match decimator.pass(m.epoch, m.sequence, m.dropped_before, n) {
+                                Some(lost) => {
+                                    slot.meta.decimation = n;
+                                    slot.meta.dropped_before = lost;
+                                    drop(slot);
+                                    frame_w.publish();
+                                }
+                                None => {
+                                    counters.decimated.fetch_add(1, Relaxed);
+                                }
                             }
                         }
                         Ok(Next::Idle) => {}
@@ -270,11 +245,7 @@ pub fn run(
                 let mut truth = DepthMap::default();
                 let mut reason: heapless::String<96> = heapless::String::new();
                 let recorder = recorder;
-                // Automatic decimation: means of the processing time and of the camera's frame
-                // interval (from the arrival of consecutive passed frames), in us.
-                let (mut proc_mean, mut interval_mean) = (0f64, 0f64);
-                let mut last_ts: Option<(u32, u32, Instant)> = None;
-                let (mut wanted, mut wanted_for, mut wanted_since) = (1u32, 0u32, Instant::now());
+                let mut auto = AutoStride::default();
                 let mut last_fov: Option<dsn_runtime::FovMask> = None;
                 while !stopping(&stop) {
                     let frame = match frame_r.take(Duration::from_millis(100)) {
@@ -325,41 +296,16 @@ pub fn run(
                     let us = t0.elapsed().as_micros().min(u32::MAX as u128) as u32;
                     view.process_us = us;
                     if auto_stride {
-                        let a = 0.2;
-                        proc_mean = if proc_mean == 0.0 { f64::from(us) } else { proc_mean + a * (f64::from(us) - proc_mean) };
-                        // The camera's interval from when its frames arrived (a source's own
-                        // timestamps may be in another clock, or nominal).
-                        if let Some((e, s, t)) = last_ts {
-                            let steps = meta.sequence.wrapping_sub(s);
-                            let dt = meta.received_at.saturating_duration_since(t).as_micros() as f64;
-                            if e == meta.epoch && steps > 0 && steps < 1000 && dt > 0.0 {
-                                let iv = dt / f64::from(steps);
-                                interval_mean = if interval_mean == 0.0 { iv } else { interval_mean + a * (iv - interval_mean) };
-                            }
-                        }
-                        last_ts = Some((meta.epoch, meta.sequence, meta.received_at));
-                        if interval_mean > 0.0 {
-                            // 5 % headroom, so a network right at the camera's rate is not
-                            // always a frame behind.
-                            let want = ((proc_mean * 1.05 / interval_mean).ceil() as u32).clamp(1, MAX_DECIMATION);
-                            if want == wanted {
-                                wanted_for += 1;
-                            } else {
-                                (wanted, wanted_for, wanted_since) = (want, 1, Instant::now());
-                            }
-                            let current = stride.load(Relaxed);
-                            let held = wanted_for >= DECIMATION_HOLD
-                                || (wanted_for >= 2 && wanted_since.elapsed() >= DECIMATION_HOLD_TIME);
-                            if wanted != current && held {
-                                stride.store(wanted, Relaxed);
-                                telemetry.emit(&Event::Decimation {
-                                    stride: wanted,
-                                    camera_interval_ms: interval_mean / 1000.0,
-                                    process_ms: proc_mean / 1000.0,
-                                    trained_max_stride,
-                                    beyond_training: wanted > trained_max_stride,
-                                });
-                            }
+                        let current = stride.load(Relaxed);
+                        if let Some(n) = auto.observe(us, meta.epoch, meta.sequence, meta.received_at, current) {
+                            stride.store(n, Relaxed);
+                            telemetry.emit(&Event::Decimation {
+                                stride: n,
+                                camera_interval_ms: auto.camera_interval_ms(),
+                                process_ms: auto.process_ms(),
+                                trained_max_stride,
+                                beyond_training: n > trained_max_stride,
+                            });
                         }
                     }
                     view.abs_rel = None;

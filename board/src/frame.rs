@@ -74,6 +74,18 @@ impl PixelFormat {
         }
     }
 
+    /// The runtime's name for the same layout.
+    pub const fn to_runtime(self) -> dsn_runtime::PixelFormat {
+        match self {
+            PixelFormat::Yuyv => dsn_runtime::PixelFormat::Yuyv,
+            PixelFormat::Uyvy => dsn_runtime::PixelFormat::Uyvy,
+            PixelFormat::Nv12 => dsn_runtime::PixelFormat::Nv12,
+            PixelFormat::Rgb24 => dsn_runtime::PixelFormat::Rgb24,
+            PixelFormat::Bgr24 => dsn_runtime::PixelFormat::Bgr24,
+            PixelFormat::Grey => dsn_runtime::PixelFormat::Grey,
+        }
+    }
+
     /// The smallest valid stride (bytes per line of the first plane) for `width` pixels.
     pub const fn min_stride(self, width: u32) -> usize {
         let w = width as usize;
@@ -474,15 +486,7 @@ mod tests {
                 for quantization in [Quantization::Default, Quantization::Limited, Quantization::Full] {
                     m.color = ColorEncoding { matrix, quantization };
                     let f = FrameRef { meta: m, data: &bytes };
-                    let rt = match format {
-                        PixelFormat::Yuyv => dsn_runtime::PixelFormat::Yuyv,
-                        PixelFormat::Uyvy => dsn_runtime::PixelFormat::Uyvy,
-                        PixelFormat::Nv12 => dsn_runtime::PixelFormat::Nv12,
-                        PixelFormat::Rgb24 => dsn_runtime::PixelFormat::Rgb24,
-                        PixelFormat::Bgr24 => dsn_runtime::PixelFormat::Bgr24,
-                        PixelFormat::Grey => dsn_runtime::PixelFormat::Grey,
-                    };
-                    let rf = dsn_runtime::Frame::new(rt, w, h, m.stride, &bytes).unwrap();
+                    let rf = dsn_runtime::Frame::new(format.to_runtime(), w, h, m.stride, &bytes).unwrap();
                     for y in 0..h {
                         for x in 0..w {
                             assert_eq!(Some(f.rgb_at(x, y)), rf.rgb_at(x, y, m.color), "{format:?} {matrix:?} {quantization:?} ({x}, {y})");

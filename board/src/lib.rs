@@ -12,6 +12,7 @@ pub mod app;
 pub mod capture;
 pub mod config;
 pub mod ctl;
+pub mod decimation;
 pub mod display;
 pub mod frame;
 pub mod mailbox;

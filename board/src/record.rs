@@ -462,57 +462,11 @@ fn write_recording_txt(
     std::fs::rename(tmp, dir.join("recording.txt"))
 }
 
-/// Writes one TUM trajectory line `t tx ty tz qx qy qz qw` (translation as given, mm; unit
-/// quaternion with `qw >= 0`) without allocating.
+/// Writes one TUM trajectory line `t tx ty tz qx qy qz qw` (mm; unit quaternion with `qw >= 0`)
+/// in `dsn_dataset`'s format ([`dsn_dataset::TumPose`]), without allocating.
 pub fn write_tum_pose(out: &mut dyn Write, t: f64, p: &Pose) -> std::io::Result<()> {
-    let q = quaternion(&p.r);
-    writeln!(
-        out,
-        "{t:.6} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}",
-        p.t[0], p.t[1], p.t[2], q[0], q[1], q[2], q[3]
-    )
-}
-
-/// The unit quaternion `[x, y, z, w]` (`w >= 0`) of a rotation matrix (Shepperd's method, f64).
-fn quaternion(r: &[[f32; 3]; 3]) -> [f64; 4] {
-    let m = |i: usize, j: usize| f64::from(r[i][j]);
-    let tr = m(0, 0) + m(1, 1) + m(2, 2);
-    let q = if tr > 0.0 {
-        let s = (tr + 1.0).sqrt() * 2.0;
-        [
-            (m(2, 1) - m(1, 2)) / s,
-            (m(0, 2) - m(2, 0)) / s,
-            (m(1, 0) - m(0, 1)) / s,
-            0.25 * s,
-        ]
-    } else if m(0, 0) > m(1, 1) && m(0, 0) > m(2, 2) {
-        let s = (1.0 + m(0, 0) - m(1, 1) - m(2, 2)).sqrt() * 2.0;
-        [
-            0.25 * s,
-            (m(0, 1) + m(1, 0)) / s,
-            (m(0, 2) + m(2, 0)) / s,
-            (m(2, 1) - m(1, 2)) / s,
-        ]
-    } else if m(1, 1) > m(2, 2) {
-        let s = (1.0 + m(1, 1) - m(0, 0) - m(2, 2)).sqrt() * 2.0;
-        [
-            (m(0, 1) + m(1, 0)) / s,
-            0.25 * s,
-            (m(1, 2) + m(2, 1)) / s,
-            (m(0, 2) - m(2, 0)) / s,
-        ]
-    } else {
-        let s = (1.0 + m(2, 2) - m(0, 0) - m(1, 1)).sqrt() * 2.0;
-        [
-            (m(0, 2) + m(2, 0)) / s,
-            (m(1, 2) + m(2, 1)) / s,
-            0.25 * s,
-            (m(1, 0) - m(0, 1)) / s,
-        ]
-    };
-    let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-300);
-    let sign = if q[3] < 0.0 { -1.0 } else { 1.0 };
-    q.map(|v| sign * v / norm)
+    let g = dsn_runtime::metrics::Rigid64::from(*p);
+    writeln!(out, "{}", dsn_dataset::TumPose(t, &dsn_dataset::Pose { r: g.r, t_mm: g.t }))
 }
 
 /// Pixels for [`encode_png_stored`].
@@ -665,22 +619,23 @@ mod tests {
     }
 
     #[test]
-    fn quaternions_round_trip_through_the_matrix() {
-        for &(ax, ang) in &[
-            ([0.0, 0.0, 1.0], 0.3f64),
-            ([1.0, 0.0, 0.0], 3.1),
-            ([0.0, 1.0, 0.0], -2.9),
-            ([0.6, 0.0, 0.8], 1.7),
-        ] {
-            let [x, y, z]: [f64; 3] = ax;
+    fn pose_lines_read_back_as_the_pose_written() {
+        for &(ax, ang) in &[([0.0, 0.0, 1.0], 0.3f32), ([1.0, 0.0, 0.0], 3.1), ([0.6, 0.0, 0.8], 1.7)] {
+            let [x, y, z]: [f32; 3] = ax;
             let (s, c) = (ang / 2.0).sin_cos();
-            let q = [x * s, y * s, z * s, c];
-            let p = Pose::from_quaternion(q.map(|v| v as f32), [0.0; 3]);
-            let back = quaternion(&p.r);
-            let sign = if q[3] < 0.0 { -1.0 } else { 1.0 };
-            for k in 0..4 {
-                assert!((back[k] - sign * q[k]).abs() < 1e-6, "{q:?} -> {back:?}");
+            let p = Pose::from_quaternion([x * s, y * s, z * s, c], [1.5, -2.25, 30.0]);
+            let mut line = Vec::new();
+            write_tum_pose(&mut line, 0.5, &p).unwrap();
+            let v: Vec<f64> = std::str::from_utf8(&line).unwrap().split_whitespace().map(|f| f.parse().unwrap()).collect();
+            assert_eq!(v.len(), 8);
+            assert_eq!(&v[..4], &[0.5, 1.5, -2.25, 30.0]);
+            let back = Pose::from_quaternion([v[4], v[5], v[6], v[7]].map(|q| q as f32), [0.0; 3]);
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert!((back.r[i][j] - p.r[i][j]).abs() < 1e-6, "{line:?}");
+                }
             }
+            assert!(v[7] >= 0.0);
         }
     }
 }

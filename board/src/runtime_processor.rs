@@ -12,7 +12,7 @@
 //! processor: the inference thread and `threads - 1` workers. The outputs are the same bits for
 //! any thread count.
 
-use crate::frame::{FrameRef, PixelFormat, TruthDepth};
+use crate::frame::{FrameRef, TruthDepth};
 use crate::processor::{fit_size, DepthMap, FrameProcessor, ProcessError, ProcessedView};
 use core::fmt::Write as _;
 use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, Model};
@@ -97,16 +97,6 @@ pub fn assumed_intrinsics(model: &Model<'_>, width: u32, height: u32) -> Intrins
     }
 }
 
-fn runtime_format(f: PixelFormat) -> dsn_runtime::PixelFormat {
-    match f {
-        PixelFormat::Yuyv => dsn_runtime::PixelFormat::Yuyv,
-        PixelFormat::Uyvy => dsn_runtime::PixelFormat::Uyvy,
-        PixelFormat::Nv12 => dsn_runtime::PixelFormat::Nv12,
-        PixelFormat::Rgb24 => dsn_runtime::PixelFormat::Rgb24,
-        PixelFormat::Bgr24 => dsn_runtime::PixelFormat::Bgr24,
-        PixelFormat::Grey => dsn_runtime::PixelFormat::Grey,
-    }
-}
 
 fn reset_name(r: ResetReason) -> Option<&'static str> {
     match r {
@@ -364,7 +354,7 @@ impl FrameProcessor for RuntimeProcessor {
             p.set_color(frame.meta().color);
         }
         let rf = Frame::new(
-            runtime_format(frame.format()),
+            frame.format().to_runtime(),
             w,
             h,
             frame.stride(),

@@ -11,7 +11,6 @@
 //!   `evo_rpe tum --delta 1 --delta_unit f`). The top-level trajectory figures are those of the
 //!   longest segment; every segment is listed.
 
-use crate::capture::dataset::runtime_pose;
 use dsn_dataset::{Dataset, Layout};
 use dsn_runtime::metrics::{ate, depth_metrics, rpe, Alignment, DepthMetricsMean};
 use dsn_runtime::Pose;
@@ -109,8 +108,8 @@ pub fn score(ds: &Dataset) -> Result<Score, String> {
             first = i;
         }
         if let (Some(p), Some(g)) = (&f.predicted_pose, &f.pose) {
-            est.push(runtime_pose(p));
-            gt.push(runtime_pose(g));
+            est.push(Pose::from_f64(p.r, p.t_mm));
+            gt.push(Pose::from_f64(g.r, g.t_mm));
         }
     }
     flush(first, &mut est, &mut gt);

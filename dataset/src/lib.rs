@@ -39,7 +39,7 @@ mod write;
 pub use error::DatasetError;
 pub use geometry::{Intrinsics, Pose};
 pub use image::{decode_image, encode_depth_png, encode_rgb_png, Image, MAX_SIDE};
-pub use write::{tum_list_line, tum_pose_line, RESET_MARK};
+pub use write::{tum_list_line, tum_pose_line, TumPose, RESET_MARK};
 
 use error::{file_err, io_err};
 use std::fs;

@@ -10,12 +10,20 @@ pub const RESET_MARK: &str = "# reset";
 /// the translation as given (mm for this crate's poses) and the quaternion (`qw >= 0`) each in the
 /// shortest form that reads back to the same `f64`.
 pub fn tum_pose_line(timestamp_s: f64, pose: &Pose) -> String {
-    let q = pose.to_quaternion();
-    let t = pose.t_mm;
-    format!(
-        "{timestamp_s:.6} {} {} {} {} {} {} {}",
-        t[0], t[1], t[2], q[0], q[1], q[2], q[3]
-    )
+    TumPose(timestamp_s, pose).to_string()
+}
+
+/// [`tum_pose_line`] as a `Display` value, for writing a line without building a `String`
+/// (`writeln!(file, "{}", TumPose(t, &pose))`).
+#[derive(Clone, Copy, Debug)]
+pub struct TumPose<'a>(pub f64, pub &'a Pose);
+
+impl std::fmt::Display for TumPose<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let q = self.1.to_quaternion();
+        let t = self.1.t_mm;
+        write!(f, "{:.6} {} {} {} {} {} {} {}", self.0, t[0], t[1], t[2], q[0], q[1], q[2], q[3])
+    }
 }
 
 /// A TUM list line `t file` (no newline): the timestamp in seconds with 6 decimals and the file's

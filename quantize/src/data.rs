@@ -64,11 +64,6 @@ fn mapping(ds: &Dataset, spec: InputSpec) -> Result<Mapping> {
     }
 }
 
-/// A dataset pose as the runtime's (f32; camera-to-world, mm).
-pub fn runtime_pose(p: &dsn_dataset::Pose) -> Pose {
-    Pose { r: p.r.map(|row| row.map(|v| v as f32)), t: p.t_mm.map(|v| v as f32) }
-}
-
 /// Every frame of `ds` on the model's grid; true depth only when `with_depth`. Errors name the
 /// file at fault, or say why the camera cannot be mapped.
 pub fn view_frames(ds: &Dataset, spec: InputSpec, with_depth: bool) -> Result<Vec<ViewFrame>> {
@@ -102,7 +97,7 @@ pub fn view_frames(ds: &Dataset, spec: InputSpec, with_depth: bool) -> Result<Ve
                 (rgb, depth_mm)
             }
         };
-        out.push(ViewFrame { timestamp_s: f.timestamp_s, rgb, depth_mm, pose: f.pose.as_ref().map(runtime_pose), cut: f.reset_before || i == 0 });
+        out.push(ViewFrame { timestamp_s: f.timestamp_s, rgb, depth_mm, pose: f.pose.map(|p| Pose::from_f64(p.r, p.t_mm)), cut: f.reset_before || i == 0 });
     }
     Ok(out)
 }

@@ -164,8 +164,7 @@ fn main() -> ExitCode {
 /// `FX,FY,CX,CY` in pixels: four finite numbers, focal lengths positive.
 fn parse_intrinsics(s: &str) -> anyhow::Result<dsn_dataset::Intrinsics> {
     let bad = || anyhow::anyhow!("bad intrinsics {s:?} (want FX,FY,CX,CY in pixels, e.g. 525,525,319.5,239.5)");
-    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>().map_err(|_| bad())).collect::<Result<_, _>>()?;
-    let [fx, fy, cx, cy] = <[f64; 4]>::try_from(v).map_err(|_| bad())?;
+    let [fx, fy, cx, cy] = onnx_import::parse_intrinsics(s).map_err(|_| bad())?.map(f64::from);
     let k = dsn_dataset::Intrinsics { fx, fy, cx, cy };
     if !k.is_valid() {
         return Err(bad());

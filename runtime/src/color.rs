@@ -219,41 +219,6 @@ pub fn luma(rgb: [u8; 3]) -> u8 {
 mod tests {
     use super::*;
 
-    fn reference(y: u8, u: u8, v: u8, range: YuvRange) -> [f64; 3] {
-        let (yy, d, e) = match range {
-            YuvRange::Limited => (
-                (f64::from(y) - 16.0) * 255.0 / 219.0,
-                (f64::from(u) - 128.0) * 255.0 / 224.0,
-                (f64::from(v) - 128.0) * 255.0 / 224.0,
-            ),
-            YuvRange::Full => (f64::from(y), f64::from(u) - 128.0, f64::from(v) - 128.0),
-        };
-        // BT.601: Kr = 0.299, Kb = 0.114.
-        let r = yy + 1.402 * e;
-        let g = yy - 0.344_136 * d - 0.714_136 * e;
-        let b = yy + 1.772 * d;
-        [r, g, b].map(|c| c.round().clamp(0.0, 255.0))
-    }
-
-    #[test]
-    fn integer_matrix_is_within_one_of_the_real_formula() {
-        for range in [YuvRange::Limited, YuvRange::Full] {
-            let mut worst = 0.0f64;
-            for y in (0..=255u16).step_by(3) {
-                for u in (0..=255u16).step_by(5) {
-                    for v in (0..=255u16).step_by(7) {
-                        let got = yuv_to_rgb(y as u8, u as u8, v as u8, range);
-                        let want = reference(y as u8, u as u8, v as u8, range);
-                        for c in 0..3 {
-                            worst = worst.max((f64::from(got[c]) - want[c]).abs());
-                        }
-                    }
-                }
-            }
-            assert!(worst <= 1.0, "{range:?}: worst error {worst}");
-        }
-    }
-
     #[test]
     fn black_white_and_grey_are_neutral() {
         assert_eq!(yuv_to_rgb(16, 128, 128, YuvRange::Limited), [0, 0, 0]);
@@ -283,6 +248,8 @@ mod tests {
         [r, g, b].map(|c| c.round().clamp(0.0, 255.0))
     }
 
+    /// Every matrix (BT.601 through `decode_ycbcr`, which is `yuv_to_rgb`'s exact bits) against
+    /// the real-valued formula rounded to nearest.
     #[test]
     fn every_matrix_is_within_one_of_its_real_formula() {
         for (m, kr, kb) in [

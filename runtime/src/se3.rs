@@ -93,6 +93,16 @@ impl Pose {
         [rx, ry, rz]
     }
 
+    /// From a rotation matrix and a translation (mm) held in `f64` (a file's, a dataset reader's),
+    /// each value rounded to the nearest `f32`. ([`crate::metrics::Rigid64`] converts back,
+    /// exactly.)
+    pub fn from_f64(r: [[f64; 3]; 3], t: [f64; 3]) -> Pose {
+        Pose {
+            r: r.map(|row| row.map(|v| v as f32)),
+            t: t.map(|v| v as f32),
+        }
+    }
+
     /// From a unit quaternion `[qx, qy, qz, qw]` (normalised here; TUM's order) and a translation
     /// in mm. A zero quaternion gives the identity rotation.
     pub fn from_quaternion(q: [f32; 4], t: [f32; 3]) -> Pose {

@@ -60,14 +60,6 @@ impl DatasetSource {
     }
 }
 
-/// A dataset pose as the runtime's (f32; camera-to-world, mm).
-pub fn runtime_pose(p: &dsn_dataset::Pose) -> dsn_runtime::Pose {
-    dsn_runtime::Pose {
-        r: p.r.map(|row| row.map(|v| v as f32)),
-        t: p.t_mm.map(|v| v as f32),
-    }
-}
-
 impl FrameSource for DatasetSource {
     fn name(&self) -> &'static str {
         "dataset"
@@ -106,7 +98,7 @@ impl FrameSource for DatasetSource {
             t.height = img.height;
             t.present = true;
         }
-        t.pose = f.pose.as_ref().map(runtime_pose);
+        t.pose = f.pose.map(|p| dsn_runtime::Pose::from_f64(p.r, p.t_mm));
         self.next += 1;
         Ok(Next::Frame)
     }
