@@ -7,6 +7,7 @@
 
 use std::time::Instant;
 
+use dsn_blob::Rng;
 use dsn_core::kernels::conv::ConvGeometry;
 use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS};
 use dsn_core::{Activation, Int8Kernels, Tier};
@@ -68,13 +69,8 @@ fn main() {
         print!(" {:>11}", t.name());
     }
     println!();
-    let mut rng = 0x1234_5678_9abc_def0u64;
-    let mut next = move || {
-        rng ^= rng << 13;
-        rng ^= rng >> 7;
-        rng ^= rng << 17;
-        rng
-    };
+    let mut rng = Rng::xorshift(0x1234_5678_9abc_def0);
+    let mut next = move || rng.next_u64();
     for sh in &SHAPES {
         let (h, w) = sh.hw;
         let out_hw = if sh.transposed { (h * sh.s, w * sh.s) } else { ((h + 2 * (sh.k / 2) - sh.k) / sh.s + 1, (w + 2 * (sh.k / 2) - sh.k) / sh.s + 1) };

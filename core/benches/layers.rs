@@ -11,6 +11,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use dsn_blob::Rng;
 use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, DType, Executor, Model, Op, Sequential, Tier};
 
 fn main() {
@@ -41,13 +42,8 @@ fn main() {
     exec.set_tier(tier).unwrap_or_else(|e| panic!("{e}"));
     let meta = *model.meta();
     let input = model.tensor(meta.input_tensor as usize).unwrap();
-    let mut rng = 0x9e37_79b9_7f4a_7c15u64;
-    let mut next = move || {
-        rng ^= rng << 13;
-        rng ^= rng >> 7;
-        rng ^= rng << 17;
-        rng
-    };
+    let mut rng = Rng::xorshift(0x9e37_79b9_7f4a_7c15);
+    let mut next = move || rng.next_u64();
     if input.dtype == DType::F32 {
         for v in exec.input_f32_mut().unwrap() {
             *v = (next() >> 40) as f32 / (1u64 << 24) as f32;

@@ -6,15 +6,16 @@
 //! run on the float reference (row `-`) and on the best of those tiers with float kernels (the
 //! AVX-512 convs of `x86/float.rs`), when one is asked for; their bytes are compared too.
 //! `--threads N` splits the int8 convolutions into N bands on a pool of N threads (the calling thread
-//! and N - 1 workers started once: `dsn_runtime::pool::WorkerPool`; `Executor::run_with`).
+//! and N - 1 workers started once: `dsn_core::pool::WorkerPool`; `Executor::run_with`).
 //!
 //!     cargo bench -p dsn-core --bench network [-- FRAMES] [--tier NAME|best|all] [--int8-dir DIR] [--int8-only] [--threads N]
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use dsn_blob::Rng;
 use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, DType, Executor, FloatKernels, Model, Parallel, Tier};
-use dsn_runtime::pool::WorkerPool;
+use dsn_core::pool::WorkerPool;
 
 /// Reads a file into 64-byte aligned blocks; returns them with the file's length.
 fn read_aligned(path: &Path) -> std::io::Result<(Vec<Block64>, usize)> {
@@ -24,27 +25,19 @@ fn read_aligned(path: &Path) -> std::io::Result<(Vec<Block64>, usize)> {
     Ok((blocks, bytes.len()))
 }
 
-/// A xorshift step.
-fn next(state: &mut u64) -> u64 {
-    *state ^= *state << 13;
-    *state ^= *state >> 7;
-    *state ^= *state << 17;
-    *state
-}
-
 /// Fills the input with seeded pixels: f32 in [0, 1), or RGB8 rows for the other dtypes.
 fn fill_input(exec: &mut Executor<'_, '_>, seed: u64) {
-    let mut rng = seed;
+    let mut rng = Rng::xorshift(seed);
     let meta = *exec.model().meta();
     let input = exec.model().tensor(meta.input_tensor as usize).expect("input tensor");
     if input.dtype == DType::F32 {
         for v in exec.input_f32_mut().unwrap() {
-            *v = (next(&mut rng) >> 40) as f32 / (1u64 << 24) as f32;
+            *v = (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
         }
     } else {
         let w = meta.input_width as usize;
         for y in 0..meta.input_height as usize {
-            let row: Vec<u8> = (0..3 * w).map(|_| next(&mut rng) as u8).collect();
+            let row: Vec<u8> = (0..3 * w).map(|_| rng.next_u64() as u8).collect();
             exec.write_input_row(y, &row).unwrap();
         }
     }

@@ -10,12 +10,18 @@
 //!   kernels that return the same bits, chosen once by CPU feature ([`Tier`], [`Int8Kernels`]).
 //!
 //! `unsafe` is denied crate-wide and allowed only in the SIMD modules (`kernels::x86`,
-//! `kernels::aarch64`), where every block states why it is sound.
+//! `kernels::aarch64`) and in one block of [`pool`] (the `std` feature), where every block states
+//! why it is sound.
+//!
+//! The `std` feature (off by default; the crate stays `no_std` without it) adds [`pool`]: worker
+//! threads that run a layer's parts on a hosted target ([`pool::WorkerPool`]).
 //!
 //! Layouts are `[H, W, C]`; units: disparity in 1/mm, rotations in radians, translations in mm.
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+#[cfg(feature = "std")]
+extern crate std;
 
 #[cfg(target_endian = "big")]
 compile_error!("dsn blobs are little endian and are read in place; big-endian targets are not supported");
@@ -28,6 +34,8 @@ pub mod exec;
 pub mod kernels;
 pub mod layer;
 pub mod parallel;
+#[cfg(feature = "std")]
+pub mod pool;
 pub mod tensor;
 mod validate;
 

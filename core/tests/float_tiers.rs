@@ -9,6 +9,7 @@
 //! A tier with float kernels the CPU should have is not skipped: when `/proc/cpuinfo` lists AVX-512
 //! F, BW, VL, VNNI and F16C, the AVX-512 tiers must carry the fast float kernels.
 
+use dsn_blob::Rng;
 use dsn_core::kernels::conv::{ConvGeometry, Source};
 use dsn_core::kernels::f16;
 use dsn_core::kernels::lstm;
@@ -18,33 +19,30 @@ use dsn_core::{Activation, FloatKernels, Tier};
 
 mod support;
 
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-    fn pick<T: Copy>(&mut self, v: &[T]) -> T {
-        v[self.below(v.len())]
-    }
-    fn unit(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-    }
+/// The float cases' draws on the shared generator (xorshift64, `Rng::xorshift`).
+trait Draw {
+    /// A uniform value in [-1, 1).
+    fn signed(&mut self) -> f32;
     /// Values of a kind: 0 plain in [-2, 2], 1 mostly +-0.0, 2 near the f16 limits (large,
     /// subnormal, infinities), 3 a mix.
+    fn value(&mut self, kind: usize) -> f32;
+    /// `n` values of `kind` ([`Draw::value`]) in `T`.
+    fn vec<T: FloatElem>(&mut self, n: usize, kind: usize) -> Vec<T>;
+    /// A fused activation; none one time in three.
+    fn act(&mut self) -> Activation;
+}
+
+impl Draw for Rng {
+    fn signed(&mut self) -> f32 {
+        self.unit() * 2.0 - 1.0
+    }
     fn value(&mut self, kind: usize) -> f32 {
         let special = [-0.0f32, 0.0, 65504.0, -65504.0, 6.0e-8, -6.0e-8, 6.1e-5, -1.0e-5, 1.0, -1.0, 60000.0, f32::INFINITY, f32::NEG_INFINITY];
         match kind {
-            0 => 2.0 * self.unit(),
+            0 => 2.0 * self.signed(),
             1 => {
                 if self.below(5) == 0 {
-                    self.unit()
+                    self.signed()
                 } else {
                     self.pick(&[-0.0f32, 0.0, -0.0])
                 }
@@ -53,14 +51,14 @@ impl Rng {
                 if self.below(3) == 0 {
                     self.pick(&special[..special.len() - 2])
                 } else {
-                    self.unit() * self.pick(&[1.0f32, 300.0, 1.0e-4, 65000.0])
+                    self.signed() * self.pick(&[1.0f32, 300.0, 1.0e-4, 65000.0])
                 }
             }
             _ => {
                 if self.below(6) == 0 {
                     self.pick(&special)
                 } else {
-                    self.unit() * 3.0
+                    self.signed() * 3.0
                 }
             }
         }
@@ -194,7 +192,7 @@ fn case<T: Pick>(rng: &mut Rng, tiers: &[FloatKernels], n: usize) {
 #[test]
 fn float_convs_match_scalar_f32() {
     let tiers = tiers();
-    let mut rng = Rng(0x1234_5678_9abc_def1);
+    let mut rng = Rng::xorshift(0x1234_5678_9abc_def1);
     for n in 0..600 {
         case::<f32>(&mut rng, &tiers, n);
     }
@@ -203,7 +201,7 @@ fn float_convs_match_scalar_f32() {
 #[test]
 fn float_convs_match_scalar_f16() {
     let tiers = tiers();
-    let mut rng = Rng(0x0fed_cba9_8765_4321);
+    let mut rng = Rng::xorshift(0x0fed_cba9_8765_4321);
     for n in 0..600 {
         case::<f16>(&mut rng, &tiers, n);
     }
@@ -255,14 +253,14 @@ fn shapes_are_checked_like_scalar() {
 #[test]
 fn conv_lstm_with_tier_gate_conv_matches() {
     let tiers = tiers();
-    let mut rng = Rng(77);
+    let mut rng = Rng::xorshift(77);
     for (hw, cx, ch, k) in [((5, 7), 3, 17, 3), ((4, 4), 20, 8, 3), ((3, 6), 1, 16, 1), ((6, 3), 9, 5, 5)] {
         let p = hw.0 * hw.1;
         let x: Vec<f16> = rng.vec(p * cx, 0);
         let h0: Vec<f16> = rng.vec(p * ch, 0);
         let c0: Vec<f16> = rng.vec(p * ch, 0);
         let wt: Vec<f16> = rng.vec(k * k * (cx + ch) * 4 * ch, 0);
-        let bias: Vec<f32> = (0..4 * ch).map(|_| rng.unit()).collect();
+        let bias: Vec<f32> = (0..4 * ch).map(|_| rng.signed()).collect();
         let step = |conv: Conv2dF<f16>| {
             let (mut h, mut c, mut gates) = (h0.clone(), c0.clone(), vec![f16::ZERO; 4 * p * ch]);
             lstm::conv_lstm_with(conv, &x, cx, &mut h, &mut c, ch, hw, k, &wt, &bias, &mut gates).unwrap();

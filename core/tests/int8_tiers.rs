@@ -8,6 +8,7 @@
 //! `DSN_EXPECT_TIERS` (a comma-separated list of tier names) name tiers that must be available, and
 //! the test fails if one is not. The tiers that ran are printed (`-- --nocapture`).
 
+use dsn_blob::Rng;
 use dsn_core::kernels::conv::ConvGeometry;
 use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS, LSTM_PARAMS};
 use dsn_core::kernels::packed::{pack_into, PackShape};
@@ -15,30 +16,23 @@ use dsn_core::{Activation, Int8Kernels, Tier};
 
 mod support;
 
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-    fn range(&mut self, lo: i64, hi: i64) -> i64 {
-        lo + (self.next() % (hi - lo + 1) as u64) as i64
-    }
-    fn pick<T: Copy>(&mut self, v: &[T]) -> T {
-        v[self.below(v.len())]
-    }
+/// The int8 cases' draws on the shared generator (xorshift64, `Rng::xorshift`).
+trait Draw {
     /// int8 activations: uniform, or (one case in four) mostly the extremes.
+    fn acts(&mut self, n: usize) -> Vec<i8>;
+    /// Weights in [-127, 127]; one case in four mostly +-127; `allow_min` adds some -128.
+    fn weights(&mut self, n: usize, allow_min: bool) -> Vec<i8>;
+    /// A zero point: -128 or 127 one time in four each, else uniform.
+    fn zero_point(&mut self) -> i32;
+    /// A multiplier near `target` (times a factor in [0.25, 4]).
+    fn mult(&mut self, target: f64) -> Multiplier;
+}
+
+impl Draw for Rng {
     fn acts(&mut self, n: usize) -> Vec<i8> {
         let extreme = self.below(4) == 0;
-        (0..n).map(|_| if extreme && self.below(2) == 0 { self.pick(&[-128i8, 127]) } else { self.next() as i8 }).collect()
+        (0..n).map(|_| if extreme && self.below(2) == 0 { self.pick(&[-128i8, 127]) } else { self.next_u64() as i8 }).collect()
     }
-    /// Weights in [-127, 127]; one case in four mostly +-127; `allow_min` adds some -128.
     fn weights(&mut self, n: usize, allow_min: bool) -> Vec<i8> {
         let extreme = self.below(4) == 0;
         (0..n)
@@ -60,7 +54,6 @@ impl Rng {
             _ => self.range(-128, 127) as i32,
         }
     }
-    /// A multiplier near `target` (times a factor in [0.25, 4]).
     fn mult(&mut self, target: f64) -> Multiplier {
         let f = 2f64.powf(self.range(-200, 200) as f64 / 100.0);
         Multiplier::from_real(target * f).unwrap_or(Multiplier { m: 1 << 30, shift: 0 })
@@ -209,7 +202,7 @@ fn run_conv_case(rng: &mut Rng, c: &ConvCase, tiers: &[Int8Kernels], label: &str
 #[test]
 fn conv_tiers_match_scalar() {
     let tiers = tiers();
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut rng = Rng::xorshift(0x9E37_79B9_7F4A_7C15);
     for case in 0..600 {
         let c = random_conv(&mut rng);
         run_conv_case(&mut rng, &c, &tiers, &format!("case {case}"));
@@ -219,7 +212,7 @@ fn conv_tiers_match_scalar() {
 #[test]
 fn conv_tiers_match_scalar_on_wide_rows_and_past_limits() {
     let tiers = tiers();
-    let mut rng = Rng(12345);
+    let mut rng = Rng::xorshift(12345);
     let cases = [
         // Rows wider than one stack buffer: several strips per output row.
         ConvCase { h: 3, w: 300, cin: 64, cout: 20, k: 3, s: 1, p: 1, transposed: false, out_hw: (3, 300) },
@@ -251,7 +244,7 @@ fn conv_tiers_match_scalar_on_wide_rows_and_past_limits() {
 #[test]
 fn lstm_tiers_match_scalar() {
     let tiers = tiers();
-    let mut rng = Rng(0xD1B5_4A32_D192_ED03);
+    let mut rng = Rng::xorshift(0xD1B5_4A32_D192_ED03);
     for case in 0..202 {
         let (mut h, mut w) = (rng.range(1, 9) as usize, rng.pick(&[1usize, 2, 3, 6, 8, 11]));
         let mut cx = rng.pick(&[1usize, 3, 4, 5, 8, 16, 17, 33, 64]);
@@ -263,7 +256,7 @@ fn lstm_tiers_match_scalar() {
         }
         let x = rng.acts(h * w * cx);
         let h0 = rng.acts(h * w * ch);
-        let c0: Vec<i16> = (0..h * w * ch).map(|_| rng.next() as i16 >> rng.below(8)).collect();
+        let c0: Vec<i16> = (0..h * w * ch).map(|_| rng.next_u64() as i16 >> rng.below(8)).collect();
         let wt = rng.weights(k * k * (cx + ch) * 4 * ch, false);
         let (zp_x, zp_h) = (rng.zero_point(), rng.zero_point());
         let tx = 8000.0 / (74.0 * 73.0 * ((k * k * cx) as f64).sqrt());
@@ -309,7 +302,7 @@ fn lstm_tiers_match_scalar() {
 #[test]
 fn disparity_tiers_match_scalar() {
     let tiers = tiers();
-    let mut rng = Rng(77);
+    let mut rng = Rng::xorshift(77);
     for case in 0..150 {
         let (h, w) = (rng.range(1, 10) as usize, rng.pick(&[1usize, 2, 5, 16, 17, 40]));
         let cin = rng.pick(&[1usize, 3, 4, 8, 16, 19, 32]);
@@ -363,7 +356,7 @@ fn tiers_check_shapes_like_scalar() {
 #[test]
 fn output_steps_outside_the_fast_path() {
     let tiers = tiers();
-    let mut rng = Rng(4242);
+    let mut rng = Rng::xorshift(4242);
     for case in 0..120 {
         let c = random_conv(&mut rng);
         let x = rng.acts(c.h * c.w * c.cin);
@@ -395,7 +388,7 @@ fn output_steps_outside_the_fast_path() {
         let (h, w, cx, ch, k) = (rng.range(1, 5) as usize, rng.range(1, 7) as usize, rng.range(1, 20) as usize, rng.range(1, 12) as usize, rng.pick(&[1usize, 3]));
         let x = rng.acts(h * w * cx);
         let h0 = rng.acts(h * w * ch);
-        let c0: Vec<i16> = (0..h * w * ch).map(|_| rng.next() as i16).collect();
+        let c0: Vec<i16> = (0..h * w * ch).map(|_| rng.next_u64() as i16).collect();
         let wt = rng.weights(k * k * (cx + ch) * 4 * ch, false);
         let mut params = Vec::new();
         for _ in 0..4 * ch {
@@ -423,7 +416,7 @@ fn output_steps_outside_the_fast_path() {
 #[test]
 fn concat_tiers_match_scalar() {
     let tiers = tiers();
-    let mut rng = Rng(31337);
+    let mut rng = Rng::xorshift(31337);
     for case in 0..300 {
         let pixels = rng.range(0, 40) as usize;
         let (ca, cb) = (rng.range(0, 20) as usize, rng.range(0, 20) as usize);
@@ -455,7 +448,7 @@ fn concat_tiers_match_scalar() {
 #[test]
 fn conv_tiers_match_scalar_on_other_geometries() {
     let tiers = tiers();
-    let mut rng = Rng(0x5EED_F0DD);
+    let mut rng = Rng::xorshift(0x5EED_F0DD);
     let geoms = [(1usize, 2usize, 0usize, true), (2, 2, 0, true), (4, 2, 1, true), (5, 2, 2, true), (3, 3, 1, true), (5, 3, 0, true), (7, 2, 3, true), (2, 1, 0, false), (4, 3, 1, false), (7, 3, 2, false), (5, 2, 0, false)];
     for case in 0..120 {
         let (k, s, p, transposed) = rng.pick(&geoms);

@@ -1,19 +1,13 @@
 //! Bands of output rows, run through a `Parallel` on several threads, give the whole layer's bits:
 //! every tier's row kernels (conv, transposed conv, ConvLSTM gates, disparity head) split into 1 to
-//! 7 bands and run on the runtime's worker pool (`dsn_runtime::pool::WorkerPool`) equal the scalar
+//! 7 bands and run on the core's worker pool (`dsn_core::pool::WorkerPool`) equal the scalar
 //! whole-layer reference.
 
+use dsn_blob::Rng;
 use dsn_core::kernels::conv::ConvGeometry;
 use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS, LSTM_PARAMS};
 use dsn_core::{Activation, Int8Kernels, Parallel, Sequential, Tier};
-use dsn_runtime::pool::WorkerPool as Pool;
-
-fn rng(state: &mut u64) -> u64 {
-    *state ^= *state << 13;
-    *state ^= *state >> 7;
-    *state ^= *state << 17;
-    *state
-}
+use dsn_core::pool::WorkerPool as Pool;
 
 /// Runs `f(y0, band)` for `parts` bands of `rows` rows of `row_len` elements of `out` on `par`.
 fn bands<T: Send>(par: &dyn Parallel, rows: usize, row_len: usize, parts: usize, out: &mut [T], f: &(dyn Fn(usize, &mut [T]) + Sync)) {
@@ -33,27 +27,27 @@ fn tiers() -> Vec<Int8Kernels> {
 #[test]
 fn conv_bands_on_threads_equal_the_whole_layer() {
     let pools: Vec<Pool> = (1..=4).map(Pool::new).collect();
-    let mut s = 0xA5A5_1234u64;
+    let mut s = Rng::xorshift(0xA5A5_1234);
     for case in 0..80 {
-        let transposed = rng(&mut s).is_multiple_of(3);
-        let (h, w) = (1 + (rng(&mut s) % 11) as usize, 1 + (rng(&mut s) % 13) as usize);
-        let cin = 1 + (rng(&mut s) % 40) as usize;
-        let cout = 1 + (rng(&mut s) % 70) as usize;
+        let transposed = s.next_u64().is_multiple_of(3);
+        let (h, w) = (1 + (s.next_u64() % 11) as usize, 1 + (s.next_u64() % 13) as usize);
+        let cin = 1 + (s.next_u64() % 40) as usize;
+        let cout = 1 + (s.next_u64() % 70) as usize;
         let (k, st, p, out_hw) = if transposed {
             (3, 2, 1, (2 * h, 2 * w))
         } else {
-            let k = [1, 3, 5][(rng(&mut s) % 3) as usize];
-            let st = 1 + (rng(&mut s) % 2) as usize;
+            let k = [1, 3, 5][(s.next_u64() % 3) as usize];
+            let st = 1 + (s.next_u64() % 2) as usize;
             let p = k / 2;
             (k, st, p, ((h + 2 * p - k) / st + 1, (w + 2 * p - k) / st + 1))
         };
-        let x: Vec<i8> = (0..h * w * cin).map(|_| rng(&mut s) as i8).collect();
-        let wt: Vec<i8> = (0..k * k * cin * cout).map(|_| ((rng(&mut s) % 255) as i32 - 127) as i8).collect();
+        let x: Vec<i8> = (0..h * w * cin).map(|_| s.next_u64() as i8).collect();
+        let wt: Vec<i8> = (0..k * k * cin * cout).map(|_| ((s.next_u64() % 255) as i32 - 127) as i8).collect();
         let m = Multiplier::from_real(40.0 / (74.0 * 73.0 * ((k * k * cin) as f64).sqrt())).unwrap();
-        let params: Vec<i32> = (0..cout).flat_map(|_| [(rng(&mut s) % 2001) as i32 - 1000, m.m, m.shift, m.m, m.shift - 3]).collect();
+        let params: Vec<i32> = (0..cout).flat_map(|_| [(s.next_u64() % 2001) as i32 - 1000, m.m, m.shift, m.m, m.shift - 3]).collect();
         assert_eq!(params.len(), cout * CONV_PARAMS);
         let g = ConvGeometry { in_hw: (h, w), out_hw, kernel: k, stride: st, pad: p, cout, act: Activation::LeakyRelu(0.1) };
-        let src = QSource { data: &x, channels: cin, zero_point: (rng(&mut s) % 256) as i32 - 128 };
+        let src = QSource { data: &x, channels: cin, zero_point: (s.next_u64() % 256) as i32 - 128 };
         let n = out_hw.0 * out_hw.1 * cout;
         let mut want = vec![0i8; n];
         (Int8Kernels::SCALAR.conv2d)(src, &g, transposed, &wt, &params, 7, &mut want).unwrap();
@@ -71,16 +65,16 @@ fn conv_bands_on_threads_equal_the_whole_layer() {
 #[test]
 fn lstm_and_disparity_bands_on_threads_equal_the_whole_layer() {
     let pool = Pool::new(3);
-    let mut s = 99u64;
+    let mut s = Rng::xorshift(99);
     for case in 0..40 {
-        let (h, w) = (1 + (rng(&mut s) % 9) as usize, 1 + (rng(&mut s) % 9) as usize);
-        let (cx, ch, k) = (1 + (rng(&mut s) % 20) as usize, 1 + (rng(&mut s) % 12) as usize, [1, 3][(rng(&mut s) % 2) as usize]);
-        let x: Vec<i8> = (0..h * w * cx).map(|_| rng(&mut s) as i8).collect();
-        let h0: Vec<i8> = (0..h * w * ch).map(|_| rng(&mut s) as i8).collect();
-        let wt: Vec<i8> = (0..k * k * (cx + ch) * 4 * ch).map(|_| ((rng(&mut s) % 255) as i32 - 127) as i8).collect();
+        let (h, w) = (1 + (s.next_u64() % 9) as usize, 1 + (s.next_u64() % 9) as usize);
+        let (cx, ch, k) = (1 + (s.next_u64() % 20) as usize, 1 + (s.next_u64() % 12) as usize, [1, 3][(s.next_u64() % 2) as usize]);
+        let x: Vec<i8> = (0..h * w * cx).map(|_| s.next_u64() as i8).collect();
+        let h0: Vec<i8> = (0..h * w * ch).map(|_| s.next_u64() as i8).collect();
+        let wt: Vec<i8> = (0..k * k * (cx + ch) * 4 * ch).map(|_| ((s.next_u64() % 255) as i32 - 127) as i8).collect();
         let mx = Multiplier::from_real(8000.0 / (74.0 * 73.0 * ((k * k * cx) as f64).sqrt())).unwrap();
         let mh = Multiplier::from_real(8000.0 / (74.0 * 73.0 * ((k * k * ch) as f64).sqrt())).unwrap();
-        let mut params: Vec<i32> = (0..4 * ch).flat_map(|_| [(rng(&mut s) % 20001) as i32 - 10000, mx.m, mx.shift, 0, mh.m, mh.shift]).collect();
+        let mut params: Vec<i32> = (0..4 * ch).flat_map(|_| [(s.next_u64() % 20001) as i32 - 10000, mx.m, mx.shift, 0, mh.m, mh.shift]).collect();
         let mo = Multiplier::from_real(2f64.powi(-30) * 100.0).unwrap();
         params.extend_from_slice(&[mo.m, mo.shift, 11, 0, 0, 0]);
         assert_eq!(params.len(), (4 * ch + 1) * LSTM_PARAMS);

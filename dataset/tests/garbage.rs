@@ -3,23 +3,10 @@
 mod common;
 
 use common::*;
+use dsn_blob::Rng;
 use dsn_dataset::{open, Intrinsics, Options};
 use std::fs;
 use std::path::{Path, PathBuf};
-
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-}
 
 const TOKENS: [&str; 12] = [
     "nan",
@@ -41,7 +28,7 @@ fn mutate(rng: &mut Rng, bytes: &[u8]) -> Vec<u8> {
     match rng.below(6) {
         0 if !b.is_empty() => {
             let i = rng.below(b.len());
-            b[i] = rng.next() as u8;
+            b[i] = rng.next_u64() as u8;
         }
         1 => {
             let i = rng.below(b.len() + 1);
@@ -106,7 +93,7 @@ fn hammer(dir: &Path, rounds: usize, seed: u64) {
         ..Options::default()
     };
     let all = files(dir);
-    let mut rng = Rng(seed);
+    let mut rng = Rng::xorshift(seed);
     for _ in 0..rounds {
         let f = &all[rng.below(all.len())];
         let orig = fs::read(f).unwrap();

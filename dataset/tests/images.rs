@@ -4,6 +4,7 @@
 mod common;
 
 use common::*;
+use dsn_blob::Rng;
 use dsn_dataset::{decode_image, encode_rgb_png};
 use png::{BitDepth, ColorType};
 use std::path::Path;
@@ -115,13 +116,8 @@ fn damaged_bytes_never_panic() {
         gray16_png(16, 12, &(0..192).map(|v| v * 300).collect::<Vec<u16>>()),
         jpeg_rgb(16, 12, &rgb, 80),
     ];
-    let mut seed = 0x1234_5678u64;
-    let mut next = || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        seed
-    };
+    let mut rng = Rng::xorshift(0x1234_5678);
+    let mut next = || rng.next_u64();
     for s in &samples {
         for cut in 0..s.len() {
             let _ = decode_image(p(), &s[..cut]);

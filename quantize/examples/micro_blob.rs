@@ -9,13 +9,8 @@ fn main() -> anyhow::Result<()> {
     let dir = Path::new(&dir);
     std::fs::create_dir_all(dir)?;
     // Calibration: two seeded 8 x 8 sequences of three frames.
-    let mut state = 0x2545_f491_u64;
-    let mut byte = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 32) as u8
-    };
+    let mut rng = dsn_blob::Rng::xorshift(0x2545_f491);
+    let mut byte = move || (rng.next_u64() >> 32) as u8;
     let seqs: Vec<Vec<Vec<u8>>> = (0..2).map(|_| (0..3).map(|_| (0..8 * 8 * 3).map(|_| byte()).collect()).collect()).collect();
     let micro = dsn_quantize::micro::micro_blob();
     let f16 = dsn_quantize::micro::micro_blob_f16();

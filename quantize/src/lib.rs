@@ -3,22 +3,20 @@
 //!
 //! Pipeline: [`onnx_import::import`] (ONNX through tract-onnx to the [`ir::Graph`]) ->
 //! [`plan::plan`] (arena offsets) -> [`write::write_f32`] (bytes, verified by parsing them back).
+//! The IR, the planner and the writer live in [`dsn_blob`] (no tract) and are re-exported here.
 
 pub mod calib;
 pub mod data;
 pub mod inspect;
 pub mod int8;
-pub mod ir;
 pub mod micro;
 pub mod onnx_import;
-pub mod plan;
 pub mod progress;
 pub mod verify;
-pub mod write;
 
 use std::path::Path;
 
-pub use write::AlignedBlob;
+pub use dsn_blob::{ir, plan, write, write_f16, AlignedBlob};
 
 /// Output precision of a conversion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -52,12 +50,6 @@ pub fn convert(onnx: &Path, precision: TargetPrecision, intrinsics: Option<[f32;
 pub fn convert_int8(onnx: &Path, intrinsics: Option<[f32; 4]>, sequences: &[int8::Sequence]) -> anyhow::Result<Vec<u8>> {
     let graph = onnx_import::import(onnx, intrinsics)?;
     int8::write_int8_blob(&graph, sequences)
-}
-
-/// The f16 blob of an IR graph: every layer f16, arena tensors and weights f16, biases f32.
-pub fn write_f16(graph: &ir::Graph) -> Result<Vec<u8>, write::WriteError> {
-    let plan = plan::plan_sized(graph, &|t| graph.tensors[t].shape.iter().product::<usize>() * 2);
-    write::write_float(graph, &plan, dsn_core::Precision::F16)
 }
 
 /// Writes one RGB8 frame `[H, W, 3]` at the model's input size into `exec`'s input and runs one

@@ -1,8 +1,7 @@
 //! The frame pipeline around [`dsn_core`]: camera pixels in, depth in millimetres and a camera
-//! trajectory out. `#![no_std]`, no allocation, no `unsafe` without the `std` feature, which adds a clock
+//! trajectory out. `#![no_std]`, no allocation, no `unsafe`; the `std` feature adds a clock
 //! ([`StdClock`]), owned aligned buffers ([`owned::AlignedBuf`]) and [`pool::WorkerPool`], worker
-//! threads for the core's layer parts (its one `unsafe` block hands the borrowed tasks of a run to
-//! threads started once; see [`pool`]).
+//! threads for the core's layer parts (dsn-core's `pool` module, re-exported).
 //!
 //! The per-frame work is one type, [`Pipeline`]:
 //!
@@ -58,7 +57,7 @@ pub mod owned;
 pub mod pipeline;
 pub mod policy;
 #[cfg(feature = "std")]
-pub mod pool;
+pub use dsn_core::pool;
 pub mod resize;
 pub mod se3;
 pub mod timing;

@@ -3,22 +3,9 @@
 mod common;
 
 use common::{arena, blob_bytes, TinyNet};
+use dsn_blob::Rng;
 use dsn_core::{as_bytes_mut, Model};
 use dsn_runtime::{Config, FovConfig, Frame, Intrinsics, Pipeline, PixelFormat, RuntimeError};
-
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n.max(1)
-    }
-}
 
 const FORMATS: [PixelFormat; 6] = [
     PixelFormat::Yuyv,
@@ -44,13 +31,13 @@ fn random_frames_never_panic_and_never_change_state_when_refused() {
     cfg.fov = FovConfig::default();
     let mut mem = arena(Pipeline::arena_len(&model, &cfg).unwrap());
     let mut p = Pipeline::new(&model, cfg, as_bytes_mut(&mut mem)).unwrap();
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut rng = Rng::xorshift(0x9E37_79B9_7F4A_7C15);
     let buf: Vec<u8> = (0..128 * 96 * 3 + 4096)
         .map(|i| (i * 31 % 251) as u8)
         .collect();
     let mut accepted = 0;
     for _ in 0..3000 {
-        let format = FORMATS[rng.below(6) as usize];
+        let format = FORMATS[rng.below(6)];
         // Mostly near the configured size, sometimes anything.
         let (w, h) = if rng.below(3) == 0 {
             (rng.below(300) as u32, rng.below(300) as u32)
@@ -58,9 +45,9 @@ fn random_frames_never_panic_and_never_change_state_when_refused() {
             (128 + rng.below(3) as u32 - 1, 96 + rng.below(3) as u32 - 1)
         };
         let stride = (w as usize * format.bytes_per_pixel())
-            .saturating_add(rng.below(9) as usize)
-            .saturating_sub(rng.below(2) as usize);
-        let len = rng.below(buf.len() as u64 + 1) as usize;
+            .saturating_add(rng.below(9))
+            .saturating_sub(rng.below(2));
+        let len = rng.below(buf.len() + 1);
         let Ok(frame) = Frame::new(format, w, h, stride, &buf[..len]) else {
             continue;
         };
@@ -107,15 +94,15 @@ fn random_snapshots_are_refused_without_change() {
         .unwrap();
     let mut good = vec![0u8; p.snapshot_len()];
     p.snapshot(&mut good).unwrap();
-    let mut rng = Rng(42);
+    let mut rng = Rng::xorshift(42);
     for i in 0..500 {
         let mut s = good.clone();
         // Flip one to four bytes anywhere, or truncate.
         if i % 10 == 0 {
-            s.truncate(rng.below(s.len() as u64) as usize);
+            s.truncate(rng.below(s.len()));
         } else {
             for _ in 0..1 + rng.below(4) {
-                let k = rng.below(s.len() as u64) as usize;
+                let k = rng.below(s.len());
                 s[k] ^= 1 + rng.below(255) as u8;
             }
         }

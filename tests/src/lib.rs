@@ -67,31 +67,9 @@ pub fn temp_dir(name: &str) -> std::path::PathBuf {
     d
 }
 
-/// A small seeded generator (xorshift64*), so the suites need no extra dependency and never change
-/// their inputs between runs or machines.
-pub struct Rng(u64);
-
-impl Rng {
-    /// A generator from a seed.
-    pub fn new(seed: u64) -> Rng {
-        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
-    }
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    /// A uniform value in [0, 1).
-    pub fn unit(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-    /// A uniform byte.
-    pub fn byte(&mut self) -> u8 {
-        (self.next_u64() >> 56) as u8
-    }
-}
+/// The seeded generator of every crate's tests (xorshift64* through [`Rng::new`], the stream the
+/// numpy digests record).
+pub use dsn_blob::Rng;
 
 /// What one engine produced over a sequence: per frame the disparity, pose and every state tensor
 /// (dequantized or widened to f32).

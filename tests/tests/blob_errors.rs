@@ -1,6 +1,10 @@
 //! Malformed blobs: every way of damaging a valid blob gives its typed error and never a panic.
-//! Offsets used here are those of docs/blob-format.md.
+//! Offsets used here are those of docs/blob-format.md (the header's from `dsn_blob::layout`).
 
+use dsn_blob::layout::{
+    layer_record, put_u16, put_u32, reseal, tensor_record, u32_at, CRC32, HEADER_LEN, LAYERS_OFFSET, LAYER_COUNT, PERSISTENT_LEN, RESERVED, SCRATCH_LEN, TENSORS_OFFSET, TENSOR_COUNT, TOTAL_LEN,
+    VERSION, WEIGHTS_OFFSET,
+};
 use dsn_core::{BlobError, Executor, Model};
 use dsn_quantize::{convert, AlignedBlob, TargetPrecision};
 use dsn_tests::{onnx, Rng};
@@ -14,41 +18,8 @@ fn parse(bytes: &[u8]) -> Result<(), BlobError> {
     Model::parse(b.bytes()).map(|_| ())
 }
 
-fn u32_at(b: &[u8], o: usize) -> u32 {
-    u32::from_le_bytes(b[o..o + 4].try_into().unwrap())
-}
-
-fn put_u32(b: &mut [u8], o: usize, v: u32) {
-    b[o..o + 4].copy_from_slice(&v.to_le_bytes());
-}
-
-fn put_u16(b: &mut [u8], o: usize, v: u16) {
-    b[o..o + 2].copy_from_slice(&v.to_le_bytes());
-}
-
-/// Recomputes the header CRC so that the damage is seen by the structural checks.
-fn fix_crc(b: &mut [u8]) {
-    let crc = dsn_core::crc32::crc32(&b[128..]);
-    put_u32(b, 20, crc);
-}
-
-// Header field offsets.
-const TOTAL_LEN: usize = 16;
-const TENSORS_OFFSET: usize = 32;
-const TENSOR_COUNT: usize = 36;
-const LAYERS_OFFSET: usize = 40;
-const WEIGHTS_OFFSET: usize = 56;
-const PERSISTENT_LEN: usize = 64;
-const SCRATCH_LEN: usize = 68;
-const META: usize = 128;
-
-fn tensor_rec(b: &[u8], i: usize) -> usize {
-    u32_at(b, TENSORS_OFFSET) as usize + 40 * i
-}
-
-fn layer_rec(b: &[u8], i: usize) -> usize {
-    u32_at(b, LAYERS_OFFSET) as usize + 40 * i
-}
+/// The metadata follows the header in every written blob.
+const META: usize = HEADER_LEN;
 
 #[test]
 fn valid_blob_parses() {
@@ -73,7 +44,7 @@ fn truncated_at_many_offsets() {
     for off in [256, 1024, 4096, b.len() / 2, b.len() - 64] {
         let mut t = b[..off].to_vec();
         put_u32(&mut t, TOTAL_LEN, off as u32);
-        fix_crc(&mut t);
+        reseal(&mut t);
         let e = parse(&t).unwrap_err();
         assert!(matches!(e, BlobError::BadSection { .. }), "consistent truncation at {off}: {e:?}");
     }
@@ -83,7 +54,7 @@ fn truncated_at_many_offsets() {
 fn checksum_magic_version_alignment() {
     let b = tiny();
     let mut t = b.clone();
-    t[20] ^= 1;
+    t[CRC32] ^= 1;
     assert!(matches!(parse(&t), Err(BlobError::BadChecksum { .. })));
     let mut t = b.clone();
     let last = t.len() - 100;
@@ -93,7 +64,7 @@ fn checksum_magic_version_alignment() {
     t[0] = b'X';
     assert_eq!(parse(&t), Err(BlobError::BadMagic));
     let mut t = b.clone();
-    put_u32(&mut t, 8, 2);
+    put_u32(&mut t, VERSION, 2);
     assert_eq!(parse(&t), Err(BlobError::UnsupportedVersion(2)));
     // The same valid bytes one byte past an aligned address.
     let mut buf = vec![dsn_core::Block64::default(); dsn_core::blocks_for(b.len() + 1)];
@@ -108,13 +79,13 @@ fn sections_out_of_range() {
     for (field, value) in [(WEIGHTS_OFFSET, u32::MAX - 10), (WEIGHTS_OFFSET, 100), (TENSORS_OFFSET, 64), (TENSOR_COUNT, 1 << 30), (LAYERS_OFFSET, u32::MAX)] {
         let mut t = b.clone();
         put_u32(&mut t, field, value);
-        fix_crc(&mut t);
+        reseal(&mut t);
         let e = parse(&t).unwrap_err();
         assert!(matches!(e, BlobError::BadSection { .. }), "field {field} = {value}: {e:?}");
     }
     let mut t = b.clone();
-    t[100] = 1; // reserved header byte
-    fix_crc(&mut t);
+    t[RESERVED + 28] = 1; // reserved header byte
+    reseal(&mut t);
     assert!(matches!(parse(&t), Err(BlobError::BadSection { .. })));
 }
 
@@ -124,31 +95,31 @@ fn tensors_out_of_range() {
     let bad_tensor = |edit: &dyn Fn(&mut Vec<u8>)| {
         let mut t = b.clone();
         edit(&mut t);
-        fix_crc(&mut t);
+        reseal(&mut t);
         parse(&t).unwrap_err()
     };
     // Offset past the region.
     let e = bad_tensor(&|t| {
-        let r = tensor_rec(t, 3);
+        let r = tensor_record(t, 3);
         put_u32(t, r + 12, 0x7FFF_FFC0)
     });
     assert!(matches!(e, BlobError::BadTensor { index: 3, .. }), "{e:?}");
     // Unaligned offset.
     let e = bad_tensor(&|t| {
-        let r = tensor_rec(t, 3);
+        let r = tensor_record(t, 3);
         put_u32(t, r + 12, 4)
     });
     assert!(matches!(e, BlobError::BadTensor { index: 3, .. }), "{e:?}");
     // A dimension changed without its length.
     let e = bad_tensor(&|t| {
-        let r = tensor_rec(t, 7);
+        let r = tensor_record(t, 7);
         put_u16(t, r + 4, 999)
     });
     assert!(matches!(e, BlobError::BadTensor { index: 7, .. }), "{e:?}");
     // A zero dimension; an unknown dtype; an unknown region.
     for (at, v) in [(4usize, 0u8), (1, 9), (0, 7)] {
         let e = bad_tensor(&|t| {
-            let r = tensor_rec(t, 5);
+            let r = tensor_record(t, 5);
             t[r + at] = v;
             if at == 4 {
                 t[r + 5] = 0;
@@ -167,7 +138,7 @@ fn tensors_out_of_range() {
         let m = Model::parse(aligned.bytes()).unwrap();
         // The output of the first conv: [96, 128, 8] -> [96, 64, 16] keeps the byte length.
         let l = m.layer(0).unwrap();
-        let r = tensor_rec(t, l.outputs[0] as usize);
+        let r = tensor_record(t, l.outputs[0] as usize);
         put_u16(t, r + 6, 64);
         put_u16(t, r + 8, 16);
     });
@@ -178,8 +149,8 @@ fn tensors_out_of_range() {
         let m = Model::parse(aligned.bytes()).unwrap();
         let l = m.layer(1).unwrap();
         let (x, y) = (l.inputs[0] as usize, l.outputs[0] as usize);
-        let off = u32_at(t, tensor_rec(t, x) + 12);
-        let r = tensor_rec(t, y);
+        let off = u32_at(t, tensor_record(t, x) + 12);
+        let r = tensor_record(t, y);
         put_u32(t, r + 12, off);
     });
     assert!(matches!(e, BlobError::Aliasing { .. }), "{e:?}");
@@ -191,49 +162,49 @@ fn layers_and_meta_out_of_range() {
     let edited = |edit: &dyn Fn(&mut Vec<u8>)| {
         let mut t = b.clone();
         edit(&mut t);
-        fix_crc(&mut t);
+        reseal(&mut t);
         parse(&t).unwrap_err()
     };
     type Edit = Box<dyn Fn(&mut Vec<u8>)>;
     let cases: Vec<(&str, Edit)> = vec![
         ("unknown op", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             t[r] = 99
         })),
         ("unknown precision", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             t[r + 1] = 9
         })),
         ("precision code 3 (none such)", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             t[r + 1] = 3
         })),
         ("int8 layer over f32 tensors", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             t[r + 1] = 1
         })),
         ("f16 layer over f32 tensors", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             t[r + 1] = 2
         })),
         ("input index out of range", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             put_u16(t, r + 8, 60000)
         })),
         ("kernel 4", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             t[r + 3] = 4
         })),
         ("stride 3", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             t[r + 4] = 3
         })),
         ("weight slot emptied", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             put_u16(t, r + 20, 0xFFFF)
         })),
         ("reads its own output", Box::new(|t: &mut Vec<u8>| {
-            let r = layer_rec(t, 2);
+            let r = layer_record(t, 2);
             let out = u16::from_le_bytes([t[r + 16], t[r + 17]]);
             put_u16(t, r + 8, out)
         })),
@@ -267,7 +238,7 @@ fn random_table_damage_never_panics() {
             let at = (rng.next_u64() as usize) % tables_end;
             t[at] = rng.byte();
         }
-        fix_crc(&mut t);
+        reseal(&mut t);
         let blob = AlignedBlob::from_bytes(&t);
         if let Ok(m) = Model::parse(blob.bytes()) {
             parsed += 1;
@@ -294,18 +265,18 @@ fn packed_weight_records() {
     let path = dsn_tests::data_dir().join("tiny-int8.dsn");
     let b = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     parse(&b).unwrap();
-    let layers = u32_at(&b, 44) as usize;
-    let packed: Vec<usize> = (0..layers).filter(|&i| b[layer_rec(&b, i) + 6] & 1 != 0).collect();
+    let layers = u32_at(&b, LAYER_COUNT) as usize;
+    let packed: Vec<usize> = (0..layers).filter(|&i| b[layer_record(&b, i) + 6] & 1 != 0).collect();
     assert!(!packed.is_empty(), "tests/data/tiny-int8.dsn has no packed layer");
     let unpacked = (0..layers).find(|i| !packed.contains(i)).unwrap();
     let i = packed[0];
     let edited = |edit: &dyn Fn(&mut Vec<u8>)| {
         let mut t = b.clone();
         edit(&mut t);
-        fix_crc(&mut t);
+        reseal(&mut t);
         parse(&t)
     };
-    let r = layer_rec(&b, i);
+    let r = layer_record(&b, i);
     let pk = u16::from_le_bytes([b[r + 34], b[r + 35]]);
     let wt = u16::from_le_bytes([b[r + 20], b[r + 21]]);
     type Edit = Box<dyn Fn(&mut Vec<u8>)>;
@@ -315,14 +286,14 @@ fn packed_weight_records() {
         ("packed index out of range", i, Box::new(move |t: &mut Vec<u8>| put_u16(t, r + 34, 60000))),
         ("packed index at the plain weights", i, Box::new(move |t: &mut Vec<u8>| put_u16(t, r + 34, wt))),
         ("tile count off by one", i, Box::new(move |t: &mut Vec<u8>| {
-            let tr = tensor_rec(t, pk as usize);
+            let tr = tensor_record(t, pk as usize);
             let n = u16::from_le_bytes([t[tr + 8], t[tr + 9]]);
             put_u16(t, tr + 8, n - 1);
             let len = u32_at(t, tr + 16);
             put_u32(t, tr + 16, len - 1024);
         })),
         ("packed weights on another layer", unpacked, Box::new(move |t: &mut Vec<u8>| {
-            let ru = layer_rec(t, unpacked);
+            let ru = layer_record(t, unpacked);
             t[ru + 6] = 1;
             put_u16(t, ru + 34, pk);
         })),
@@ -334,7 +305,7 @@ fn packed_weight_records() {
     // Without the flags the blob still parses and reads only the plain weights.
     edited(&|t| {
         for &j in &packed {
-            let rj = layer_rec(t, j);
+            let rj = layer_record(t, j);
             t[rj + 6] = 0;
         }
     })

@@ -2,6 +2,7 @@
 //! returns every frame's output and state bytes, and the host's CPU flags.
 #![allow(dead_code)] // each test binary uses its own part
 
+use dsn_blob::Rng;
 use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, Executor, Model, Tier};
 
 /// A file of `tests/data`.
@@ -39,15 +40,13 @@ pub fn run_frames(blob: &str, frames: usize, tier: Tier) -> Vec<Vec<u8>> {
     let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
     exec.set_tier(tier).unwrap();
     let (h, w) = (model.meta().input_height as usize, model.meta().input_width as usize);
-    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rng = Rng::xorshift(0x9e37_79b9_7f4a_7c15);
     let mut row = vec![0u8; 3 * w];
     let mut out = vec![];
     for t in 0..frames {
         for y in 0..h {
             for (x, px) in row.chunks_exact_mut(3).enumerate() {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
+                let state = rng.next_u64();
                 let base = ((x + 3 * t) * 255 / w) as u8 / 2 + (y * 255 / h) as u8 / 3;
                 for (c, v) in px.iter_mut().enumerate() {
                     *v = base.wrapping_add((state >> (8 * c)) as u8 & 31);

@@ -1,18 +1,13 @@
-//! Shared test helpers: a small recurrent network written as a real blob (so the pipeline runs on
-//! the actual core), a float reference of that network, and plain pixel-format encoders.
+//! Shared test helpers: a small recurrent network written as a real blob by `dsn_blob` (so the
+//! pipeline runs on the actual core), a float reference of that network, and plain pixel-format
+//! encoders.
 #![allow(dead_code)]
 
-use dsn_core::blob::{Header, Meta, ALIGN, HEADER_LEN, META_LEN, VERSION};
-use dsn_core::layer::{LAYER_RECORD_LEN, NO_TENSOR};
-use dsn_core::tensor::TENSOR_RECORD_LEN;
-use dsn_core::{
-    as_bytes, as_bytes_mut, blocks_for, Activation, Block64, DType, Intrinsics, LayerDesc, Op,
-    Precision, Region, TensorDesc,
-};
-
-fn up(n: usize) -> usize {
-    n.div_ceil(ALIGN) * ALIGN
-}
+use dsn_blob::ir::{Graph, IrLayer, IrWeights, TensorRole};
+use dsn_blob::plan::plan;
+use dsn_blob::write::write_f32;
+use dsn_blob::AlignedBlob;
+use dsn_core::{blocks_for, Activation, Block64, Intrinsics, Op};
 
 /// A one-cell network: `ConvLstm(1x1, C channels)` on the RGB input, then a 1x1 disparity head and
 /// the pose head, both on h. Every pixel is its own little recurrent cell, so a float reference
@@ -82,160 +77,80 @@ impl TinyNet {
         }
     }
 
-    /// The blob, in 64-byte aligned storage; the second value is its length in bytes.
-    pub fn blob(&self) -> (Vec<Block64>, usize) {
-        let (h, w, c) = (self.height, self.width, self.channels);
-        let (hu, wu, cu) = (h as usize, w as usize, c as usize);
-        let px = hu * wu;
-        // Arena tensors.
-        let input_len = px * 3 * 4;
-        let h_len = px * cu * 4;
-        let gates_len = px * 4 * cu * 4;
-        let disp_len = px * 4;
-        let pose_len = 6 * 4;
-        let s_input = 0;
-        let s_gates = up(input_len);
-        let s_disp = s_gates + up(gates_len);
-        let s_pose = s_disp + up(disp_len);
-        let scratch_len = s_pose + up(pose_len);
-        let p_h = 0;
-        let p_c = up(h_len);
-        let persistent_len = p_c + up(h_len);
-        // Weights.
-        let mut weights: Vec<u8> = Vec::new();
-        let mut put = |vals: &[f32]| -> (u32, u32) {
-            let off = up(weights.len());
-            weights.resize(off, 0);
-            for v in vals {
-                weights.extend_from_slice(&v.to_le_bytes());
-            }
-            (off as u32, (vals.len() * 4) as u32)
+    /// The network as an IR graph: input, h and c (`C` channels), the gate workspace, disparity
+    /// and pose, all `[H, W, *]` but the pose.
+    pub fn graph(&self) -> Graph {
+        let (h, w, c) = (self.height as usize, self.width as usize, self.channels as usize);
+        let i = &self.intrinsics;
+        let mut g = Graph {
+            tensors: vec![],
+            layers: vec![],
+            input: 0,
+            disparity: 0,
+            pose: 0,
+            states: vec![],
+            disp_ab: (self.disp_a, self.disp_bias),
+            pose_scale: self.pose_scale,
+            intrinsics: [i.fx, i.fy, i.cx, i.cy],
+            frame_interval_us: 0,
+            max_stride: 0,
         };
-        let lw = put(&self.lstm_w);
-        let lb = put(&self.lstm_b);
-        let dw = put(&self.disp_w);
-        let db = put(&[self.disp_b]);
-        let pw = put(&self.pose_w);
-        let pb = put(&self.pose_b);
-        let weights_len = up(weights.len());
-        weights.resize(weights_len, 0);
-
-        let t = |region, dims: [u16; 4], offset: usize, len: usize| TensorDesc {
-            region,
-            dtype: DType::F32,
-            dims,
-            offset: offset as u32,
-            len: len as u32,
-            scale: 1.0,
-            zero_point: 0,
-            name_offset: 0,
-            name_len: 0,
+        g.input = g.add_tensor("image", [h, w, 3], TensorRole::Input);
+        let state_h = g.add_tensor("lstm0_h", [h, w, c], TensorRole::State);
+        let state_c = g.add_tensor("lstm0_c", [h, w, c], TensorRole::State);
+        g.states = vec![state_h, state_c];
+        let gates = g.add_tensor("cell.gates", [h, w, 4 * c], TensorRole::Gates);
+        g.disparity = g.add_tensor("disparity", [h, w, 1], TensorRole::Disparity);
+        g.pose = g.add_tensor("pose", [1, 1, 6], TensorRole::Pose);
+        let weights = |cin, cout, weight: &[f32], bias: &[f32]| {
+            Some(IrWeights { kernel: 1, cin, cout, weight: weight.to_vec(), bias: bias.to_vec() })
         };
-        let wt = |dims: [u16; 4], (off, len): (u32, u32)| {
-            t(Region::Weights, dims, off as usize, len as usize)
-        };
-        let tensors = [
-            t(Region::Scratch, [h, w, 3, 1], s_input, input_len), // 0 input
-            t(Region::Persistent, [h, w, c, 1], p_h, h_len),      // 1 h
-            t(Region::Persistent, [h, w, c, 1], p_c, h_len),      // 2 c
-            t(Region::Scratch, [h, w, 4 * c, 1], s_gates, gates_len), // 3 gates
-            t(Region::Scratch, [h, w, 1, 1], s_disp, disp_len),   // 4 disparity
-            t(Region::Scratch, [1, 1, 6, 1], s_pose, pose_len),   // 5 pose
-            wt([1, 1, 3 + c, 4 * c], lw),                         // 6
-            wt([4 * c, 1, 1, 1], lb),                             // 7
-            wt([1, 1, c, 1], dw),                                 // 8
-            wt([1, 1, 1, 1], db),                                 // 9
-            wt([1, 1, c, 6], pw),                                 // 10
-            wt([6, 1, 1, 1], pb),                                 // 11
-        ];
-        let layer = |op, inputs: [u16; 4], outputs: [u16; 2], weight, bias| LayerDesc {
+        let layer = |name: &str, op, inputs, outputs, weights| IrLayer {
+            name: name.into(),
             op,
-            precision: Precision::F32,
             act: Activation::None,
-            kernel: 1,
             stride: 1,
             pad: 0,
             inputs,
             outputs,
-            weight,
-            bias,
-            name_offset: 0,
-            name_len: 0,
-            packed: NO_TENSOR,
+            weights,
         };
-        let n = NO_TENSOR;
-        let layers = [
-            layer(Op::ConvLstm, [0, 1, 2, 3], [1, 2], 6, 7),
-            layer(Op::DisparityHead, [1, n, n, n], [4, n], 8, 9),
-            layer(Op::PoseHead, [1, n, n, n], [5, n], 10, 11),
+        g.layers = vec![
+            layer(
+                "cell",
+                Op::ConvLstm,
+                vec![g.input, state_h, state_c, gates],
+                vec![state_h, state_c],
+                weights(3 + c, 4 * c, &self.lstm_w, &self.lstm_b),
+            ),
+            layer(
+                "disp",
+                Op::DisparityHead,
+                vec![state_h],
+                vec![g.disparity],
+                weights(c, 1, &self.disp_w, &[self.disp_b]),
+            ),
+            layer(
+                "pose",
+                Op::PoseHead,
+                vec![state_h],
+                vec![g.pose],
+                weights(c, 6, &self.pose_w, &self.pose_b),
+            ),
         ];
-        let meta = Meta {
-            input_height: h,
-            input_width: w,
-            input_channels: 3,
-            intrinsics: self.intrinsics,
-            disp_a: self.disp_a,
-            disp_b: self.disp_bias,
-            pose_scale: self.pose_scale,
-            input_tensor: 0,
-            disparity_tensor: 4,
-            pose_tensor: 5,
-            state_count: 2,
-            frame_interval_us: 0,
-            max_stride: 0,
-        };
-        let meta_offset = HEADER_LEN;
-        let tensors_offset = up(meta_offset + META_LEN);
-        let layers_offset = up(tensors_offset + tensors.len() * TENSOR_RECORD_LEN);
-        let strings_offset = up(layers_offset + layers.len() * LAYER_RECORD_LEN);
-        let strings_len = 64;
-        let weights_offset = up(strings_offset + strings_len);
-        let total = weights_offset + weights_len;
-        let mut blocks = vec![Block64::default(); blocks_for(total)];
-        let bytes = &mut as_bytes_mut(&mut blocks)[..total];
-        let mut m = [0u8; META_LEN];
-        meta.encode(&mut m);
-        bytes[meta_offset..meta_offset + META_LEN].copy_from_slice(&m);
-        for (i, td) in tensors.iter().enumerate() {
-            let mut r = [0u8; TENSOR_RECORD_LEN];
-            td.encode(&mut r);
-            let o = tensors_offset + i * TENSOR_RECORD_LEN;
-            bytes[o..o + TENSOR_RECORD_LEN].copy_from_slice(&r);
-        }
-        for (i, l) in layers.iter().enumerate() {
-            let mut r = [0u8; LAYER_RECORD_LEN];
-            l.encode(&mut r);
-            let o = layers_offset + i * LAYER_RECORD_LEN;
-            bytes[o..o + LAYER_RECORD_LEN].copy_from_slice(&r);
-        }
-        bytes[weights_offset..total].copy_from_slice(&weights);
-        let mut header = Header {
-            version: VERSION,
-            total_len: total as u32,
-            crc32: 0,
-            meta_offset: meta_offset as u32,
-            tensors_offset: tensors_offset as u32,
-            tensor_count: tensors.len() as u32,
-            layers_offset: layers_offset as u32,
-            layer_count: layers.len() as u32,
-            strings_offset: strings_offset as u32,
-            strings_len: strings_len as u32,
-            weights_offset: weights_offset as u32,
-            weights_len: weights_len as u32,
-            persistent_len: persistent_len as u32,
-            scratch_len: scratch_len as u32,
-        };
-        header.crc32 = dsn_core::crc32::crc32(&bytes[HEADER_LEN..]);
-        let mut hb = [0u8; HEADER_LEN];
-        header.encode(&mut hb);
-        bytes[..HEADER_LEN].copy_from_slice(&hb);
-        (blocks, total)
+        g
+    }
+
+    /// The blob (written by `dsn_blob`), in 64-byte aligned storage.
+    pub fn blob(&self) -> AlignedBlob {
+        let g = self.graph();
+        AlignedBlob::from_bytes(&write_f32(&g, &plan(&g)).expect("TinyNet is a valid network"))
     }
 }
 
 /// The blob bytes of a [`TinyNet::blob`] result.
-pub fn blob_bytes(b: &(Vec<Block64>, usize)) -> &[u8] {
-    &as_bytes(&b.0)[..b.1]
+pub fn blob_bytes(b: &AlignedBlob) -> &[u8] {
+    b.bytes()
 }
 
 /// 64-byte aligned zeroed storage of at least `len` bytes.

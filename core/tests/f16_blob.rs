@@ -1,35 +1,18 @@
 //! f16 blobs: they parse, run and read back through `TensorView`, and every way of mixing dtypes
 //! that the f16 rules forbid (docs/blob-format.md, "Precisions") is a typed error, never a panic.
 
+use dsn_blob::layout::{layer_record, reseal, tensor_record, u32_at, TENSOR_COUNT};
+use dsn_blob::{micro, AlignedBlob, Rng};
 use dsn_core::{BlobError, DType, Executor, Model, TensorView};
-use dsn_quantize::{micro, AlignedBlob};
-use dsn_tests::Rng;
 
 fn parse(bytes: &[u8]) -> Result<(), BlobError> {
     let b = AlignedBlob::from_bytes(bytes);
     Model::parse(b.bytes()).map(|_| ())
 }
 
-fn u32_at(b: &[u8], o: usize) -> u32 {
-    u32::from_le_bytes(b[o..o + 4].try_into().unwrap())
-}
-
-fn fix_crc(b: &mut [u8]) {
-    let crc = dsn_core::crc32::crc32(&b[128..]);
-    b[20..24].copy_from_slice(&crc.to_le_bytes());
-}
-
-fn tensor_rec(b: &[u8], i: usize) -> usize {
-    u32_at(b, 32) as usize + 40 * i
-}
-
-fn layer_rec(b: &[u8], i: usize) -> usize {
-    u32_at(b, 40) as usize + 40 * i
-}
-
 /// Index of the first tensor of `region` (0 weights, 1 persistent, 2 scratch) and `dtype` code.
 fn first_tensor(b: &[u8], region: u8, dtype: u8) -> usize {
-    (0..u32_at(b, 36) as usize).find(|&i| b[tensor_rec(b, i)] == region && b[tensor_rec(b, i) + 1] == dtype).unwrap()
+    (0..u32_at(b, TENSOR_COUNT) as usize).find(|&i| b[tensor_record(b, i)] == region && b[tensor_record(b, i) + 1] == dtype).unwrap()
 }
 
 #[test]
@@ -71,35 +54,35 @@ fn f16_rules_are_enforced() {
     let edited = |edit: &dyn Fn(&mut Vec<u8>)| {
         let mut t = b.clone();
         edit(&mut t);
-        fix_crc(&mut t);
+        reseal(&mut t);
         parse(&t)
     };
     // An f16 layer declared f32: its tensors are f16.
-    assert!(matches!(edited(&|t| { let r = layer_rec(t, 0); t[r + 1] = 0 }), Err(BlobError::BadLayer { index: 0, .. })));
+    assert!(matches!(edited(&|t| { let r = layer_record(t, 0); t[r + 1] = 0 }), Err(BlobError::BadLayer { index: 0, .. })));
     // An f16 layer declared int8: its tensors are f16, not int8.
-    assert!(matches!(edited(&|t| { let r = layer_rec(t, 1); t[r + 1] = 1 }), Err(BlobError::BadLayer { index: 1, .. })));
+    assert!(matches!(edited(&|t| { let r = layer_record(t, 1); t[r + 1] = 1 }), Err(BlobError::BadLayer { index: 1, .. })));
     // An f16 arena tensor with quantization parameters.
     let act = first_tensor(&b, 2, 3);
     assert!(matches!(
-        edited(&|t| { let r = tensor_rec(t, act); t[r + 20..r + 24].copy_from_slice(&0.5f32.to_le_bytes()) }),
+        edited(&|t| { let r = tensor_record(t, act); t[r + 20..r + 24].copy_from_slice(&0.5f32.to_le_bytes()) }),
         Err(BlobError::BadTensor { .. })
     ));
     assert!(matches!(
-        edited(&|t| { let r = tensor_rec(t, act); t[r + 24..r + 28].copy_from_slice(&3i32.to_le_bytes()) }),
+        edited(&|t| { let r = tensor_record(t, act); t[r + 24..r + 28].copy_from_slice(&3i32.to_le_bytes()) }),
         Err(BlobError::BadTensor { .. })
     ));
     // An f16 bias (biases of f16 layers are f32): the dtype disagrees with the length first.
     let bias = first_tensor(&b, 0, 0);
-    assert!(edited(&|t| { let r = tensor_rec(t, bias); t[r + 1] = 3 }).is_err());
+    assert!(edited(&|t| { let r = tensor_record(t, bias); t[r + 1] = 3 }).is_err());
     // An f16 weight relabelled i8 (length then disagrees) and an f16 activation relabelled i16 (same
     // length, a valid int16 tensor, but not the dtype of the f16 layers that touch it).
     let weight = first_tensor(&b, 0, 3);
-    assert!(edited(&|t| { let r = tensor_rec(t, weight); t[r + 1] = 1 }).is_err());
-    assert!(matches!(edited(&|t| { let r = tensor_rec(t, act); t[r + 1] = 2 }), Err(BlobError::BadLayer { .. })));
+    assert!(edited(&|t| { let r = tensor_record(t, weight); t[r + 1] = 1 }).is_err());
+    assert!(matches!(edited(&|t| { let r = tensor_record(t, act); t[r + 1] = 2 }), Err(BlobError::BadLayer { .. })));
     // An i16 arena tensor with a zero or non-finite scale is a bad tensor.
     for scale in [0.0f32, f32::NAN, -1.0] {
         let e = edited(&|t| {
-            let r = tensor_rec(t, act);
+            let r = tensor_record(t, act);
             t[r + 1] = 2;
             t[r + 20..r + 24].copy_from_slice(&scale.to_le_bytes())
         });
@@ -107,12 +90,12 @@ fn f16_rules_are_enforced() {
     }
     // Random damage to the tensor and layer tables never panics.
     let mut rng = Rng::new(11);
-    let (t0, l0) = (tensor_rec(&b, 0), layer_rec(&b, 0));
+    let (t0, l0) = (tensor_record(&b, 0), layer_record(&b, 0));
     for _ in 0..3000 {
         let mut t = b.clone();
         let o = if rng.byte() & 1 == 0 { t0 } else { l0 } + (rng.next_u64() % 400) as usize;
         t[o] = rng.byte();
-        fix_crc(&mut t);
+        reseal(&mut t);
         let a = AlignedBlob::from_bytes(&t);
         if let Ok(m) = Model::parse(a.bytes()) {
             let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(m.arena_len())];

@@ -2,7 +2,7 @@
 //! reset, snapshot and restore are exact; a wrong arena or snapshot is a typed error.
 
 use dsn_core::{as_bytes_mut, blocks_for, Block64, ExecError, Executor, Model};
-use dsn_quantize::{micro::micro_blob, AlignedBlob};
+use dsn_blob::{micro::micro_blob, AlignedBlob};
 
 fn outputs(exec: &Executor<'_, '_>) -> (Vec<f32>, [f32; 6]) {
     (exec.disparity().unwrap().as_f32().unwrap().to_vec(), exec.pose().unwrap())

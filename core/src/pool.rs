@@ -1,9 +1,10 @@
 //! [`WorkerPool`]: worker threads, started once, that run the parts of the core's int8 layers
-//! (`dsn_core::Parallel`). Hosted targets only (the `std` feature).
+//! ([`Parallel`]). Hosted targets only (the `std` feature; `dsn_runtime` re-exports this module as
+//! `dsn_runtime::pool` under its own `std` feature).
 //!
 //! ```
-//! use dsn_runtime::pool::WorkerPool;
-//! use dsn_runtime::Parallel;
+//! use dsn_core::pool::WorkerPool;
+//! use dsn_core::Parallel;
 //!
 //! let pool = WorkerPool::new(2); // the calling thread and one worker, "dsn-worker-1"
 //! let mut sums = [0u64; 2];
@@ -14,8 +15,9 @@
 //! assert_eq!(sums, [4950, 14950]);
 //! ```
 //!
-//! With a [`crate::Pipeline`]: `pipeline.process_with(&frame, &pool)`; the outputs are the same
-//! bits as `pipeline.process(&frame)` for any number of parts.
+//! With an executor: `exec.run_with(&pool)`; with a `dsn_runtime::Pipeline`:
+//! `pipeline.process_with(&frame, &pool)`. The outputs are the same bits as without the pool for
+//! any number of parts.
 //!
 //! # Why one `unsafe` block
 //!
@@ -49,8 +51,8 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError, TryLockError};
 use std::thread::{self, JoinHandle};
 use std::vec::Vec;
 
-use dsn_core::parallel::MAX_PARTS;
-use dsn_core::Parallel;
+use crate::parallel::MAX_PARTS;
+use crate::Parallel;
 
 /// One task as `Parallel::run` receives it.
 type Task<'a> = &'a mut (dyn FnMut() + Send + 'a);
@@ -134,9 +136,9 @@ pub struct WorkerPool {
 }
 
 impl WorkerPool {
-    /// A pool that splits layers into `parts` parts (clamped to 1 ..= `dsn_core::parallel::MAX_PARTS`),
+    /// A pool that splits layers into `parts` parts (clamped to 1 ..= [`MAX_PARTS`]),
     /// with `parts - 1` worker threads. `WorkerPool::new(1)` starts no thread and runs everything
-    /// on the caller, like `dsn_core::Sequential`.
+    /// on the caller, like [`crate::Sequential`].
     ///
     /// Panics if the operating system refuses to start a thread; see [`WorkerPool::try_new`].
     pub fn new(parts: usize) -> WorkerPool {
