@@ -11,10 +11,7 @@ fuzz_target!(|data: &[u8]| {
     let bytes = &mut as_bytes_mut(&mut blocks)[..data.len()];
     bytes.copy_from_slice(data);
     // Also accept inputs with a stale CRC: patch it so the structural checks are exercised.
-    if bytes.len() >= 128 {
-        let crc = dsn_core::crc32::crc32(&bytes[128..]);
-        bytes[20..24].copy_from_slice(&crc.to_le_bytes());
-    }
+    dsn_blob::layout::reseal(bytes);
     let bytes: &[u8] = bytes;
     if let Ok(model) = Model::parse(bytes) {
         if model.arena_len() <= 1 << 20 && model.macs() <= 1 << 22 {
