@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Renders the training, validation and test sequences with dsn-sim (TUM RGB-D layout), split by seed:
 #   train  seeds 1..92 (preset variety, 100 frames), 93..94 deforming, 95..96 with jumps
-#   val    seeds 1001..1004 (preset variety, 60 frames)
+#   val    seeds 1001..1012 (preset variety, 60 frames; 1001..1004 before campaign 2's fourth run)
 #   test   seeds 2001..2008 (preset variety, 60 frames), 2009 deforming, 2010 deforming with jumps
 # The preset's motion mix (dsn-sim's SimConfig::preset): of 8 seeds, 4 an endoscopist's path
 # (scope), 1 smooth advance, 2 with jumps, 1 random. Each sequence's jumps.txt lists its cuts.
@@ -20,7 +20,7 @@ r() { "$sim" render --size 192x256 --hfov 90 --preset --force "$@"; }
 for s in $(seq 1 92); do r --seed "$s" --frames 100 --out "$out/train/seq$s"; done
 for s in 93 94; do r --seed "$s" --frames 100 --deforming --out "$out/train/seq$s"; done
 for s in 95 96; do r --seed "$s" --frames 100 --motion jumps --out "$out/train/seq$s"; done
-for s in $(seq 1001 1004); do r --seed "$s" --frames 60 --out "$out/val/seq$s"; done
+for s in $(seq 1001 1012); do r --seed "$s" --frames 60 --out "$out/val/seq$s"; done
 for s in $(seq 2001 2008); do r --seed "$s" --frames 60 --out "$out/test/seq$s"; done
 r --seed 2009 --frames 60 --deforming --out "$out/test/seq2009"
 r --seed 2010 --frames 60 --deforming --motion jumps --out "$out/test/seq2010"
