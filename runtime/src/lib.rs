@@ -72,7 +72,7 @@ pub use pipeline::{model_intrinsics, ArenaLayout, Config, DepthMap, Output, Pipe
 pub use dsn_core::{Parallel, Sequential};
 pub use policy::{PolicyConfig, ResetReason, StatePolicy, Thumbnail};
 pub use resize::{CropResize, Intrinsics};
-pub use se3::Pose;
+pub use se3::{Pose, Rigid64};
 #[cfg(feature = "std")]
 pub use timing::StdClock;
 pub use timing::{Clock, NoClock, StageTimings};

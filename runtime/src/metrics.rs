@@ -47,7 +47,8 @@
 //!   [`pose_metrics`]'s RPE (in radians, and up to the chaining's rounding).
 
 use crate::error::RuntimeError;
-use crate::se3::Pose;
+pub use crate::se3::Rigid64;
+use crate::se3::{mat_vec, norm3, quat_to_matrix, Mat3, Pose, Vec3};
 
 /// The depth metrics of one frame (see the module docs for the definitions and units).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -386,55 +387,6 @@ pub struct Ate {
     pub count: usize,
 }
 
-type M3 = [[f64; 3]; 3];
-type V3 = [f64; 3];
-
-fn m3(p: &Pose) -> (M3, V3) {
-    (p.r.map(|r| r.map(f64::from)), p.t.map(f64::from))
-}
-
-fn mul(a: &M3, b: &M3) -> M3 {
-    let mut r = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            r[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
-        }
-    }
-    r
-}
-
-fn mv(a: &M3, v: &V3) -> V3 {
-    [
-        a[0][0] * v[0] + a[0][1] * v[1] + a[0][2] * v[2],
-        a[1][0] * v[0] + a[1][1] * v[1] + a[1][2] * v[2],
-        a[2][0] * v[0] + a[2][1] * v[1] + a[2][2] * v[2],
-    ]
-}
-
-fn tr(a: &M3) -> M3 {
-    [
-        [a[0][0], a[1][0], a[2][0]],
-        [a[0][1], a[1][1], a[2][1]],
-        [a[0][2], a[1][2], a[2][2]],
-    ]
-}
-
-/// `a^-1 * b` for rigid transforms.
-fn rel(a: &(M3, V3), b: &(M3, V3)) -> (M3, V3) {
-    let rt = tr(&a.0);
-    let d = [b.1[0] - a.1[0], b.1[1] - a.1[1], b.1[2] - a.1[2]];
-    (mul(&rt, &b.0), mv(&rt, &d))
-}
-
-fn norm(v: &V3) -> f64 {
-    libm::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-}
-
-fn angle(r: &M3) -> f64 {
-    let c = 0.5 * (r[0][0] + r[1][1] + r[2][2] - 1.0);
-    libm::acos(c.clamp(-1.0, 1.0))
-}
-
 /// Largest-eigenvalue eigenvector of a symmetric 4x4 matrix (cyclic Jacobi).
 #[allow(clippy::needless_range_loop)]
 fn top_eigenvector(mut a: [[f64; 4]; 4]) -> [f64; 4] {
@@ -493,15 +445,15 @@ fn top_eigenvector(mut a: [[f64; 4]; 4]) -> [f64; 4] {
 }
 
 /// Visits every `(estimate, ground truth)` position pair of a trajectory, once per call.
-type PositionPairs<'a> = &'a dyn Fn(&mut dyn FnMut(V3, V3));
+type PositionPairs<'a> = &'a dyn Fn(&mut dyn FnMut(Vec3, Vec3));
 
 /// Visits every `(x, y)` pair of a correlation, once per call.
 type ValuePairs<'a> = &'a dyn Fn(&mut dyn FnMut(f64, f64));
 
 /// Least-squares `gt ~ s R est + t` over the position pairs `(est, gt)` that `pairs` visits (Horn
 /// 1987, quaternion form). `pairs` is called once per pass, so the positions need not be stored.
-fn align_by(pairs: PositionPairs, how: Alignment) -> (f64, M3, V3) {
-    let ident = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+fn align_by(pairs: PositionPairs, how: Alignment) -> (f64, Mat3, Vec3) {
+    let ident = crate::se3::MAT3_IDENTITY;
     if how == Alignment::None {
         return (1.0, ident, [0.0; 3]);
     }
@@ -546,41 +498,26 @@ fn align_by(pairs: PositionPairs, how: Alignment) -> (f64, M3, V3) {
     ];
     let q = top_eigenvector(nm);
     let qn = libm::sqrt(q.iter().map(|v| v * v).sum::<f64>());
+    // The eigenvector is `[qw, qx, qy, qz]` (Horn's order).
     let (w, x, y, z) = if qn > 0.0 {
         (q[0] / qn, q[1] / qn, q[2] / qn, q[3] / qn)
     } else {
         (1.0, 0.0, 0.0, 0.0)
     };
-    let r = [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - z * w),
-            2.0 * (x * z + y * w),
-        ],
-        [
-            2.0 * (x * y + z * w),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - x * w),
-        ],
-        [
-            2.0 * (x * z - y * w),
-            2.0 * (y * z + x * w),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
-    ];
+    let r = quat_to_matrix([x, y, z, w]);
     let scale = if how == Alignment::Similarity && var_a > 0.0 {
         let mut num = 0.0;
         pairs(&mut |a, b| {
             let da = [a[0] - ma[0], a[1] - ma[1], a[2] - ma[2]];
             let db = [b[0] - mb[0], b[1] - mb[1], b[2] - mb[2]];
-            let ra = mv(&r, &da);
+            let ra = mat_vec(&r, &da);
             num += ra[0] * db[0] + ra[1] * db[1] + ra[2] * db[2];
         });
         num / var_a
     } else {
         1.0
     };
-    let rma = mv(&r, &ma);
+    let rma = mat_vec(&r, &ma);
     let t = [
         mb[0] - scale * rma[0],
         mb[1] - scale * rma[1],
@@ -590,16 +527,16 @@ fn align_by(pairs: PositionPairs, how: Alignment) -> (f64, M3, V3) {
 }
 
 /// Residual lengths after `gt ~ s R est + t`, visited.
-fn residuals(pairs: PositionPairs, fit: &(f64, M3, V3), mut f: impl FnMut(f64)) {
+fn residuals(pairs: PositionPairs, fit: &(f64, Mat3, Vec3), mut f: impl FnMut(f64)) {
     let (scale, r, t) = fit;
     pairs(&mut |a, b| {
-        let ra = mv(r, &a);
+        let ra = mat_vec(r, &a);
         let e = [
             scale * ra[0] + t[0] - b[0],
             scale * ra[1] + t[1] - b[1],
             scale * ra[2] + t[2] - b[2],
         ];
-        f(norm(&e));
+        f(norm3(&e));
     });
 }
 
@@ -614,7 +551,7 @@ pub fn ate(est: &[Pose], gt: &[Pose], alignment: Alignment) -> Result<Ate, Runti
     // Passes over the poses keep the memory bounded without copying: the alignment needs means
     // and a covariance, the residuals need the alignment.
     let pos = |p: &Pose| p.t.map(f64::from);
-    let pairs = |f: &mut dyn FnMut(V3, V3)| {
+    let pairs = |f: &mut dyn FnMut(Vec3, Vec3)| {
         for (a, b) in est.iter().zip(gt) {
             f(pos(a), pos(b));
         }
@@ -635,10 +572,7 @@ pub fn ate(est: &[Pose], gt: &[Pose], alignment: Alignment) -> Result<Ate, Runti
         mean_mm: sum / n,
         max_mm: max,
         scale,
-        alignment: Pose {
-            r: r.map(|row| row.map(|v| v as f32)),
-            t: t.map(|v| v as f32),
-        },
+        alignment: Pose::from_f64(r, t),
         count: est.len(),
     })
 }
@@ -676,11 +610,11 @@ pub fn rpe(est: &[Pose], gt: &[Pose], delta: usize) -> Result<Rpe, RuntimeError>
     let (mut t2, mut t1, mut r2, mut r1) = (0.0, 0.0, 0.0, 0.0);
     let n = est.len() - delta;
     for i in 0..n {
-        let de = rel(&m3(&est[i]), &m3(&est[i + delta]));
-        let dg = rel(&m3(&gt[i]), &m3(&gt[i + delta]));
-        let e = rel(&dg, &de);
-        let t = norm(&e.1);
-        let a = angle(&e.0);
+        let de = Rigid64::from(est[i]).relative(&Rigid64::from(est[i + delta]));
+        let dg = Rigid64::from(gt[i]).relative(&Rigid64::from(gt[i + delta]));
+        let e = dg.relative(&de);
+        let t = norm3(&e.t);
+        let a = e.angle();
         t2 += t * t;
         t1 += t;
         r2 += a * a;
@@ -695,83 +629,6 @@ pub fn rpe(est: &[Pose], gt: &[Pose], delta: usize) -> Result<Rpe, RuntimeError>
         delta,
         count: n,
     })
-}
-
-/// A rigid transform in `f64` for the trajectory metrics: rotation `r` (row-major 3x3) and
-/// translation `t` (mm); `p_a = R p_b + t` as [`Pose`]. [`pose_metrics`] takes anything that
-/// converts into it, [`Pose`] included (exactly: every `f32` is an `f64`).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Rigid64 {
-    /// Rotation matrix, row-major: `r[row][col]`.
-    pub r: [[f64; 3]; 3],
-    /// Translation, mm.
-    pub t: [f64; 3],
-}
-
-impl From<Pose> for Rigid64 {
-    fn from(p: Pose) -> Self {
-        let (r, t) = m3(&p);
-        Rigid64 { r, t }
-    }
-}
-
-impl Rigid64 {
-    /// The identity transform.
-    pub const IDENTITY: Rigid64 = Rigid64 {
-        r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-        t: [0.0; 3],
-    };
-
-    /// From the network's six values `[rx, ry, rz, tx, ty, tz]` (radians with `R = Rz Ry Rx`,
-    /// mm), as [`Pose::from_network`] but in `f64` (and without its non-finite check).
-    pub fn from_motion(m: [f64; 6]) -> Rigid64 {
-        let (sx, cx) = (libm::sin(m[0]), libm::cos(m[0]));
-        let (sy, cy) = (libm::sin(m[1]), libm::cos(m[1]));
-        let (sz, cz) = (libm::sin(m[2]), libm::cos(m[2]));
-        let rx = [[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]];
-        let ry = [[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]];
-        let rz = [[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]];
-        Rigid64 {
-            r: mul(&mul(&rz, &ry), &rx),
-            t: [m[3], m[4], m[5]],
-        }
-    }
-
-    /// `[rx, ry, rz, tx, ty, tz]`: the Euler angles with `R = Rz Ry Rx` (`ry = -asin(r[2][0])`,
-    /// `rx = atan2(r[2][1], r[2][2])`, `rz = atan2(r[1][0], r[0][0])`, as
-    /// `reference/data.py`'s `matrix_to_euler`) and the translation.
-    pub fn motion(&self) -> [f64; 6] {
-        let r = &self.r;
-        let ry = -libm::asin(r[2][0].clamp(-1.0, 1.0));
-        let rx = libm::atan2(r[2][1], r[2][2]);
-        let rz = libm::atan2(r[1][0], r[0][0]);
-        [rx, ry, rz, self.t[0], self.t[1], self.t[2]]
-    }
-
-    /// `self * other`: apply `other` first.
-    pub fn compose(&self, other: &Rigid64) -> Rigid64 {
-        let rt = mv(&self.r, &other.t);
-        Rigid64 {
-            r: mul(&self.r, &other.r),
-            t: [rt[0] + self.t[0], rt[1] + self.t[1], rt[2] + self.t[2]],
-        }
-    }
-
-    /// `self^-1 * other` for rigid transforms (`R^T`, no general inverse).
-    pub fn relative(&self, other: &Rigid64) -> Rigid64 {
-        let (r, t) = rel(&(self.r, self.t), &(other.r, other.t));
-        Rigid64 { r, t }
-    }
-
-    /// The rotation's angle, radians: `acos((trace R - 1) / 2)`, the argument clamped to [-1, 1].
-    pub fn angle(&self) -> f64 {
-        angle(&self.r)
-    }
-
-    /// Whether every element is finite.
-    pub fn is_finite(&self) -> bool {
-        self.r.iter().flatten().all(|v| v.is_finite()) && self.t.iter().all(|v| v.is_finite())
-    }
 }
 
 /// The trajectory figures of one sequence, as `reference/metrics.py`'s `pose_metrics` (see the
@@ -865,7 +722,7 @@ fn pose_metrics_by(
             return Err(RuntimeError::MetricInput);
         }
         let e = truth(i).relative(&p);
-        let t = norm(&e.t);
+        let t = norm3(&e.t);
         let a = e.angle().to_degrees();
         t2 += t * t;
         r2 += a * a;
@@ -879,7 +736,7 @@ fn pose_metrics_by(
     let mut a = 0;
     while a < n {
         let b = (a + 1..n).find(|&i| !has_target(no_target, i)).unwrap_or(n);
-        let pairs = |f: &mut dyn FnMut(V3, V3)| {
+        let pairs = |f: &mut dyn FnMut(Vec3, Vec3)| {
             let mut cur = Rigid64::IDENTITY;
             for i in a..b {
                 if i > a {

@@ -1,9 +1,17 @@
-//! Rigid transforms (SE(3)) in `f32`: a rotation matrix and a translation in millimetres.
+//! Rigid transforms (SE(3)) and rotations, the one place of this workspace's rotation maths.
 //!
-//! Camera frames are OpenCV's: x right, y down, z forward (depth). A [`Pose`] `T_a_b` maps a point
+//! [`Pose`] is the frame pipeline's transform in `f32`: a rotation matrix and a translation in
+//! millimetres. [`Rigid64`] is the same in `f64`, for the trajectory metrics and for poses read from
+//! files; the free functions work on unit quaternions `[qx, qy, qz, qw]` (Hamilton convention,
+//! vector part first, as TUM RGB-D files and the simulator write them) and row-major 3x3 rotation
+//! matrices in `f64`. The simulator (`dsn-sim`) and the dataset readers (`dsn-dataset`) use these
+//! rather than copies of their own.
+//!
+//! Camera frames are OpenCV's: x right, y down, z forward (depth). A transform `T_a_b` maps a point
 //! expressed in frame b into frame a: `p_a = R * p_b + t`. Composition is `T_a_c = T_a_b * T_b_c`
-//! ([`Pose::compose`]). The network reports `T_prev_cur`, so the trajectory integrates
-//! `T_world_cur = T_world_prev * T_prev_cur`.
+//! ([`Pose::compose`]). Camera poses (`T_world_cam`) are camera-to-world. The network reports
+//! `T_prev_cur`, so the trajectory integrates `T_world_cur = T_world_prev * T_prev_cur`. Angles are
+//! in radians, translations in mm.
 //!
 //! Transcendentals go through `libm`, so results are the same bits on every target.
 
@@ -93,9 +101,9 @@ impl Pose {
         [rx, ry, rz]
     }
 
-    /// From a rotation matrix and a translation (mm) held in `f64` (a file's, a dataset reader's),
-    /// each value rounded to the nearest `f32`. ([`crate::metrics::Rigid64`] converts back,
-    /// exactly.)
+    /// From a rotation matrix (row-major) and a translation (mm) held in `f64` (a [`Rigid64`], a
+    /// file's, a dataset reader's), each value rounded to the nearest `f32`. ([`Rigid64::from`]
+    /// converts back, exactly.)
     pub fn from_f64(r: [[f64; 3]; 3], t: [f64; 3]) -> Pose {
         Pose {
             r: r.map(|row| row.map(|v| v as f32)),
@@ -103,81 +111,18 @@ impl Pose {
         }
     }
 
-    /// From a unit quaternion `[qx, qy, qz, qw]` (normalised here; TUM's order) and a translation
-    /// in mm. A zero quaternion gives the identity rotation.
+    /// From a quaternion `[qx, qy, qz, qw]` (normalised here; TUM's order) and a translation in
+    /// mm. A zero or non-finite quaternion gives the identity rotation. Computed in `f64`
+    /// ([`Rigid64::from_quaternion`]) and rounded once to `f32`.
     pub fn from_quaternion(q: [f32; 4], t: [f32; 3]) -> Pose {
-        let n = libm::sqrtf(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-        if !(n > 0.0 && n.is_finite()) {
-            return Pose {
-                r: Pose::IDENTITY.r,
-                t,
-            };
-        }
-        let (x, y, z, w) = (q[0] / n, q[1] / n, q[2] / n, q[3] / n);
-        Pose {
-            r: [
-                [
-                    1.0 - 2.0 * (y * y + z * z),
-                    2.0 * (x * y - z * w),
-                    2.0 * (x * z + y * w),
-                ],
-                [
-                    2.0 * (x * y + z * w),
-                    1.0 - 2.0 * (x * x + z * z),
-                    2.0 * (y * z - x * w),
-                ],
-                [
-                    2.0 * (x * z - y * w),
-                    2.0 * (y * z + x * w),
-                    1.0 - 2.0 * (x * x + y * y),
-                ],
-            ],
-            t,
-        }
+        let g = Rigid64::from_quaternion(q.map(f64::from), t.map(f64::from));
+        Pose::from_f64(g.r, g.t)
     }
 
-    /// The rotation as a unit quaternion `[qx, qy, qz, qw]` with `qw >= 0` (TUM's order).
+    /// The rotation as a unit quaternion `[qx, qy, qz, qw]` with `qw >= 0` (TUM's order):
+    /// [`matrix_to_quat`] in `f64`, rounded once to `f32`.
     pub fn quaternion(&self) -> [f32; 4] {
-        let r = &self.r;
-        let tr = r[0][0] + r[1][1] + r[2][2];
-        let q = if tr > 0.0 {
-            let s = libm::sqrtf(tr + 1.0) * 2.0;
-            [
-                (r[2][1] - r[1][2]) / s,
-                (r[0][2] - r[2][0]) / s,
-                (r[1][0] - r[0][1]) / s,
-                0.25 * s,
-            ]
-        } else if r[0][0] > r[1][1] && r[0][0] > r[2][2] {
-            let s = libm::sqrtf(1.0 + r[0][0] - r[1][1] - r[2][2]) * 2.0;
-            [
-                0.25 * s,
-                (r[0][1] + r[1][0]) / s,
-                (r[0][2] + r[2][0]) / s,
-                (r[2][1] - r[1][2]) / s,
-            ]
-        } else if r[1][1] > r[2][2] {
-            let s = libm::sqrtf(1.0 + r[1][1] - r[0][0] - r[2][2]) * 2.0;
-            [
-                (r[0][1] + r[1][0]) / s,
-                0.25 * s,
-                (r[1][2] + r[2][1]) / s,
-                (r[0][2] - r[2][0]) / s,
-            ]
-        } else {
-            let s = libm::sqrtf(1.0 + r[2][2] - r[0][0] - r[1][1]) * 2.0;
-            [
-                (r[0][2] + r[2][0]) / s,
-                (r[1][2] + r[2][1]) / s,
-                0.25 * s,
-                (r[1][0] - r[0][1]) / s,
-            ]
-        };
-        if q[3] < 0.0 {
-            q.map(|v| -v)
-        } else {
-            q
-        }
+        Rigid64::from(*self).quaternion().map(|v| v as f32)
     }
 
     /// `self * other`: apply `other` first, then `self`.
@@ -279,6 +224,368 @@ impl Pose {
     }
 }
 
+/// A row-major 3x3 matrix in `f64`: `m[row][col]` (a rotation: orthonormal, determinant +1).
+pub type Mat3 = [[f64; 3]; 3];
+
+/// A 3-vector in `f64` (a point or a translation in mm, or a direction).
+pub type Vec3 = [f64; 3];
+
+/// A quaternion `[qx, qy, qz, qw]` in `f64`: vector part first, scalar last (TUM's and the
+/// simulator's order), Hamilton convention (`i j = k`). A unit one `q` rotates by angle `a` about
+/// the unit axis `u` when `q = [u sin(a/2), cos(a/2)]`.
+pub type Quat = [f64; 4];
+
+/// The identity rotation as a quaternion `[qx, qy, qz, qw]`.
+pub const QUAT_IDENTITY: Quat = [0.0, 0.0, 0.0, 1.0];
+
+/// The 3x3 identity matrix.
+pub const MAT3_IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+
+/// The matrix product `a * b`.
+pub fn mat_mul(a: &Mat3, b: &Mat3) -> Mat3 {
+    let mut r = [[0.0; 3]; 3];
+    for (i, row) in r.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j];
+        }
+    }
+    r
+}
+
+/// The product `a * v` of a matrix and a column vector.
+pub fn mat_vec(a: &Mat3, v: &Vec3) -> Vec3 {
+    [
+        a[0][0] * v[0] + a[0][1] * v[1] + a[0][2] * v[2],
+        a[1][0] * v[0] + a[1][1] * v[1] + a[1][2] * v[2],
+        a[2][0] * v[0] + a[2][1] * v[1] + a[2][2] * v[2],
+    ]
+}
+
+/// The transpose of `a` (the inverse of a rotation).
+pub fn transpose(a: &Mat3) -> Mat3 {
+    [
+        [a[0][0], a[1][0], a[2][0]],
+        [a[0][1], a[1][1], a[2][1]],
+        [a[0][2], a[1][2], a[2][2]],
+    ]
+}
+
+/// Euclidean length of `v` (mm for a translation).
+pub fn norm3(v: &Vec3) -> f64 {
+    libm::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+}
+
+/// The rotation angle of a rotation matrix, radians in [0, pi]: `acos((trace R - 1) / 2)`, the
+/// argument clamped to [-1, 1].
+pub fn matrix_angle(r: &Mat3) -> f64 {
+    let c = 0.5 * (r[0][0] + r[1][1] + r[2][2] - 1.0);
+    libm::acos(c.clamp(-1.0, 1.0))
+}
+
+/// The Hamilton product `a * b` (`[qx, qy, qz, qw]` each): the rotation `b`, then `a`.
+pub fn quat_mul(a: Quat, b: Quat) -> Quat {
+    let [ax, ay, az, aw] = a;
+    let [bx, by, bz, bw] = b;
+    [
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ]
+}
+
+/// `q` (`[qx, qy, qz, qw]`) scaled to unit length and to `qw >= 0`, so that each rotation has one
+/// written form; `None` when its norm is zero or not finite.
+pub fn quat_normalize(q: Quat) -> Option<Quat> {
+    let n = libm::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    if n > 0.0 && n.is_finite() {
+        let s = if q[3] < 0.0 { -1.0 / n } else { 1.0 / n };
+        Some([q[0] * s, q[1] * s, q[2] * s, q[3] * s])
+    } else {
+        None
+    }
+}
+
+/// The rotation matrix (row-major) of a unit quaternion `[qx, qy, qz, qw]`, used as given (not
+/// normalised here; see [`Rigid64::from_quaternion`] for one that is). For a camera-to-world
+/// rotation the matrix's columns are the camera's x, y and z axes in world coordinates.
+pub fn quat_to_matrix(q: Quat) -> Mat3 {
+    let [x, y, z, w] = q;
+    [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - z * w),
+            2.0 * (x * z + y * w),
+        ],
+        [
+            2.0 * (x * y + z * w),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - x * w),
+        ],
+        [
+            2.0 * (x * z - y * w),
+            2.0 * (y * z + x * w),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ]
+}
+
+/// The unit quaternion `[qx, qy, qz, qw]` with `qw >= 0` of a rotation matrix (row-major,
+/// orthonormal, determinant +1), by Shepperd's method: the division is by the largest of the four
+/// candidates `1 + trace`, `1 + 2 m[i][i] - trace`, so every rotation is stable. A matrix that is
+/// not a rotation gives the quaternion of a nearby one; a non-finite one the identity.
+pub fn matrix_to_quat(m: &Mat3) -> Quat {
+    let tr = m[0][0] + m[1][1] + m[2][2];
+    let q = if tr > m[0][0] && tr > m[1][1] && tr > m[2][2] {
+        let s = 2.0 * libm::sqrt((1.0 + tr).max(0.0));
+        [
+            (m[2][1] - m[1][2]) / s,
+            (m[0][2] - m[2][0]) / s,
+            (m[1][0] - m[0][1]) / s,
+            0.25 * s,
+        ]
+    } else if m[0][0] >= m[1][1] && m[0][0] >= m[2][2] {
+        let s = 2.0 * libm::sqrt((1.0 + m[0][0] - m[1][1] - m[2][2]).max(0.0));
+        [
+            0.25 * s,
+            (m[0][1] + m[1][0]) / s,
+            (m[0][2] + m[2][0]) / s,
+            (m[2][1] - m[1][2]) / s,
+        ]
+    } else if m[1][1] >= m[2][2] {
+        let s = 2.0 * libm::sqrt((1.0 + m[1][1] - m[0][0] - m[2][2]).max(0.0));
+        [
+            (m[0][1] + m[1][0]) / s,
+            0.25 * s,
+            (m[1][2] + m[2][1]) / s,
+            (m[0][2] - m[2][0]) / s,
+        ]
+    } else {
+        let s = 2.0 * libm::sqrt((1.0 + m[2][2] - m[0][0] - m[1][1]).max(0.0));
+        [
+            (m[0][2] + m[2][0]) / s,
+            (m[1][2] + m[2][1]) / s,
+            0.25 * s,
+            (m[1][0] - m[0][1]) / s,
+        ]
+    };
+    quat_normalize(q).unwrap_or(QUAT_IDENTITY)
+}
+
+/// The unit quaternion `[qx, qy, qz, qw]` (`qw >= 0`) of a rotation by `angle` radians about
+/// `axis` (any non-zero length; right-handed). A zero or non-finite axis gives the identity.
+pub fn quat_from_axis_angle(axis: Vec3, angle: f64) -> Quat {
+    let n = libm::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
+    if n == 0.0 || !n.is_finite() {
+        return QUAT_IDENTITY;
+    }
+    let h = 0.5 * angle;
+    let s = libm::sin(h) / n;
+    quat_normalize([axis[0] * s, axis[1] * s, axis[2] * s, libm::cos(h)]).unwrap_or(QUAT_IDENTITY)
+}
+
+/// The rotation angle of a unit quaternion `[qx, qy, qz, qw]`, radians in [0, pi]:
+/// `2 atan2(|(qx, qy, qz)|, |qw|)` (accurate for small angles, unlike `acos`).
+pub fn quat_angle(q: Quat) -> f64 {
+    let v = libm::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]);
+    2.0 * libm::atan2(v, q[3].abs())
+}
+
+/// The normalised linear blend of unit quaternions `a` (at `f = 0`) and `b` (at `f = 1`) along the
+/// shorter arc, with `qw >= 0` ([`quat_normalize`]; `None` when the blend is zero or not finite).
+/// For small angles between the two it equals [`quat_slerp`] to well below a micro-radian.
+pub fn quat_nlerp(a: Quat, b: Quat, f: f64) -> Option<Quat> {
+    let d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+    let sgn = if d < 0.0 { -1.0 } else { 1.0 };
+    let mut q = [0.0; 4];
+    for (k, qk) in q.iter_mut().enumerate() {
+        *qk = a[k] * (1.0 - f) + sgn * b[k] * f;
+    }
+    quat_normalize(q)
+}
+
+/// Spherical linear interpolation between unit quaternions `a` (at `f = 0`) and `b` (at `f = 1`),
+/// `[qx, qy, qz, qw]` each, along the shorter arc: constant angular speed in `f`. The result is
+/// normalised with `qw >= 0` ([`quat_normalize`]; `None` when that fails: a zero or non-finite
+/// input).
+pub fn quat_slerp(a: Quat, b: Quat, f: f64) -> Option<Quat> {
+    let dot: f64 = (0..4).map(|k| a[k] * b[k]).sum();
+    let b = if dot < 0.0 {
+        [-b[0], -b[1], -b[2], -b[3]]
+    } else {
+        b
+    };
+    // The angle between the two as 4-vectors, computed without acos' loss of precision near 1.
+    let diff = libm::sqrt((0..4).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f64>());
+    let sum = libm::sqrt((0..4).map(|k| (a[k] + b[k]) * (a[k] + b[k])).sum::<f64>());
+    let theta = 2.0 * libm::atan2(diff, sum);
+    let s = libm::sin(theta);
+    let (wa, wb) = if s.abs() < 1e-12 {
+        (1.0 - f, f)
+    } else {
+        (libm::sin((1.0 - f) * theta) / s, libm::sin(f * theta) / s)
+    };
+    let q = [
+        wa * a[0] + wb * b[0],
+        wa * a[1] + wb * b[1],
+        wa * a[2] + wb * b[2],
+        wa * a[3] + wb * b[3],
+    ];
+    quat_normalize(q)
+}
+
+/// A rigid transform in `f64`: rotation `r` (row-major 3x3) and translation `t` (mm);
+/// `p_a = R p_b + t` as [`Pose`]. The trajectory metrics work in it ([`crate::metrics`] takes
+/// anything that converts into it, [`Pose`] included, exactly: every `f32` is an `f64`), and so do
+/// the readers of pose files. [`Pose::from_f64`] rounds one back to `f32`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rigid64 {
+    /// Rotation matrix, row-major: `r[row][col]`.
+    pub r: Mat3,
+    /// Translation, mm.
+    pub t: Vec3,
+}
+
+impl Default for Rigid64 {
+    fn default() -> Self {
+        Rigid64::IDENTITY
+    }
+}
+
+impl From<Pose> for Rigid64 {
+    fn from(p: Pose) -> Self {
+        Rigid64 {
+            r: p.r.map(|r| r.map(f64::from)),
+            t: p.t.map(f64::from),
+        }
+    }
+}
+
+impl Rigid64 {
+    /// The identity transform.
+    pub const IDENTITY: Rigid64 = Rigid64 {
+        r: MAT3_IDENTITY,
+        t: [0.0; 3],
+    };
+
+    /// From a quaternion `[qx, qy, qz, qw]` (normalised here by [`quat_normalize`]; a zero or
+    /// non-finite one gives the identity rotation) and a translation in mm.
+    pub fn from_quaternion(q: Quat, t: Vec3) -> Rigid64 {
+        let r = match quat_normalize(q) {
+            Some(q) => quat_to_matrix(q),
+            None => MAT3_IDENTITY,
+        };
+        Rigid64 { r, t }
+    }
+
+    /// The rotation as a unit quaternion `[qx, qy, qz, qw]` with `qw >= 0` ([`matrix_to_quat`]).
+    pub fn quaternion(&self) -> Quat {
+        matrix_to_quat(&self.r)
+    }
+
+    /// From the network's six values `[rx, ry, rz, tx, ty, tz]` (radians with `R = Rz Ry Rx`,
+    /// mm), as [`Pose::from_network`] but in `f64` (and without its non-finite check).
+    pub fn from_motion(m: [f64; 6]) -> Rigid64 {
+        let (sx, cx) = (libm::sin(m[0]), libm::cos(m[0]));
+        let (sy, cy) = (libm::sin(m[1]), libm::cos(m[1]));
+        let (sz, cz) = (libm::sin(m[2]), libm::cos(m[2]));
+        let rx = [[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]];
+        let ry = [[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]];
+        let rz = [[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]];
+        Rigid64 {
+            r: mat_mul(&mat_mul(&rz, &ry), &rx),
+            t: [m[3], m[4], m[5]],
+        }
+    }
+
+    /// `[rx, ry, rz, tx, ty, tz]`: the Euler angles (radians) with `R = Rz Ry Rx`
+    /// (`ry = -asin(r[2][0])`, `rx = atan2(r[2][1], r[2][2])`, `rz = atan2(r[1][0], r[0][0])`, as
+    /// `reference/data.py`'s `matrix_to_euler`) and the translation (mm).
+    pub fn motion(&self) -> [f64; 6] {
+        let r = &self.r;
+        let ry = -libm::asin(r[2][0].clamp(-1.0, 1.0));
+        let rx = libm::atan2(r[2][1], r[2][2]);
+        let rz = libm::atan2(r[1][0], r[0][0]);
+        [rx, ry, rz, self.t[0], self.t[1], self.t[2]]
+    }
+
+    /// `R * v` (a direction, no translation).
+    pub fn rotate(&self, v: Vec3) -> Vec3 {
+        mat_vec(&self.r, &v)
+    }
+
+    /// `R * p + t` (a point, mm).
+    pub fn transform_point(&self, p: Vec3) -> Vec3 {
+        let v = mat_vec(&self.r, &p);
+        [v[0] + self.t[0], v[1] + self.t[1], v[2] + self.t[2]]
+    }
+
+    /// `self * other`: apply `other` first.
+    pub fn compose(&self, other: &Rigid64) -> Rigid64 {
+        let rt = mat_vec(&self.r, &other.t);
+        Rigid64 {
+            r: mat_mul(&self.r, &other.r),
+            t: [rt[0] + self.t[0], rt[1] + self.t[1], rt[2] + self.t[2]],
+        }
+    }
+
+    /// The inverse of a rigid transform: `R^T`, `-R^T t`.
+    pub fn inverse(&self) -> Rigid64 {
+        let rt = transpose(&self.r);
+        let v = mat_vec(&rt, &self.t);
+        Rigid64 {
+            r: rt,
+            t: [-v[0], -v[1], -v[2]],
+        }
+    }
+
+    /// `self^-1 * other` for rigid transforms (`R^T`, no general inverse).
+    pub fn relative(&self, other: &Rigid64) -> Rigid64 {
+        let rt = transpose(&self.r);
+        let d = [
+            other.t[0] - self.t[0],
+            other.t[1] - self.t[1],
+            other.t[2] - self.t[2],
+        ];
+        Rigid64 {
+            r: mat_mul(&rt, &other.r),
+            t: mat_vec(&rt, &d),
+        }
+    }
+
+    /// The rotation's angle, radians in [0, pi] ([`matrix_angle`]).
+    pub fn angle(&self) -> f64 {
+        matrix_angle(&self.r)
+    }
+
+    /// The largest element of `|R^T R - I|`: 0 for an exact rotation.
+    pub fn orthonormality_error(&self) -> f64 {
+        let r = &self.r;
+        let mut off = 0.0f64;
+        for i in 0..3 {
+            for j in 0..3 {
+                let d: f64 = (0..3).map(|k| r[k][i] * r[k][j]).sum();
+                let e = if i == j { d - 1.0 } else { d };
+                off = off.max(e.abs());
+            }
+        }
+        off
+    }
+
+    /// Determinant of `R` (+1 for a rotation).
+    pub fn determinant(&self) -> f64 {
+        let r = &self.r;
+        r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+            - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+            + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0])
+    }
+
+    /// Whether every element is finite.
+    pub fn is_finite(&self) -> bool {
+        self.r.iter().flatten().all(|v| v.is_finite()) && self.t.iter().all(|v| v.is_finite())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -367,5 +674,60 @@ mod tests {
             Pose::from_network([f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0]),
             Pose::IDENTITY
         );
+    }
+
+    #[test]
+    fn f64_quaternion_maths_agree_with_the_matrices() {
+        let axes = [
+            [0.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.3, -1.0, 2.0],
+            [-0.5, 0.5, 0.5],
+        ];
+        for (k, &axis) in axes.iter().enumerate() {
+            // Angles near pi reach each of Shepperd's four branches.
+            for angle in [0.2, 1.7, 3.1] {
+                let q = quat_from_axis_angle(axis, angle);
+                assert!(q[3] >= 0.0 && (quat_angle(q) - angle).abs() < 1e-12);
+                let m = quat_to_matrix(q);
+                let g = Rigid64 {
+                    r: m,
+                    t: [1.0, -2.0, 3.0],
+                };
+                assert!(g.orthonormality_error() < 1e-14 && (g.determinant() - 1.0).abs() < 1e-14);
+                let back = matrix_to_quat(&m);
+                assert!(
+                    (0..4).all(|c| (back[c] - q[c]).abs() < 1e-12),
+                    "{axis:?} {angle}"
+                );
+                assert!((matrix_angle(&m) - angle).abs() < 1e-7);
+                // The Hamilton product is the product of the matrices.
+                let p = quat_from_axis_angle(axes[(k + 1) % axes.len()], 0.9);
+                let pm = mat_mul(&m, &quat_to_matrix(p));
+                let qp = quat_to_matrix(quat_mul(q, p));
+                assert!((0..3).all(|i| (0..3).all(|j| (pm[i][j] - qp[i][j]).abs() < 1e-12)));
+                let id = g.compose(&g.inverse());
+                assert!(id.angle() < 1e-7 && norm3(&id.t) < 1e-12);
+                assert!(g.relative(&g.compose(&id)).angle() < 1e-7);
+            }
+        }
+        // Slerp halfway about z, the shorter arc for either sign, and nlerp close to it.
+        let b = quat_from_axis_angle([0.0, 0.0, 1.0], 1.0);
+        let m = quat_slerp(QUAT_IDENTITY, b, 0.5).unwrap();
+        assert!((m[2] - libm::sin(0.25)).abs() < 1e-15 && (m[3] - libm::cos(0.25)).abs() < 1e-15);
+        let m2 = quat_slerp(QUAT_IDENTITY, b.map(|v| -v), 0.5).unwrap();
+        assert!((0..4).all(|c| (m2[c] - m[c]).abs() < 1e-15));
+        let n = quat_nlerp(QUAT_IDENTITY, b, 0.5).unwrap();
+        assert!((0..4).all(|c| (n[c] - m[c]).abs() < 1e-15));
+        assert_eq!(quat_normalize([0.0; 4]), None);
+        assert_eq!(
+            Rigid64::from_quaternion([0.0; 4], [1.0; 3]).r,
+            MAT3_IDENTITY
+        );
+        // The f32 pose's quaternion goes through the same maths.
+        let p = Pose::from_f64(quat_to_matrix(b), [0.0; 3]);
+        let qf = p.quaternion();
+        assert!((0..4).all(|c| (f64::from(qf[c]) - b[c]).abs() < 1e-7));
     }
 }
