@@ -273,14 +273,6 @@ fn p_source(cam: &Intrinsics, model: &Intrinsics, u: f64, v: f64) -> (usize, usi
     )
 }
 
-fn to_runtime(p: &dsn_sim::Pose) -> Pose {
-    let m = p.matrix();
-    Pose {
-        r: m.map(|row| row.map(|v| v as f32)),
-        t: p.t.map(|v| v as f32),
-    }
-}
-
 #[test]
 fn trajectory_integration_agrees_with_the_sims_poses() {
     // Feed the sim's true relative motion, written as the network writes it (Euler angles with
@@ -297,12 +289,12 @@ fn trajectory_integration_agrees_with_the_sims_poses() {
     let first_inv = poses[0].inverse();
     let gt: Vec<Pose> = poses
         .iter()
-        .map(|p| to_runtime(&first_inv.compose(p)))
+        .map(|p| first_inv.compose(p).to_runtime())
         .collect();
     let mut traj = Trajectory::new();
     let mut est = vec![Pose::IDENTITY];
     for w in poses.windows(2) {
-        let rel = to_runtime(&w[0].relative_to(&w[1]));
+        let rel = w[0].relative_to(&w[1]).to_runtime();
         let e = rel.euler();
         let net = [e[0], e[1], e[2], rel.t[0], rel.t[1], rel.t[2]];
         est.push(traj.step(&Pose::from_network(net)));
@@ -327,7 +319,7 @@ fn trajectory_integration_agrees_with_the_sims_poses() {
     let mut wrong = Pose::IDENTITY;
     let mut est_w = vec![Pose::IDENTITY];
     for w in poses.windows(2) {
-        let rel = to_runtime(&w[0].relative_to(&w[1]));
+        let rel = w[0].relative_to(&w[1]).to_runtime();
         wrong = rel.compose(&wrong).orthonormalized();
         est_w.push(wrong);
     }

@@ -1,7 +1,13 @@
 //! Rigid camera poses: a unit quaternion and a translation in millimetres.
+//!
+//! The rotation maths is `dsn_runtime::se3`'s (the workspace's one copy); this type keeps the
+//! simulator's quaternion form, whose bits the renderer's output depends on, and
+//! [`Pose::to_runtime`] is the one conversion to the frame pipeline's pose.
+
+use dsn_runtime::se3::{self, Rigid64};
 
 /// A rigid transform `p' = R p + t`: a rotation (unit quaternion, `[qx, qy, qz, qw]`, Hamilton
-/// convention) and a translation in millimetres.
+/// convention, `qw >= 0`) and a translation in millimetres.
 ///
 /// Camera poses in this crate are camera-to-world: `transform_point` maps a point from the camera
 /// frame (OpenCV: x right, y down, z forward, mm) to the world frame (mm).
@@ -19,128 +25,65 @@ impl Default for Pose {
     }
 }
 
-fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    let [ax, ay, az, aw] = a;
-    let [bx, by, bz, bw] = b;
-    [
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    ]
-}
-
-fn qnormalize(q: [f64; 4]) -> [f64; 4] {
-    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    if n > 0.0 && n.is_finite() {
-        // Keep qw >= 0 so that each rotation has one written form.
-        let s = if q[3] < 0.0 { -1.0 / n } else { 1.0 / n };
-        [q[0] * s, q[1] * s, q[2] * s, q[3] * s]
-    } else {
-        [0.0, 0.0, 0.0, 1.0]
-    }
-}
-
 impl Pose {
     /// The identity transform.
     pub const IDENTITY: Pose = Pose {
-        q: [0.0, 0.0, 0.0, 1.0],
+        q: se3::QUAT_IDENTITY,
         t: [0.0, 0.0, 0.0],
     };
 
-    /// A pose from a quaternion `[qx, qy, qz, qw]` (normalised here) and a translation in mm.
+    /// A pose from a quaternion `[qx, qy, qz, qw]` (normalised here to unit length and `qw >= 0`;
+    /// a zero or non-finite one gives the identity rotation) and a translation in mm.
     pub fn new(q: [f64; 4], t: [f64; 3]) -> Self {
         Pose {
-            q: qnormalize(q),
+            q: se3::quat_normalize(q).unwrap_or(se3::QUAT_IDENTITY),
             t,
         }
     }
 
     /// A pure rotation of `angle` radians about `axis` (any non-zero length).
     pub fn from_axis_angle(axis: [f64; 3], angle: f64) -> Self {
-        let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
-        if n == 0.0 || !n.is_finite() {
-            return Pose::IDENTITY;
+        Pose {
+            q: se3::quat_from_axis_angle(axis, angle),
+            t: [0.0; 3],
         }
-        let h = 0.5 * angle;
-        let s = libm::sin(h) / n;
-        Pose::new(
-            [axis[0] * s, axis[1] * s, axis[2] * s, libm::cos(h)],
-            [0.0; 3],
-        )
     }
 
-    /// A pose from a row-major 3x3 rotation matrix (orthonormal, det +1) and a translation in mm.
+    /// A pose from a row-major 3x3 rotation matrix (orthonormal, det +1) and a translation in mm
+    /// (Shepperd's method, [`se3::matrix_to_quat`]).
     pub fn from_matrix(m: [[f64; 3]; 3], t: [f64; 3]) -> Self {
-        // Shepperd's method: pick the largest diagonal combination for stability.
-        let tr = m[0][0] + m[1][1] + m[2][2];
-        let q = if tr > 0.0 {
-            let s = (tr + 1.0).sqrt() * 2.0;
-            [
-                (m[2][1] - m[1][2]) / s,
-                (m[0][2] - m[2][0]) / s,
-                (m[1][0] - m[0][1]) / s,
-                0.25 * s,
-            ]
-        } else if m[0][0] > m[1][1] && m[0][0] > m[2][2] {
-            let s = (1.0 + m[0][0] - m[1][1] - m[2][2]).sqrt() * 2.0;
-            [
-                0.25 * s,
-                (m[0][1] + m[1][0]) / s,
-                (m[0][2] + m[2][0]) / s,
-                (m[2][1] - m[1][2]) / s,
-            ]
-        } else if m[1][1] > m[2][2] {
-            let s = (1.0 + m[1][1] - m[0][0] - m[2][2]).sqrt() * 2.0;
-            [
-                (m[0][1] + m[1][0]) / s,
-                0.25 * s,
-                (m[1][2] + m[2][1]) / s,
-                (m[0][2] - m[2][0]) / s,
-            ]
-        } else {
-            let s = (1.0 + m[2][2] - m[0][0] - m[1][1]).sqrt() * 2.0;
-            [
-                (m[0][2] + m[2][0]) / s,
-                (m[1][2] + m[2][1]) / s,
-                0.25 * s,
-                (m[1][0] - m[0][1]) / s,
-            ]
-        };
-        Pose::new(q, t)
+        Pose {
+            q: se3::matrix_to_quat(&m),
+            t,
+        }
     }
 
     /// The rotation as a row-major 3x3 matrix. For a camera-to-world pose its columns are the
     /// camera's x, y and z axes in world coordinates.
     pub fn matrix(&self) -> [[f64; 3]; 3] {
-        let [x, y, z, w] = self.q;
-        [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - z * w),
-                2.0 * (x * z + y * w),
-            ],
-            [
-                2.0 * (x * y + z * w),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - x * w),
-            ],
-            [
-                2.0 * (x * z - y * w),
-                2.0 * (y * z + x * w),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
-        ]
+        se3::quat_to_matrix(self.q)
+    }
+
+    /// The same camera-to-world pose as the frame pipeline's [`dsn_runtime::Pose`] (rotation
+    /// matrix and translation in mm, `f32`): the quaternion normalised, turned into a matrix in
+    /// `f64` ([`Rigid64::from_quaternion`]) and each value rounded once to `f32`
+    /// ([`dsn_runtime::Pose::from_f64`]).
+    ///
+    /// This is the one conversion from the simulator's poses. It is the route a reader of a
+    /// written sequence takes too (`dsn_dataset` reads the exact quaternion from
+    /// `groundtruth.txt` into a [`Rigid64::from_quaternion`] and rounds it the same way), so a live
+    /// simulator and its sequence on disk give the pipeline the same bits. It lives here, in the
+    /// crate that owns the quaternion form, because `dsn-sim` depends on `dsn-runtime` (for its
+    /// maths) and not the other way round: `dsn-runtime` only dev-depends on `dsn-sim`, for its
+    /// integration tests, which link the same `dsn-runtime` library as this crate.
+    pub fn to_runtime(&self) -> dsn_runtime::Pose {
+        let g = Rigid64::from_quaternion(self.q, self.t);
+        dsn_runtime::Pose::from_f64(g.r, g.t)
     }
 
     /// Rotates a vector (no translation).
     pub fn rotate(&self, v: [f64; 3]) -> [f64; 3] {
-        let m = self.matrix();
-        [
-            m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
-            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
-            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
-        ]
+        se3::mat_vec(&self.matrix(), &v)
     }
 
     /// Applies the transform to a point (mm).
@@ -153,14 +96,13 @@ impl Pose {
     /// `world_from_a.compose(&a_from_b)` is `world_from_b`.
     pub fn compose(&self, other: &Pose) -> Pose {
         let t = self.transform_point(other.t);
-        Pose::new(qmul(self.q, other.q), t)
+        Pose::new(se3::quat_mul(self.q, other.q), t)
     }
 
     /// The inverse transform.
     pub fn inverse(&self) -> Pose {
         let qi = [-self.q[0], -self.q[1], -self.q[2], self.q[3]];
-        let inv_r = Pose { q: qi, t: [0.0; 3] };
-        let t = inv_r.rotate(self.t);
+        let t = se3::mat_vec(&se3::quat_to_matrix(qi), &self.t);
         Pose::new(qi, [-t[0], -t[1], -t[2]])
     }
 
@@ -171,33 +113,27 @@ impl Pose {
 
     /// Rotation angle of this transform in radians, in [0, pi].
     pub fn angle(&self) -> f64 {
-        let v = (self.q[0] * self.q[0] + self.q[1] * self.q[1] + self.q[2] * self.q[2]).sqrt();
-        2.0 * libm::atan2(v, self.q[3].abs())
+        se3::quat_angle(self.q)
     }
 
     /// Length of the translation in millimetres.
     pub fn translation_norm(&self) -> f64 {
-        (self.t[0] * self.t[0] + self.t[1] * self.t[1] + self.t[2] * self.t[2]).sqrt()
+        se3::norm3(&self.t)
     }
 
     /// Interpolates between `self` (`a = 0`) and `other` (`a = 1`): normalised linear blend of the
-    /// quaternions (shortest arc) and linear translation. For the small steps of a motion-blur
-    /// exposure this equals slerp to well below a micro-radian.
+    /// quaternions (shortest arc, [`se3::quat_nlerp`]; the identity rotation if that fails) and
+    /// linear translation. For the small steps of a motion-blur exposure this equals slerp to well
+    /// below a micro-radian.
     pub fn lerp(&self, other: &Pose, a: f64) -> Pose {
-        let d = self.q[0] * other.q[0]
-            + self.q[1] * other.q[1]
-            + self.q[2] * other.q[2]
-            + self.q[3] * other.q[3];
-        let sgn = if d < 0.0 { -1.0 } else { 1.0 };
-        let mut q = [0.0; 4];
-        for (k, qk) in q.iter_mut().enumerate() {
-            *qk = self.q[k] * (1.0 - a) + sgn * other.q[k] * a;
-        }
         let mut t = [0.0; 3];
         for (k, tk) in t.iter_mut().enumerate() {
             *tk = self.t[k] * (1.0 - a) + other.t[k] * a;
         }
-        Pose::new(q, t)
+        Pose {
+            q: se3::quat_nlerp(self.q, other.q, a).unwrap_or(se3::QUAT_IDENTITY),
+            t,
+        }
     }
 }
 

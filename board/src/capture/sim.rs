@@ -79,12 +79,7 @@ impl FrameSource for SimSource {
         t.width = self.width;
         t.height = self.height;
         t.present = true;
-        let m = info.pose.matrix();
-        let r = m.map(|row| row.map(|v| v as f32));
-        t.pose = Some(dsn_runtime::Pose {
-            r,
-            t: info.pose.t.map(|v| v as f32),
-        });
+        t.pose = Some(info.pose.to_runtime());
         self.sent += 1;
         Ok(Next::Frame)
     }
