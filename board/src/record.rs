@@ -465,8 +465,8 @@ fn write_recording_txt(
 /// Writes one TUM trajectory line `t tx ty tz qx qy qz qw` (mm; unit quaternion with `qw >= 0`)
 /// in `dsn_dataset`'s format ([`dsn_dataset::TumPose`]), without allocating.
 pub fn write_tum_pose(out: &mut dyn Write, t: f64, p: &Pose) -> std::io::Result<()> {
-    let g = dsn_runtime::metrics::Rigid64::from(*p);
-    writeln!(out, "{}", dsn_dataset::TumPose(t, &dsn_dataset::Pose { r: g.r, t_mm: g.t }))
+    let g = dsn_dataset::Pose::from_rigid(dsn_runtime::Rigid64::from(*p));
+    writeln!(out, "{}", dsn_dataset::TumPose(t, &g))
 }
 
 /// Pixels for [`encode_png_stored`].

@@ -1,4 +1,10 @@
 //! Pinhole intrinsics and rigid camera poses.
+//!
+//! The rotation maths (quaternions, Shepperd's method, slerp, inverses) is `dsn_runtime::se3`'s,
+//! the workspace's one copy: this crate is `std` and may depend on the `no_std` runtime, which
+//! depends on nothing of this crate's.
+
+use dsn_runtime::se3::{self, Rigid64};
 
 /// Pinhole intrinsics in pixels, OpenCV convention (pixel centres at integer coordinates).
 ///
@@ -62,125 +68,45 @@ impl Default for Pose {
     }
 }
 
-/// Normalises a quaternion `[x, y, z, w]`; `None` when its norm is zero or not finite.
-pub(crate) fn normalize_quat(q: [f64; 4]) -> Option<[f64; 4]> {
-    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    if n > 0.0 && n.is_finite() {
-        Some([q[0] / n, q[1] / n, q[2] / n, q[3] / n])
-    } else {
-        None
-    }
-}
-
-/// Spherical linear interpolation between unit quaternions `a` (at `f = 0`) and `b` (at `f = 1`)
-/// along the shorter arc; the result is normalised.
+/// Spherical linear interpolation between unit quaternions `a` (at `f = 0`) and `b` (at `f = 1`),
+/// `[qx, qy, qz, qw]` each, along the shorter arc; the result is normalised (`a` itself when that
+/// fails). [`dsn_runtime::se3::quat_slerp`].
 pub(crate) fn slerp(a: [f64; 4], b: [f64; 4], f: f64) -> [f64; 4] {
-    let dot: f64 = (0..4).map(|k| a[k] * b[k]).sum();
-    let b = if dot < 0.0 {
-        [-b[0], -b[1], -b[2], -b[3]]
-    } else {
-        b
-    };
-    // The angle between the two as 4-vectors, computed without acos' loss of precision near 1.
-    let diff = ((0..4).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>()).sqrt();
-    let sum = ((0..4).map(|k| (a[k] + b[k]).powi(2)).sum::<f64>()).sqrt();
-    let theta = 2.0 * diff.atan2(sum);
-    let s = theta.sin();
-    let (wa, wb) = if s.abs() < 1e-12 {
-        (1.0 - f, f)
-    } else {
-        (((1.0 - f) * theta).sin() / s, (f * theta).sin() / s)
-    };
-    let q = [
-        wa * a[0] + wb * b[0],
-        wa * a[1] + wb * b[1],
-        wa * a[2] + wb * b[2],
-        wa * a[3] + wb * b[3],
-    ];
-    normalize_quat(q).unwrap_or(a)
+    se3::quat_slerp(a, b, f).unwrap_or(a)
 }
 
 impl Pose {
     /// The identity: camera frame equals world frame.
     pub const IDENTITY: Pose = Pose {
-        r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        r: se3::MAT3_IDENTITY,
         t_mm: [0.0, 0.0, 0.0],
     };
 
-    /// A pose from a rotation quaternion `q = [qx, qy, qz, qw]` (Hamilton convention, as in TUM
-    /// files; normalised here, and a zero or non-finite `q` gives the identity rotation) and a
-    /// translation in millimetres.
-    pub fn from_quaternion(q: [f64; 4], t_mm: [f64; 3]) -> Pose {
-        let Some([x, y, z, w]) = normalize_quat(q) else {
-            return Pose {
-                r: Pose::IDENTITY.r,
-                t_mm,
-            };
-        };
-        let r = [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - z * w),
-                2.0 * (x * z + y * w),
-            ],
-            [
-                2.0 * (x * y + z * w),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - x * w),
-            ],
-            [
-                2.0 * (x * z - y * w),
-                2.0 * (y * z + x * w),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
-        ];
-        Pose { r, t_mm }
+    /// The same transform as the `f64` rigid transform of the workspace's rotation maths
+    /// ([`dsn_runtime::Rigid64`], translation in mm).
+    pub fn rigid(&self) -> Rigid64 {
+        Rigid64 {
+            r: self.r,
+            t: self.t_mm,
+        }
     }
 
-    /// The rotation as a unit quaternion `[qx, qy, qz, qw]` (Hamilton convention) with `qw >= 0`.
+    /// From a [`dsn_runtime::Rigid64`] (camera-to-world, translation in mm).
+    pub fn from_rigid(g: Rigid64) -> Pose {
+        Pose { r: g.r, t_mm: g.t }
+    }
+
+    /// A pose from a rotation quaternion `q = [qx, qy, qz, qw]` (Hamilton convention, as in TUM
+    /// files; normalised here, and a zero or non-finite `q` gives the identity rotation) and a
+    /// translation in millimetres ([`dsn_runtime::Rigid64::from_quaternion`]).
+    pub fn from_quaternion(q: [f64; 4], t_mm: [f64; 3]) -> Pose {
+        Pose::from_rigid(Rigid64::from_quaternion(q, t_mm))
+    }
+
+    /// The rotation as a unit quaternion `[qx, qy, qz, qw]` (Hamilton convention) with `qw >= 0`
+    /// (Shepperd's method, [`dsn_runtime::se3::matrix_to_quat`]).
     pub fn to_quaternion(&self) -> [f64; 4] {
-        let m = &self.r;
-        let tr = m[0][0] + m[1][1] + m[2][2];
-        // Shepperd's method: divide by the largest of the four candidates.
-        let q = if tr > m[0][0] && tr > m[1][1] && tr > m[2][2] {
-            let s = 2.0 * (1.0 + tr).max(0.0).sqrt();
-            [
-                (m[2][1] - m[1][2]) / s,
-                (m[0][2] - m[2][0]) / s,
-                (m[1][0] - m[0][1]) / s,
-                0.25 * s,
-            ]
-        } else if m[0][0] >= m[1][1] && m[0][0] >= m[2][2] {
-            let s = 2.0 * (1.0 + m[0][0] - m[1][1] - m[2][2]).max(0.0).sqrt();
-            [
-                0.25 * s,
-                (m[0][1] + m[1][0]) / s,
-                (m[0][2] + m[2][0]) / s,
-                (m[2][1] - m[1][2]) / s,
-            ]
-        } else if m[1][1] >= m[2][2] {
-            let s = 2.0 * (1.0 + m[1][1] - m[0][0] - m[2][2]).max(0.0).sqrt();
-            [
-                (m[0][1] + m[1][0]) / s,
-                0.25 * s,
-                (m[1][2] + m[2][1]) / s,
-                (m[0][2] - m[2][0]) / s,
-            ]
-        } else {
-            let s = 2.0 * (1.0 + m[2][2] - m[0][0] - m[1][1]).max(0.0).sqrt();
-            [
-                (m[0][2] + m[2][0]) / s,
-                (m[1][2] + m[2][1]) / s,
-                0.25 * s,
-                (m[1][0] - m[0][1]) / s,
-            ]
-        };
-        let q = normalize_quat(q).unwrap_or([0.0, 0.0, 0.0, 1.0]);
-        if q[3] < 0.0 {
-            [-q[0], -q[1], -q[2], -q[3]]
-        } else {
-            q
-        }
+        se3::matrix_to_quat(&self.r)
     }
 
     /// The 4x4 homogeneous camera-to-world matrix, row-major, translation in mm in the last column
@@ -198,47 +124,19 @@ impl Pose {
 
     /// Maps a point from the camera frame to the world frame (both in mm).
     pub fn transform_point(&self, p_mm: [f64; 3]) -> [f64; 3] {
-        let r = &self.r;
-        let t = &self.t_mm;
-        [
-            r[0][0] * p_mm[0] + r[0][1] * p_mm[1] + r[0][2] * p_mm[2] + t[0],
-            r[1][0] * p_mm[0] + r[1][1] * p_mm[1] + r[1][2] * p_mm[2] + t[1],
-            r[2][0] * p_mm[0] + r[2][1] * p_mm[1] + r[2][2] * p_mm[2] + t[2],
-        ]
+        self.rigid().transform_point(p_mm)
     }
 
     /// The inverse transform (world-to-camera when `self` is camera-to-world), translation in mm.
     pub fn inverse(&self) -> Pose {
-        let r = &self.r;
-        let rt = [
-            [r[0][0], r[1][0], r[2][0]],
-            [r[0][1], r[1][1], r[2][1]],
-            [r[0][2], r[1][2], r[2][2]],
-        ];
-        let t = &self.t_mm;
-        let ti = [
-            -(rt[0][0] * t[0] + rt[0][1] * t[1] + rt[0][2] * t[2]),
-            -(rt[1][0] * t[0] + rt[1][1] * t[1] + rt[1][2] * t[2]),
-            -(rt[2][0] * t[0] + rt[2][1] * t[1] + rt[2][2] * t[2]),
-        ];
-        Pose { r: rt, t_mm: ti }
+        Pose::from_rigid(self.rigid().inverse())
     }
 }
 
 /// Largest absolute element of `R^T R - I` and the determinant of `R`.
 pub(crate) fn rigidity(r: &[[f64; 3]; 3]) -> (f64, f64) {
-    let mut off = 0.0f64;
-    for i in 0..3 {
-        for j in 0..3 {
-            let d: f64 = (0..3).map(|k| r[k][i] * r[k][j]).sum();
-            let e = if i == j { d - 1.0 } else { d };
-            off = off.max(e.abs());
-        }
-    }
-    let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
-        - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
-        + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
-    (off, det)
+    let g = Rigid64 { r: *r, t: [0.0; 3] };
+    (g.orthonormality_error(), g.determinant())
 }
 
 #[cfg(test)]

@@ -67,6 +67,9 @@ fn sim_sequence_reads_back_exactly() {
                 assert!((p.r[r][c] - want.r[r][c]).abs() < 1e-15);
             }
         }
+        // The sequence on disk and the live simulator give the pipeline the same bits: the file
+        // holds the exact quaternion and both take one conversion route.
+        assert_eq!(dsn_runtime::Pose::from_f64(p.r, p.t_mm), info.pose.to_runtime(), "frame {i} pose");
         let q = p.to_quaternion();
         let dot: f64 = (0..4).map(|k| q[k] * info.pose.q[k]).sum();
         assert!((dot.abs() - 1.0).abs() < 1e-9);
