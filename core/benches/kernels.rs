@@ -12,6 +12,9 @@ use dsn_core::kernels::conv::ConvGeometry;
 use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS};
 use dsn_core::{Activation, Int8Kernels, Tier};
 
+#[path = "../tests/support/calls.rs"]
+mod calls;
+
 struct Shape {
     name: &'static str,
     hw: (usize, usize),
@@ -90,11 +93,11 @@ fn main() {
             let kern = Int8Kernels::for_tier(t).unwrap();
             let mut out = vec![0i8; out_hw.0 * out_hw.1 * sh.cout];
             let reps = if t == Tier::Scalar { reps.min(3) } else { reps };
-            (kern.conv2d)(src, &g, sh.transposed, &wt, &params, 5, &mut out).unwrap();
+            calls::conv2d(&kern, src, &g, sh.transposed, &wt, &params, 5, &mut out).unwrap();
             let times: Vec<f64> = (0..reps)
                 .map(|_| {
                     let t0 = Instant::now();
-                    (kern.conv2d)(src, &g, sh.transposed, &wt, &params, 5, &mut out).unwrap();
+                    calls::conv2d(&kern, src, &g, sh.transposed, &wt, &params, 5, &mut out).unwrap();
                     t0.elapsed().as_secs_f64()
                 })
                 .collect();

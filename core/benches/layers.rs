@@ -37,7 +37,7 @@ fn main() {
     let mut blob = vec![Block64::default(); blocks_for(bytes.len())];
     as_bytes_mut(&mut blob)[..bytes.len()].copy_from_slice(&bytes);
     let model = Model::parse(&as_bytes(&blob)[..bytes.len()]).expect("valid blob");
-    let mut arena = vec![Block64::default(); blocks_for(model.arena_len())];
+    let mut arena = vec![Block64::default(); blocks_for(model.arena_len_for(dsn_core::parallel::MAX_PARTS))];
     let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
     exec.set_tier(tier).unwrap_or_else(|e| panic!("{e}"));
     let meta = *model.meta();

@@ -110,7 +110,7 @@ fn main() {
             continue;
         };
         let model = Model::parse(&as_bytes(&blob)[..len]).expect("valid blob");
-        let mut arena = vec![Block64::default(); blocks_for(model.arena_len())];
+        let mut arena = vec![Block64::default(); blocks_for(model.arena_len_for(dsn_core::parallel::MAX_PARTS))];
         let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
         let gmac = model.macs() as f64 / 1e9;
         // Float blobs: the reference (a tier without float kernels, row "-") and the last tier asked

@@ -401,9 +401,31 @@ impl<'a> Model<'a> {
         align_up(self.persistent_len())
     }
 
-    /// Total arena bytes an [`crate::Executor`] needs: persistent (rounded up to 64) plus scratch.
-    pub fn arena_len(&self) -> usize {
+    /// Bytes of the arena's tensors, as the quantizer planned them: persistent (rounded up to 64)
+    /// plus scratch. The same on every target.
+    pub fn tensor_arena_len(&self) -> usize {
         self.scratch_base().saturating_add(self.scratch_len())
+    }
+
+    /// Offset of the kernels' scratch inside the arena: [`Self::tensor_arena_len`] rounded up to 64.
+    pub fn kernel_scratch_base(&self) -> usize {
+        align_up(self.tensor_arena_len())
+    }
+
+    /// Arena bytes an [`crate::Executor`] needs to run a step on any kernel tier of this target
+    /// with one part at a time ([`crate::Sequential`]): the tensors, then one kernel scratch of
+    /// [`crate::kernels::tier::MAX_SCRATCH_BYTES`] (0 on targets with only the scalar tier, so
+    /// there this equals [`Self::tensor_arena_len`] rounded up to 64).
+    pub fn arena_len(&self) -> usize {
+        self.arena_len_for(1)
+    }
+
+    /// [`Self::arena_len`] for a [`crate::Parallel`] that runs up to `parts` parts of a layer at
+    /// once (clamped to 1 ..= [`crate::parallel::MAX_PARTS`]): one kernel scratch per part. An
+    /// executor given fewer splits layers into as many parts as its arena holds scratches for.
+    pub fn arena_len_for(&self, parts: usize) -> usize {
+        let parts = parts.clamp(1, crate::parallel::MAX_PARTS);
+        self.kernel_scratch_base().saturating_add(parts.saturating_mul(crate::kernels::tier::MAX_SCRATCH_BYTES))
     }
 
     /// Parameter count of layer `i` (weights plus biases).

@@ -1,16 +1,19 @@
 //! The graph executor: runs a validated [`Model`] one time step at a time over a caller-provided
 //! arena, keeping the ConvLSTM state in the arena's persistent region between steps.
 //!
-//! Arena layout: `[persistent | pad to 64 | scratch]`, sizes from the blob ([`Model::arena_len`]).
+//! Arena layout: `[persistent | pad to 64 | scratch | pad to 64 | kernel scratch per part]`: the
+//! tensors' sizes from the blob ([`Model::tensor_arena_len`]), then one kernel scratch of
+//! [`MAX_SCRATCH_BYTES`] for each part of a layer that may run at once ([`Model::arena_len`] for
+//! one part, [`Model::arena_len_for`] for more). The kernels use nothing large on the stack.
 
 use crate::arena::split_many;
 use crate::blob::Model;
 use crate::error::ExecError;
-use crate::kernels::int8::{self, QSource};
-use crate::kernels::tier::{FloatKernels, Int8Kernels, Tier, TierUnavailable};
+use crate::kernels::int8::{self, ConvLayer, DisparityLayer, GateLayer, QSource};
+use crate::kernels::tier::{FloatKernels, Int8Kernels, Tier, TierUnavailable, MAX_SCRATCH_BYTES};
 use crate::kernels::{activation, concat, conv, f16, heads, lstm, FloatElem, ShapeError};
 use crate::layer::{LayerDesc, Op, Precision, NO_TENSOR};
-use crate::parallel::{for_bands, Parallel, Sequential, MIN_BAND_PIXELS, MIN_BAND_PIXELS_PACKED};
+use crate::parallel::{for_bands, Parallel, Sequential, MAX_PARTS, MIN_BAND_PIXELS, MIN_BAND_PIXELS_PACKED};
 use crate::tensor::{DType, Region, TensorDesc, TensorView};
 
 /// Runs a model. Holds the model (a cheap copy) and borrows the arena for its lifetime.
@@ -63,7 +66,9 @@ impl<'m, 'a> Executor<'m, 'a> {
         if !(arena.as_ptr() as usize).is_multiple_of(64) {
             return Err(ExecError::ArenaMisaligned);
         }
-        let arena = &mut arena[..needed];
+        // Up to one kernel scratch per part: more would never be used.
+        let used = arena.len().min(model.arena_len_for(MAX_PARTS));
+        let arena = &mut arena[..used];
         let mut exec = Executor { model: *model, arena, cell_saturations: 0, int8: Int8Kernels::best(), float: FloatKernels::best() };
         exec.reset_state();
         Ok(exec)
@@ -349,7 +354,8 @@ impl<'m, 'a> Executor<'m, 'a> {
         Ok(())
     }
 
-    /// Runs one int8 layer (docs/numerics.md section 4); the validator guarantees the dtypes.
+    /// Runs one int8 layer (docs/numerics.md section 4); the validator guarantees the dtypes. Each
+    /// band of a conv gets its own kernel scratch from the arena's tail.
     fn run_int8(&mut self, index: usize, l: &LayerDesc, par: &dyn Parallel) -> Result<(), ExecError> {
         let kern = self.int8;
         let x = self.desc(l.inputs[0])?;
@@ -363,37 +369,38 @@ impl<'m, 'a> Executor<'m, 'a> {
             let d = model.tensor(t as usize).map_err(|_| ExecError::NoSuchTensor(t as usize))?;
             cast(model.weight_bytes(&d).ok_or(ExecError::Internal("weights"))?)
         };
+        let packed = if l.packed != NO_TENSOR { Some(weights(l.packed)?) } else { None };
+        let slot = MAX_SCRATCH_BYTES;
+        let kbase = model.kernel_scratch_base().min(self.arena.len());
         match l.op {
             Op::Conv | Op::ConvTranspose | Op::DisparityHead | Op::PoseHead => {
                 let y = self.desc(l.outputs[0])?;
                 let (ho, wo, cout) = y.hwc();
                 let (wt, params) = (weights(l.weight)?, table(l.bias)?);
                 let ranges = [self.range(&x)?, self.range(&y)?];
-                let [xb, yb] = split_many(self.arena, ranges)?;
+                let (tensors, scratch) = self.arena.split_at_mut(kbase);
+                let [xb, yb] = split_many(tensors, ranges)?;
                 let src = QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point };
                 let g = layer_geometry(l, (h, w), (ho, wo), cout);
                 match l.op {
                     Op::Conv | Op::ConvTranspose => {
-                        let (out, transposed, zp) = (cast_mut::<i8>(yb)?, l.op == Op::ConvTranspose, y.zero_point);
+                        let out = cast_mut::<i8>(yb)?;
                         if out.len() != ho * wo * cout {
                             return Err(ExecError::Internal("conv output size"));
                         }
-                        if l.packed != NO_TENSOR {
-                            let pk = weights(l.packed)?;
-                            let f = |y0: usize, [band]: [&mut [i8]; 1]| (kern.conv2d_rows_packed)(src, &g, transposed, wt, pk, params, zp, y0, band);
-                            for_bands(par, ho, wo, MIN_BAND_PIXELS_PACKED, [wo * cout], [out], &f, Ok(()), Result::and)?
-                        } else {
-                            let f = |y0: usize, [band]: [&mut [i8]; 1]| (kern.conv2d_rows)(src, &g, transposed, wt, params, zp, y0, band);
-                            for_bands(par, ho, wo, MIN_BAND_PIXELS, [wo * cout], [out], &f, Ok(()), Result::and)?
-                        }
+                        let layer = ConvLayer { src, geometry: g, transposed: l.op == Op::ConvTranspose, weights: wt, packed, params, zp_out: y.zero_point };
+                        let min = if packed.is_some() { MIN_BAND_PIXELS_PACKED } else { MIN_BAND_PIXELS };
+                        let f = |y0: usize, [band]: [&mut [i8]; 1], s: &mut [u8]| (kern.conv_rows)(&layer, y0, band, s);
+                        for_bands(par, ho, wo, min, [wo * cout], [out], scratch, slot, &f, Ok(()), Result::and)?
                     }
                     Op::DisparityHead => {
                         let out = cast_mut::<i16>(yb)?;
                         if out.len() != h * w {
                             return Err(ExecError::Internal("disparity size"));
                         }
-                        let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.disparity_head_rows)(src, (h, w), g.kernel, wt, params, y0, band);
-                        for_bands(par, h, w, MIN_BAND_PIXELS, [w], [out], &f, Ok(()), Result::and)?
+                        let layer = DisparityLayer { x: src, hw: (h, w), kernel: g.kernel, weights: wt, params };
+                        let f = |y0: usize, [band]: [&mut [i16]; 1], s: &mut [u8]| (kern.disparity_rows)(&layer, y0, band, s);
+                        for_bands(par, h, w, MIN_BAND_PIXELS, [w], [out], scratch, slot, &f, Ok(()), Result::and)?
                     }
                     _ => (kern.pose_head)(src, h * w, wt, params, cast_mut::<i16>(yb)?)?,
                 }
@@ -419,29 +426,21 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let gates = self.desc(l.inputs[3])?;
                 let (wt, params) = (weights(l.weight)?, table(l.bias)?);
                 let ranges = [self.range(&x)?, self.range(&hs)?, self.range(&cs)?, self.range(&gates)?];
-                let [xb, hb, cb, gb] = split_many(self.arena, ranges)?;
+                let (tensors, scratch) = self.arena.split_at_mut(kbase);
+                let [xb, hb, cb, gb] = split_many(tensors, ranges)?;
                 let xsrc = QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point };
                 let (hm, cm, gm) = (cast_mut::<i8>(hb)?, cast_mut::<i16>(cb)?, cast_mut::<i16>(gb)?);
                 let (ch, kernel) = (hs.dims[2] as usize, l.kernel as usize);
-                let stats = if par.parts() <= 1 && l.packed == NO_TENSOR {
-                    (kern.conv_lstm)(xsrc, hm, hs.zero_point, cm, ch, (h, w), kernel, wt, params, gm)?
-                } else {
-                    // The gate conv in bands (it reads all of h), then the elementwise update.
-                    let px = h * w;
-                    if ch == 0 || hm.len() != px * ch || cm.len() != hm.len() || gm.len() != 4 * hm.len() {
-                        return Err(ExecError::Internal("ConvLSTM sizes"));
-                    }
-                    let hsrc = QSource { data: &*hm, channels: ch, zero_point: hs.zero_point };
-                    if l.packed != NO_TENSOR {
-                        let pk = weights(l.packed)?;
-                        let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.lstm_gates_rows_packed)(xsrc, hsrc, (h, w), kernel, wt, pk, params, y0, band);
-                        for_bands(par, h, w, MIN_BAND_PIXELS_PACKED, [w * 4 * ch], [&mut *gm], &f, Ok(()), Result::and)?;
-                    } else {
-                        let f = |y0: usize, [band]: [&mut [i16]; 1]| (kern.lstm_gates_rows)(xsrc, hsrc, (h, w), kernel, wt, params, y0, band);
-                        for_bands(par, h, w, MIN_BAND_PIXELS, [w * 4 * ch], [&mut *gm], &f, Ok(()), Result::and)?;
-                    }
-                    int8::lstm_finish(gm, hm, hs.zero_point, cm, ch, params)?
-                };
+                // The gate conv in bands (it reads all of h), then the elementwise update.
+                let px = h * w;
+                if ch == 0 || hm.len() != px * ch || cm.len() != hm.len() || gm.len() != 4 * hm.len() || params.len() != (4 * ch + 1) * int8::LSTM_PARAMS {
+                    return Err(ExecError::Internal("ConvLSTM sizes"));
+                }
+                let layer = GateLayer { x: xsrc, h: QSource { data: &*hm, channels: ch, zero_point: hs.zero_point }, hw: (h, w), kernel, weights: wt, packed, params };
+                let min = if packed.is_some() { MIN_BAND_PIXELS_PACKED } else { MIN_BAND_PIXELS };
+                let f = |y0: usize, [band]: [&mut [i16]; 1], s: &mut [u8]| (kern.gate_rows)(&layer, y0, band, s);
+                for_bands(par, h, w, min, [w * 4 * ch], [&mut *gm], scratch, slot, &f, Ok(()), Result::and)?;
+                let stats = int8::lstm_finish(gm, hm, hs.zero_point, cm, ch, params)?;
                 self.cell_saturations += stats.cell_saturations as u64;
             }
             Op::Activation => return Err(ExecError::Unsupported { layer: index, why: "no standalone activation at int8" }),

@@ -45,8 +45,11 @@ impl Parallel for Sequential {
 
 /// Splits `rows` rows of `width` pixels (row `k` of buffer `i` is `row_lens[i]` elements of
 /// `bufs[i]`) into at most `par.parts()` bands of at least `min_pixels` pixels each (one band
-/// when the layer has fewer) and calls `f(y0, bands)` for each band `y0 .. y0 + n` through `par`,
-/// `bands` the band's parts of `bufs`. The results are folded with `merge`, starting from `init`.
+/// when the layer has fewer), and into no more bands than `scratch` holds slots of `slot` bytes,
+/// and calls `f(y0, bands, slot)` for each band `y0 .. y0 + n` through `par`, `bands` the band's
+/// parts of `bufs` and `slot` its own `slot` bytes of `scratch` (all of `scratch` when it holds
+/// less than one slot: the kernel then refuses it). The results are folded with `merge`, starting
+/// from `init`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn for_bands<'b, T: Send, const N: usize, R: Send + Copy>(
     par: &dyn Parallel,
@@ -55,20 +58,27 @@ pub(crate) fn for_bands<'b, T: Send, const N: usize, R: Send + Copy>(
     min_pixels: usize,
     row_lens: [usize; N],
     bufs: [&'b mut [T]; N],
-    f: &(dyn Fn(usize, [&mut [T]; N]) -> R + Sync),
+    scratch: &'b mut [u8],
+    slot: usize,
+    f: &(dyn Fn(usize, [&mut [T]; N], &mut [u8]) -> R + Sync),
     init: R,
     merge: impl Fn(R, R) -> R,
 ) -> R {
     let by_size = (rows.saturating_mul(width) / min_pixels.max(1)).max(1);
-    let parts = par.parts().clamp(1, MAX_PARTS).min(rows.max(1)).min(by_size);
+    let slots = scratch.len().checked_div(slot).unwrap_or(MAX_PARTS).max(1);
+    let parts = par.parts().clamp(1, MAX_PARTS).min(rows.max(1)).min(by_size).min(slots);
     if parts <= 1 {
-        return f(0, bufs);
+        let n = if slot == 0 { 0 } else { slot.min(scratch.len()) };
+        let one = if scratch.len() < slot { scratch } else { &mut scratch[..n] };
+        return f(0, bufs, one);
     }
     let per = rows.div_ceil(parts);
     let mut rest: [&'b mut [T]; N] = bufs;
+    let mut rest_scratch: &'b mut [u8] = scratch;
     let mut results = [init; MAX_PARTS];
     let mut results_it = results.iter_mut();
     let mut y = 0usize;
+    let mut made = 0usize;
     let mut tasks: [_; MAX_PARTS] = core::array::from_fn(|_| {
         let n = per.min(rows - y.min(rows));
         let y0 = y;
@@ -80,12 +90,22 @@ pub(crate) fn for_bands<'b, T: Send, const N: usize, R: Send + Copy>(
             rest[k] = tail;
             head
         });
+        // Only the first `parts` tasks run; each of them gets a slot of its own.
+        let own: &'b mut [u8] = if made < parts {
+            let whole = core::mem::take(&mut rest_scratch);
+            let (head, tail) = whole.split_at_mut(slot.min(whole.len()));
+            rest_scratch = tail;
+            head
+        } else {
+            &mut []
+        };
+        made += 1;
         let mut slot = results_it.next();
-        let mut band = Some(band);
+        let mut job = Some((band, own));
         move || {
-            if let (Some(s), Some(b)) = (slot.take(), band.take()) {
+            if let (Some(s), Some((b, own))) = (slot.take(), job.take()) {
                 if n > 0 {
-                    *s = f(y0, b);
+                    *s = f(y0, b, own);
                 }
             }
         }

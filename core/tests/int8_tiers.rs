@@ -15,6 +15,7 @@ use dsn_core::kernels::packed::{pack_into, PackShape};
 use dsn_core::{Activation, Int8Kernels, Tier};
 
 mod support;
+use support::calls;
 
 /// The int8 cases' draws on the shared generator (xorshift64, `Rng::xorshift`).
 trait Draw {
@@ -151,7 +152,7 @@ fn run_conv_case(rng: &mut Rng, c: &ConvCase, tiers: &[Int8Kernels], label: &str
     let src = QSource { data: &x, channels: c.cin, zero_point: zp_x };
     let n = c.out_hw.0 * c.out_hw.1 * c.cout;
     let mut want = vec![0i8; n];
-    (Int8Kernels::SCALAR.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut want).unwrap();
+    calls::conv2d(&Int8Kernels::SCALAR, src, &g, c.transposed, &wt, &params, zp_y, &mut want).unwrap();
     // The packed weights, and the packed entry run in two bands of rows (the first `r` rows, then
     // the rest); a packed tensor of the wrong length must be ignored.
     let shape = PackShape::new(c.k, c.cout, &[c.cin]).unwrap();
@@ -166,8 +167,8 @@ fn run_conv_case(rng: &mut Rng, c: &ConvCase, tiers: &[Int8Kernels], label: &str
     for t in std::iter::once(&Int8Kernels::SCALAR).chain(tiers) {
         let mut got = vec![0x55u8 as i8; n];
         let (a, b) = got.split_at_mut(r * row);
-        (t.conv2d_rows_packed)(src, &g, c.transposed, &wt, &packed, &params, zp_y, 0, a).unwrap();
-        (t.conv2d_rows_packed)(src, &g, c.transposed, &wt, &packed, &params, zp_y, r, b).unwrap();
+        calls::conv2d_rows(&t, src, &g, c.transposed, &wt, Some(&packed), &params, zp_y, 0, a).unwrap();
+        calls::conv2d_rows(&t, src, &g, c.transposed, &wt, Some(&packed), &params, zp_y, r, b).unwrap();
         if got != want {
             let i = got.iter().zip(&want).position(|(a, b)| a != b).unwrap();
             panic!("{label}: tier {} with packed weights (bands 0..{r}, {r}.., bad length {bad_len}) differs from scalar at element {i}; {}x{}x{} -> {:?}x{} k{} s{} p{} transposed {}", t.tier(), c.h, c.w, c.cin, c.out_hw, c.cout, c.k, c.s, c.p, c.transposed);
@@ -175,7 +176,7 @@ fn run_conv_case(rng: &mut Rng, c: &ConvCase, tiers: &[Int8Kernels], label: &str
     }
     for t in tiers {
         let mut got = vec![0x55u8 as i8; n];
-        (t.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
+        calls::conv2d(&t, src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
         if got != want {
             let i = got.iter().zip(&want).position(|(a, b)| a != b).unwrap();
             panic!(
@@ -273,7 +274,7 @@ fn lstm_tiers_match_scalar() {
         let src = QSource { data: &x, channels: cx, zero_point: zp_x };
         let run = |kern: &Int8Kernels| {
             let (mut hh, mut cc, mut gg) = (h0.clone(), c0.clone(), vec![0x5555i16; 4 * h * w * ch]);
-            let stats = (kern.conv_lstm)(src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
+            let stats = calls::conv_lstm(&kern, src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
             (hh, cc, gg, stats)
         };
         let want = run(&Int8Kernels::SCALAR);
@@ -287,13 +288,13 @@ fn lstm_tiers_match_scalar() {
         pack_into(&shape, &wt, &mut packed).unwrap();
         let hsrc = QSource { data: &h0, channels: ch, zero_point: zp_h };
         let mut want_g = vec![0i16; 4 * h * w * ch];
-        (Int8Kernels::SCALAR.lstm_gates_rows)(src, hsrc, (h, w), k, &wt, &params, 0, &mut want_g).unwrap();
+        calls::gate_rows(&Int8Kernels::SCALAR, src, hsrc, (h, w), k, &wt, None, &params, 0, &mut want_g).unwrap();
         let r = rng.below(h + 1);
         for t in std::iter::once(&Int8Kernels::SCALAR).chain(&tiers) {
             let mut got = vec![0x5555i16; 4 * h * w * ch];
             let (a, b) = got.split_at_mut(r * w * 4 * ch);
-            (t.lstm_gates_rows_packed)(src, hsrc, (h, w), k, &wt, &packed, &params, 0, a).unwrap();
-            (t.lstm_gates_rows_packed)(src, hsrc, (h, w), k, &wt, &packed, &params, r, b).unwrap();
+            calls::gate_rows(&t, src, hsrc, (h, w), k, &wt, Some(&packed), &params, 0, a).unwrap();
+            calls::gate_rows(&t, src, hsrc, (h, w), k, &wt, Some(&packed), &params, r, b).unwrap();
             assert!(got == want_g, "case {case}: tier {} with packed weights differs from scalar: {h}x{w} x {cx} + h {ch}, k {k}, bands at {r}", t.tier());
         }
     }
@@ -313,10 +314,10 @@ fn disparity_tiers_match_scalar() {
         let params = [rng.range(-100_000, 100_000) as i32, m.m, m.shift];
         let src = QSource { data: &x, channels: cin, zero_point: rng.zero_point() };
         let mut want = vec![0i16; h * w];
-        (Int8Kernels::SCALAR.disparity_head)(src, (h, w), k, &wt, &params, &mut want).unwrap();
+        calls::disparity_head(&Int8Kernels::SCALAR, src, (h, w), k, &wt, &params, &mut want).unwrap();
         for t in &tiers {
             let mut got = vec![0x5555i16; h * w];
-            (t.disparity_head)(src, (h, w), k, &wt, &params, &mut got).unwrap();
+            calls::disparity_head(&t, src, (h, w), k, &wt, &params, &mut got).unwrap();
             assert_eq!(got, want, "case {case}: tier {} {h}x{w}x{cin} k{k}", t.tier());
         }
     }
@@ -330,24 +331,24 @@ fn tiers_check_shapes_like_scalar() {
     let src = |d| QSource { data: d, channels: 1, zero_point: 0 };
     for t in tiers.iter().chain([&Int8Kernels::SCALAR]) {
         let mut out = [0i8; 4];
-        assert!((t.conv2d)(src(&x[..3]), &g, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
-        assert!((t.conv2d)(src(&x), &g, false, &[0; 9], &[0; 4], 0, &mut out).is_err());
-        assert!((t.conv2d)(src(&x), &g, false, &[0; 8], &[0; 5], 0, &mut out).is_err());
-        assert!((t.conv2d)(src(&x), &g, false, &[0; 9], &[0; 5], 0, &mut out[..3]).is_err());
+        assert!(calls::conv2d(&t, src(&x[..3]), &g, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
+        assert!(calls::conv2d(&t, src(&x), &g, false, &[0; 9], &[0; 4], 0, &mut out).is_err());
+        assert!(calls::conv2d(&t, src(&x), &g, false, &[0; 8], &[0; 5], 0, &mut out).is_err());
+        assert!(calls::conv2d(&t, src(&x), &g, false, &[0; 9], &[0; 5], 0, &mut out[..3]).is_err());
         let sig = ConvGeometry { act: Activation::Sigmoid, ..g };
-        assert!((t.conv2d)(src(&x), &sig, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
+        assert!(calls::conv2d(&t, src(&x), &sig, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
         let zero_stride = ConvGeometry { stride: 0, ..g };
-        assert!((t.conv2d)(src(&x), &zero_stride, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
+        assert!(calls::conv2d(&t, src(&x), &zero_stride, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
         // A zero point outside int8 is not in the contract, but must give the reference's bits.
         let mut want = [0i8; 4];
         let wild = QSource { data: &x, channels: 1, zero_point: 300 };
-        (Int8Kernels::SCALAR.conv2d)(wild, &g, false, &[1; 9], &[0, 1 << 30, -10, 0, 0], 0, &mut want).unwrap();
-        (t.conv2d)(wild, &g, false, &[1; 9], &[0, 1 << 30, -10, 0, 0], 0, &mut out).unwrap();
+        calls::conv2d(&Int8Kernels::SCALAR, wild, &g, false, &[1; 9], &[0, 1 << 30, -10, 0, 0], 0, &mut want).unwrap();
+        calls::conv2d(&t, wild, &g, false, &[1; 9], &[0, 1 << 30, -10, 0, 0], 0, &mut out).unwrap();
         assert_eq!(out, want);
         let (mut hh, mut cc, mut gg) = ([0i8; 4], [0i16; 4], [0i16; 16]);
-        assert!((t.conv_lstm)(src(&x), &mut hh, 0, &mut cc, 1, (2, 2), 3, &[0; 18 * 4], &[0; 30], &mut gg).is_err());
-        assert!((t.disparity_head)(src(&x), (2, 2), 3, &[0; 9], &[0; 2], &mut [0; 4]).is_err());
-        assert!((t.disparity_head)(src(&x), (2, 2), 3, &[0; 9], &[0; 3], &mut [0; 3]).is_err());
+        assert!(calls::conv_lstm(&t, src(&x), &mut hh, 0, &mut cc, 1, (2, 2), 3, &[0; 18 * 4], &[0; 30], &mut gg).is_err());
+        assert!(calls::disparity_head(&t, src(&x), (2, 2), 3, &[0; 9], &[0; 2], &mut [0; 4]).is_err());
+        assert!(calls::disparity_head(&t, src(&x), (2, 2), 3, &[0; 9], &[0; 3], &mut [0; 3]).is_err());
     }
 }
 
@@ -376,10 +377,10 @@ fn output_steps_outside_the_fast_path() {
         let zp_y = rng.zero_point();
         let n = c.out_hw.0 * c.out_hw.1 * c.cout;
         let mut want = vec![0i8; n];
-        (Int8Kernels::SCALAR.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut want).unwrap();
+        calls::conv2d(&Int8Kernels::SCALAR, src, &g, c.transposed, &wt, &params, zp_y, &mut want).unwrap();
         for t in &tiers {
             let mut got = vec![0i8; n];
-            (t.conv2d)(src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
+            calls::conv2d(&t, src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
             assert!(got == want, "case {case}: tier {} differs from scalar", t.tier());
         }
     }
@@ -403,7 +404,7 @@ fn output_steps_outside_the_fast_path() {
         let zp_h = rng.zero_point();
         let run = |kern: &Int8Kernels| {
             let (mut hh, mut cc, mut gg) = (h0.clone(), c0.clone(), vec![0i16; 4 * h * w * ch]);
-            let stats = (kern.conv_lstm)(src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
+            let stats = calls::conv_lstm(&kern, src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
             (hh, cc, gg, stats)
         };
         let want = run(&Int8Kernels::SCALAR);

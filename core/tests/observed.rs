@@ -51,13 +51,22 @@ impl dsn_core::Parallel for Counting {
 
 /// Layers are split into at most `parts()` bands of at least `MIN_BAND_PIXELS` output pixels
 /// (`MIN_BAND_PIXELS_PACKED` for a layer with packed weights); a layer too small for two such bands
-/// is not split at all (and never reaches `Parallel::run`).
+/// is not split at all (and never reaches `Parallel::run`). The arena holds a kernel scratch per
+/// part ([`Model::arena_len_for`]); with the scratch of one part ([`Model::arena_len`]) nothing is
+/// split.
 #[test]
 fn bands_are_never_smaller_than_the_minimum() {
     use dsn_core::parallel::{MIN_BAND_PIXELS, MIN_BAND_PIXELS_PACKED};
     let (blob, len) = load("tiny-int8.dsn");
     let model = Model::parse(&as_bytes(&blob)[..len]).unwrap();
-    let mut arena = vec![Block64::default(); blocks_for(model.arena_len())];
+    let mut one = vec![Block64::default(); blocks_for(model.arena_len())];
+    let mut exec = Executor::new(&model, as_bytes_mut(&mut one)).unwrap();
+    if dsn_core::kernels::tier::MAX_SCRATCH_BYTES > 0 {
+        let par = Counting { parts: 4, runs: Default::default() };
+        exec.run_with(&par).unwrap();
+        assert!(par.runs.lock().unwrap().is_empty(), "an arena with one kernel scratch runs every layer in one part");
+    }
+    let mut arena = vec![Block64::default(); blocks_for(model.arena_len_for(16))];
     let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
     for parts in [2usize, 4, 16] {
         let expected: Vec<usize> = (0..model.layer_count())

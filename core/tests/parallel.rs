@@ -9,6 +9,9 @@ use dsn_core::kernels::int8::{Multiplier, QSource, CONV_PARAMS, LSTM_PARAMS};
 use dsn_core::{Activation, Int8Kernels, Parallel, Sequential, Tier};
 use dsn_core::pool::WorkerPool as Pool;
 
+mod support;
+use support::calls;
+
 /// Runs `f(y0, band)` for `parts` bands of `rows` rows of `row_len` elements of `out` on `par`.
 fn bands<T: Send>(par: &dyn Parallel, rows: usize, row_len: usize, parts: usize, out: &mut [T], f: &(dyn Fn(usize, &mut [T]) + Sync)) {
     let per = rows.div_ceil(parts.max(1)).max(1);
@@ -50,12 +53,12 @@ fn conv_bands_on_threads_equal_the_whole_layer() {
         let src = QSource { data: &x, channels: cin, zero_point: (s.next_u64() % 256) as i32 - 128 };
         let n = out_hw.0 * out_hw.1 * cout;
         let mut want = vec![0i8; n];
-        (Int8Kernels::SCALAR.conv2d)(src, &g, transposed, &wt, &params, 7, &mut want).unwrap();
+        calls::conv2d(&Int8Kernels::SCALAR, src, &g, transposed, &wt, &params, 7, &mut want).unwrap();
         for t in tiers() {
             for parts in [1, 2, 3, 7] {
                 let par: &dyn Parallel = if parts == 1 { &Sequential } else { &pools[(parts - 1).min(3)] };
                 let mut got = vec![0i8; n];
-                bands(par, out_hw.0, out_hw.1 * cout, parts, &mut got, &|y0, band| (t.conv2d_rows)(src, &g, transposed, &wt, &params, 7, y0, band).unwrap());
+                bands(par, out_hw.0, out_hw.1 * cout, parts, &mut got, &|y0, band| calls::conv2d_rows(&t, src, &g, transposed, &wt, None, &params, 7, y0, band).unwrap());
                 assert!(got == want, "case {case}: tier {} in {parts} bands differs", t.tier());
             }
         }
@@ -81,19 +84,19 @@ fn lstm_and_disparity_bands_on_threads_equal_the_whole_layer() {
         let xs = QSource { data: &x, channels: cx, zero_point: -128 };
         let hs = QSource { data: &h0, channels: ch, zero_point: 127 };
         let mut want = vec![0i16; 4 * h * w * ch];
-        (Int8Kernels::SCALAR.lstm_gates_rows)(xs, hs, (h, w), k, &wt, &params, 0, &mut want).unwrap();
+        calls::gate_rows(&Int8Kernels::SCALAR, xs, hs, (h, w), k, &wt, None, &params, 0, &mut want).unwrap();
         let dw: Vec<i8> = wt[..k * k * cx].to_vec();
         let dm = Multiplier::from_real(20000.0 / (74.0 * 73.0 * ((k * k * cx) as f64).sqrt())).unwrap();
         let dp = [123, dm.m, dm.shift];
         let mut want_d = vec![0i16; h * w];
-        (Int8Kernels::SCALAR.disparity_head)(xs, (h, w), k, &dw, &dp, &mut want_d).unwrap();
+        calls::disparity_head(&Int8Kernels::SCALAR, xs, (h, w), k, &dw, &dp, &mut want_d).unwrap();
         for t in tiers() {
             for parts in [1, 2, 3, 5] {
                 let mut got = vec![0i16; 4 * h * w * ch];
-                bands(&pool, h, w * 4 * ch, parts, &mut got, &|y0, band| (t.lstm_gates_rows)(xs, hs, (h, w), k, &wt, &params, y0, band).unwrap());
+                bands(&pool, h, w * 4 * ch, parts, &mut got, &|y0, band| calls::gate_rows(&t, xs, hs, (h, w), k, &wt, None, &params, y0, band).unwrap());
                 assert!(got == want, "case {case}: tier {} gates in {parts} bands differ", t.tier());
                 let mut got_d = vec![0i16; h * w];
-                bands(&pool, h, w, parts, &mut got_d, &|y0, band| (t.disparity_head_rows)(xs, (h, w), k, &dw, &dp, y0, band).unwrap());
+                bands(&pool, h, w, parts, &mut got_d, &|y0, band| calls::disparity_rows(&t, xs, (h, w), k, &dw, &dp, y0, band).unwrap());
                 assert!(got_d == want_d, "case {case}: tier {} disparity in {parts} bands differs", t.tier());
             }
         }
@@ -109,10 +112,10 @@ fn bands_outside_the_layer_are_errors() {
         let mut out = [0i8; 16];
         // Rows are Wo * Cout = 8 elements; the layer has 4.
         for (y0, len) in [(3, 16), (1, 7), (4, 8), (usize::MAX, 8)] {
-            assert!((t.conv2d_rows)(src, &g, false, &[0; 18], &[0; 10], 0, y0, &mut out[..len]).is_err(), "{y0} {len}");
+            assert!(calls::conv2d_rows(&t, src, &g, false, &[0; 18], None, &[0; 10], 0, y0, &mut out[..len]).is_err(), "{y0} {len}");
         }
         for (y0, len) in [(2, 16), (3, 8), (0, 16), (4, 0)] {
-            assert!((t.conv2d_rows)(src, &g, false, &[0; 18], &[0; 10], 0, y0, &mut out[..len]).is_ok(), "{y0} {len}");
+            assert!(calls::conv2d_rows(&t, src, &g, false, &[0; 18], None, &[0; 10], 0, y0, &mut out[..len]).is_ok(), "{y0} {len}");
         }
     }
 }

@@ -67,7 +67,13 @@ pub fn summary(m: &Model<'_>) -> String {
     let _ = writeln!(s, "layers      {}", m.layer_count());
     let _ = writeln!(s, "parameters  {}", m.params());
     let _ = writeln!(s, "MACs/frame  {} ({:.3} G)", m.macs(), m.macs() as f64 / 1e9);
-    let _ = writeln!(s, "arena       persistent {} bytes, scratch {} bytes, total {} bytes", m.persistent_len(), m.scratch_len(), m.arena_len());
+    let _ = writeln!(s, "arena       persistent {} bytes, scratch {} bytes, tensors {} bytes", m.persistent_len(), m.scratch_len(), m.tensor_arena_len());
+    let _ = writeln!(
+        s,
+        "            kernel scratch {} bytes per part on this target, one part {} bytes",
+        dsn_core::kernels::tier::MAX_SCRATCH_BYTES,
+        m.arena_len()
+    );
     s
 }
 

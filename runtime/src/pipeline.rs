@@ -69,6 +69,10 @@ pub struct Config {
     pub min_depth_mm: f32,
     /// Depths above this are marked invalid, mm. > `min_depth_mm`; may be infinite.
     pub max_depth_mm: f32,
+    /// The most parts of a layer the [`dsn_core::Parallel`] given to [`Pipeline::process_with`]
+    /// runs at once (its `parts()`; 1 by default). The arena holds one kernel scratch per part
+    /// ([`Model::arena_len_for`]); a `Parallel` with more parts splits layers into this many.
+    pub parts: usize,
 }
 
 impl Config {
@@ -87,6 +91,7 @@ impl Config {
             policy: PolicyConfig::default(),
             min_depth_mm: 1.0,
             max_depth_mm: 500.0,
+            parts: 1,
         }
     }
 
@@ -120,7 +125,7 @@ pub fn model_intrinsics(meta: &Meta) -> Intrinsics {
 /// Byte sizes of the pieces the arena is split into, each rounded up to [`ARENA_ALIGN`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ArenaLayout {
-    /// The core's arena ([`Model::arena_len`]).
+    /// The core's arena ([`Model::arena_len_for`] the configuration's parts).
     pub core: usize,
     /// Depth in mm, `f32` `[H, W]`.
     pub depth: usize,
@@ -292,7 +297,7 @@ impl<'m, 'a> Pipeline<'m, 'a> {
     fn layout(model: &Model<'_>, config: &Config) -> Result<ArenaLayout, RuntimeError> {
         config.validate()?;
         let (w, h) = check_model(model.meta())?;
-        Ok(ArenaLayout::new(model.arena_len(), w, h))
+        Ok(ArenaLayout::new(model.arena_len_for(config.parts), w, h))
     }
 
     /// Binds `model` to `arena` (64-byte aligned, at least [`Pipeline::arena_len`] bytes; the rest

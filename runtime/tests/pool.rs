@@ -59,6 +59,8 @@ fn pipeline_through_worker_pools_gives_the_sequential_bits() {
     };
     let mut cfg = Config::new(camera, fw as u32, fh as u32);
     cfg.fov = FovConfig::default();
+    // A kernel scratch for each of the three parts the largest pool runs.
+    cfg.parts = 3;
     let n = Pipeline::arena_len(&model, &cfg).unwrap();
     let mut mems = [arena(n), arena(n), arena(n), arena(n)];
     let [m0, m1, m2, m3] = &mut mems;

@@ -63,6 +63,7 @@ fn pool_runs_and_pipeline_frames_allocate_nothing_after_warm_up() {
 
     for parts in [2usize, 3] {
         let pool = WorkerPool::new(parts);
+        let cfg = dsn_runtime::Config { parts, ..cfg };
         let mut mem = arena(Pipeline::arena_len(&model, &cfg).unwrap());
         let mut p = Pipeline::new(&model, cfg, as_bytes_mut(&mut mem)).unwrap();
         let hits = AtomicUsize::new(0);

@@ -27,7 +27,7 @@ fn frames(seed: u64, h: usize, w: usize, n: usize) -> Vec<Vec<u8>> {
 fn run(model: &Model<'_>, tier: Tier, par: &dyn Parallel, frames: &[Vec<u8>]) -> Vec<Vec<u8>> {
     let meta = *model.meta();
     let w = meta.input_width as usize;
-    let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(model.arena_len())];
+    let mut arena = vec![dsn_core::Block64::default(); dsn_core::blocks_for(model.arena_len_for(par.parts()))];
     let mut exec = Executor::new(model, dsn_core::as_bytes_mut(&mut arena)).unwrap();
     exec.set_tier(tier).unwrap();
     assert_eq!(exec.tier(), tier);

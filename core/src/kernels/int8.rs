@@ -349,20 +349,6 @@ pub fn conv_lstm_i8_using(
     lstm_finish(gates, h, zp_h, c, channels, params)
 }
 
-/// [`conv2d_i8_rows`] given also the layer's packed weights (`packed`, the layout of
-/// [`crate::kernels::packed`]); the reference reads only `weights`, so the bits never depend on
-/// `packed`. The fast tiers' twins read `packed` where it helps and fall back to `weights`.
-#[allow(clippy::too_many_arguments)]
-pub fn conv2d_i8_rows_packed(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], _packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-    conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out)
-}
-
-/// [`lstm_gates_i8_rows`] given also the layer's packed weights (as [`conv2d_i8_rows_packed`]).
-#[allow(clippy::too_many_arguments)]
-pub fn lstm_gates_i8_rows_packed(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], _packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-    lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates)
-}
-
 /// The gate conv of [`conv_lstm_i8`] for the band of rows `y0 .. y0 + gates.len() / (W * 4C)`:
 /// `gates` is the band of the `[H, W, 4C]` Q3.12 gates, `h` the whole state `[H, W, C]` (read only)
 /// with its zero point. Bands may run in any order or at the same time.
@@ -488,6 +474,85 @@ pub fn pose_head_i8(x: QSource<'_>, pixels: usize, weights: &[i8], params: &[i32
     }
     Ok(())
 }
+
+// ---------------------------------------------------------------------------------------------
+// The layers the kernel tables run, as one argument each (docs/kernels.md section 1).
+
+/// An int8 conv or transposed conv layer as every tier's conv entry reads it
+/// ([`crate::kernels::tier::ConvRows`]): the contract of [`conv2d_i8`].
+#[derive(Clone, Copy, Debug)]
+pub struct ConvLayer<'a> {
+    /// The input `[H, W, Cin]` with its zero point.
+    pub src: QSource<'a>,
+    /// Sizes, kernel, stride, padding, output channels and the fused activation.
+    pub geometry: ConvGeometry,
+    /// A transposed conv (cropped to `geometry.out_hw`) rather than a conv.
+    pub transposed: bool,
+    /// `[K, K, Cin, Cout]`.
+    pub weights: &'a [i8],
+    /// The blob's packed copy of `weights` (docs/kernels.md section 8), when it has one. The
+    /// reference never reads it, so the bits never depend on it.
+    pub packed: Option<&'a [i8]>,
+    /// `[Cout, 5]`: bias, M, shift, M_neg, shift_neg.
+    pub params: &'a [i32],
+    /// The output's zero point.
+    pub zp_out: i32,
+}
+
+/// An int8 ConvLSTM's gate conv as every tier's gate entry reads it
+/// ([`crate::kernels::tier::GateRows`]): the contract of [`lstm_gates_i8_rows`].
+#[derive(Clone, Copy, Debug)]
+pub struct GateLayer<'a> {
+    /// The cell's input `[H, W, Cx]`.
+    pub x: QSource<'a>,
+    /// The whole hidden state `[H, W, C]` (read only; `h.channels` is C).
+    pub h: QSource<'a>,
+    /// (H, W).
+    pub hw: (usize, usize),
+    /// The gate conv's kernel size K (stride 1, padding K / 2).
+    pub kernel: usize,
+    /// `[K, K, Cx + C, 4C]`.
+    pub weights: &'a [i8],
+    /// The blob's packed copy of `weights`, when it has one (as [`ConvLayer::packed`]).
+    pub packed: Option<&'a [i8]>,
+    /// `[4C + 1, 6]` (see [`conv_lstm_i8`]).
+    pub params: &'a [i32],
+}
+
+/// An int8 disparity head as every tier's head entry reads it
+/// ([`crate::kernels::tier::DisparityRows`]): the contract of [`disparity_head_i8`].
+#[derive(Clone, Copy, Debug)]
+pub struct DisparityLayer<'a> {
+    /// The input `[H, W, Cin]`.
+    pub x: QSource<'a>,
+    /// (H, W), the output's size too.
+    pub hw: (usize, usize),
+    /// The kernel size K (stride 1, padding K / 2).
+    pub kernel: usize,
+    /// `[K, K, Cin, 1]`.
+    pub weights: &'a [i8],
+    /// `[bias, M, shift]`.
+    pub params: &'a [i32],
+}
+
+/// The scalar tier's conv entry: [`conv2d_i8_rows`] of `l` for the band starting at output row
+/// `y0`. Needs no scratch (`_scratch` may be empty).
+pub fn conv_rows(l: &ConvLayer<'_>, y0: usize, out: &mut [i8], _scratch: &mut [u8]) -> Result<(), ShapeError> {
+    conv2d_i8_rows(l.src, &l.geometry, l.transposed, l.weights, l.params, l.zp_out, y0, out)
+}
+
+/// The scalar tier's gate entry: [`lstm_gates_i8_rows`] of `l` for the band starting at row `y0`.
+/// Needs no scratch.
+pub fn gate_rows(l: &GateLayer<'_>, y0: usize, gates: &mut [i16], _scratch: &mut [u8]) -> Result<(), ShapeError> {
+    lstm_gates_i8_rows(l.x, l.h, l.hw, l.kernel, l.weights, l.params, y0, gates)
+}
+
+/// The scalar tier's disparity entry: [`disparity_head_i8_rows`] of `l` for the band starting at
+/// row `y0`. Needs no scratch.
+pub fn disparity_rows(l: &DisparityLayer<'_>, y0: usize, out: &mut [i16], _scratch: &mut [u8]) -> Result<(), ShapeError> {
+    disparity_head_i8_rows(l.x, l.hw, l.kernel, l.weights, l.params, y0, out)
+}
+
 
 #[cfg(test)]
 mod tests {

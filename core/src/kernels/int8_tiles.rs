@@ -1,7 +1,7 @@
 //! The int8 convolution driver shared by the fast tiers (x86: AVX2, AVX-512 VNNI, AMX; aarch64:
 //! NEON with `sdot`), safe code. docs/kernels.md section 3 describes it: per band of output rows,
 //! output row, parity class (transposed convs) and strip of pixels, the input pixels the strip reads
-//! are copied into a stack buffer, padded (the zero point where a tap falls outside the input) and
+//! are copied into a buffer in the caller's scratch ([`Work`]), padded (the zero point where a tap falls outside the input) and
 //! encoded for the ISA, with channels padded to a whole dot-product group; an ISA's micro-kernel
 //! ([`Micro`]) then computes the exact per-source sums of a tile of pixels by output channels, and
 //! the driver adds the per-channel constants the tile does not compute (an encoding's offset, a
@@ -10,15 +10,15 @@
 //! so the results are the reference's bits.
 //!
 //! Limits (beyond them the callers run the scalar reference): a source's channels and the taps of
-//! one output row must fit the stack buffer ([`BUF_BYTES`]); the per-class constants must fit
+//! one output row must fit the window buffer ([`BUF_BYTES`]); the per-class constants must fit
 //! [`MAX_EXTRA`]; `128 * 128 * K * K * Cin_source < 2^31`; K <= 7.
 
 use crate::kernels::conv::ConvGeometry;
-use crate::kernels::int8::{self, LstmStats, QSource, CONV_PARAMS, LSTM_PARAMS};
+use crate::kernels::int8::{self, ConvLayer, DisparityLayer, GateLayer, QSource, CONV_PARAMS, LSTM_PARAMS};
 use crate::kernels::{ensure, ShapeError};
 use crate::layer::Activation;
 
-/// Bytes of the stack buffer that holds the encoded input window of one output row strip.
+/// Bytes of the scratch buffer that holds the encoded input window of one output row strip.
 pub const BUF_BYTES: usize = 32 * 1024;
 /// Entries of the per-class, per-channel constant table (sources x classes x Cout).
 pub const MAX_EXTRA: usize = 4096;
@@ -33,8 +33,36 @@ pub(crate) const MAX_TAPS: usize = 49;
 
 pub(crate) type Sums = [[i32; CO_BLOCK]; MAX_NP];
 
-#[repr(C, align(64))]
-pub(crate) struct Buf(pub(crate) [u8; BUF_BYTES]);
+/// Scratch bytes one call of the driver needs ([`Work`]): the window buffer, the per-class
+/// constants, the per-tap column sums and two sources' tile sums, 64 KiB.
+pub const DRIVER_SCRATCH: usize = BUF_BYTES + 4 * MAX_EXTRA + 4 * MAX_TS + core::mem::size_of::<[Sums; 2]>();
+
+/// The driver's working memory, carved from a caller's scratch instead of the stack.
+pub(crate) struct Work<'s> {
+    /// The encoded input window (zeroed when carved).
+    raw: &'s mut [u8],
+    /// Per source, class and output channel: the constants the tiles do not compute.
+    ext: &'s mut [i32],
+    /// One tap's column sums per output channel.
+    ts: &'s mut [i32],
+    /// Each source's tile sums.
+    sums: &'s mut [Sums; 2],
+}
+
+impl<'s> Work<'s> {
+    /// The first [`DRIVER_SCRATCH`] bytes of `scratch` (64-byte aligned) as the driver's buffers; a
+    /// shorter or misaligned `scratch` is a [`ShapeError`].
+    pub(crate) fn carve(scratch: &'s mut [u8]) -> Result<Work<'s>, ShapeError> {
+        ensure(scratch.len() >= DRIVER_SCRATCH && (scratch.as_ptr() as usize).is_multiple_of(64))?;
+        let (raw, rest) = scratch.split_at_mut(BUF_BYTES);
+        let (ext, rest) = rest.split_at_mut(4 * MAX_EXTRA);
+        let (ts, rest) = rest.split_at_mut(4 * MAX_TS);
+        let sums = &mut rest[..core::mem::size_of::<[Sums; 2]>()];
+        raw.fill(0);
+        let cast = |b: &'s mut [u8]| bytemuck::try_cast_slice_mut::<u8, i32>(b).map_err(|_| ShapeError);
+        Ok(Work { raw, ext: cast(ext)?, ts: cast(ts)?, sums: bytemuck::try_from_bytes_mut(sums).map_err(|_| ShapeError)? })
+    }
+}
 
 /// One tile of work for a micro-kernel: `np` output pixels by `nco` output channels over one
 /// source. Every offset is validated by [`validate`] before a micro-kernel touches memory.
@@ -272,8 +300,7 @@ pub(crate) fn conv_sums<M: Micro>(
     weights: &[i8],
     y0: usize,
     out_len: usize,
-    raw: &mut Buf,
-    ext: &mut [i32; MAX_EXTRA],
+    work: &mut Work<'_>,
     mut emit: impl FnMut(usize, usize, usize, &[i32; CO_BLOCK], &[i32; CO_BLOCK]),
 ) -> Result<bool, ShapeError> {
     let (cin_total, rows) = int8::check_rows(srcs, g, weights, y0, out_len)?;
@@ -296,7 +323,8 @@ pub(crate) fn conv_sums<M: Micro>(
     if nsrc * ncls * ncls * cout > MAX_EXTRA {
         return Ok(false);
     }
-    let Ok(buf) = bytemuck::try_cast_slice_mut::<u8, M::E>(&mut raw.0) else { return Ok(false) };
+    let Work { raw, ext, ts, sums } = work;
+    let Ok(buf) = bytemuck::try_cast_slice_mut::<u8, M::E>(raw) else { return Ok(false) };
     let cap = buf.len().saturating_sub(M::SLACK);
     let cpad: [usize; 2] = core::array::from_fn(|i| srcs.get(i).map_or(0, |x| x.channels.div_ceil(M::GROUP) * M::GROUP));
     let cpad_sum = cpad[0] + cpad[1];
@@ -316,7 +344,6 @@ pub(crate) fn conv_sums<M: Micro>(
         return Ok(false);
     }
     ext[..nsrc * ncls * ncls * cout].fill(0);
-    let mut ts = [0i32; MAX_TS];
     let mut ci_off = 0;
     for (si, x) in srcs.iter().enumerate() {
         for ky in 0..k {
@@ -356,7 +383,9 @@ pub(crate) fn conv_sums<M: Micro>(
         ci_off += x.channels;
     }
 
-    let mut sums: [Sums; 2] = [[[0; CO_BLOCK]; MAX_NP]; 2];
+    for s in sums.iter_mut() {
+        *s = [[0; CO_BLOCK]; MAX_NP];
+    }
     let mut taps = [[(0usize, 0usize); MAX_TAPS]; 2];
     let zeros = [0i32; CO_BLOCK];
     for oy in y0..y0 + rows {
@@ -485,7 +514,7 @@ pub(crate) fn conv_sums<M: Micro>(
                                 }
                             }
                         }
-                        let [s0, s1] = &sums;
+                        let [s0, s1] = &**sums;
                         for (jj, (r0, r1)) in s0.iter().zip(s1).take(npt).enumerate() {
                             let ox = cx + (j0 + jt + jj) * dox;
                             emit(((oy - y0) * wo + ox) * cout, co0, nco, r0, if nsrc > 1 { r1 } else { &zeros });
@@ -501,26 +530,16 @@ pub(crate) fn conv_sums<M: Micro>(
     Ok(true)
 }
 
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn conv2d_with<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-    if conv2d_pass(m, src, g, transposed, weights, params, zp_out, y0, out)? {
-        Ok(())
-    } else {
-        int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out)
-    }
-}
-
 /// One pass of the driver over the channels `m.co_range(Cout)` of a conv band; `Ok(false)`, having
 /// written nothing, when the layer is outside the engine's limits (the caller runs the reference).
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn conv2d_pass<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<bool, ShapeError> {
+pub(crate) fn conv2d_pass<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8], work: &mut Work<'_>) -> Result<bool, ShapeError> {
     ensure(params.len() == g.cout * CONV_PARAMS)?;
     ensure(!matches!(g.act, Activation::Sigmoid | Activation::Tanh))?;
-    let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
     let n = out.len();
     let act = g.act;
     let mut rq = ConvRq::new(act, zp_out);
-    let done = conv_sums(m, &[src], g, transposed, weights, y0, n, &mut raw, &mut ext, |obase, co0, nco, s0, _| {
+    let done = conv_sums(m, &[src], g, transposed, weights, y0, n, work, |obase, co0, nco, s0, _| {
         let o = &mut out[obase + co0..obase + co0 + nco];
         if rq.load(params, co0, nco) && m.conv_out(&rq, s0, o) {
             return;
@@ -533,25 +552,15 @@ pub(crate) fn conv2d_pass<M: Micro>(m: M, src: QSource<'_>, g: &ConvGeometry, tr
     Ok(done)
 }
 
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn lstm_gates_with<M: Micro>(m: M, x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-    if lstm_gates_pass(m, x, h, hw, kernel, weights, params, y0, gates)? {
-        Ok(())
-    } else {
-        int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates)
-    }
-}
-
 /// As [`conv2d_pass`], for a band of a ConvLSTM's gate conv.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn lstm_gates_pass<M: Micro>(m: M, x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<bool, ShapeError> {
+pub(crate) fn lstm_gates_pass<M: Micro>(m: M, x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16], work: &mut Work<'_>) -> Result<bool, ShapeError> {
     let channels = h.channels;
     ensure(channels > 0 && params.len() == (4 * channels + 1) * LSTM_PARAMS)?;
     let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 4 * channels, act: Activation::None };
-    let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
     let n = gates.len();
     let mut rq = GateRq::new();
-    let done = conv_sums(m, &[x, h], &g, false, weights, y0, n, &mut raw, &mut ext, |obase, co0, nco, s0, s1| {
+    let done = conv_sums(m, &[x, h], &g, false, weights, y0, n, work, |obase, co0, nco, s0, s1| {
         let o = &mut gates[obase + co0..obase + co0 + nco];
         if rq.load(params, co0, nco) && m.gate_out(&rq, s0, s1, o) {
             return;
@@ -564,37 +573,131 @@ pub(crate) fn lstm_gates_pass<M: Micro>(m: M, x: QSource<'_>, h: QSource<'_>, hw
     Ok(done)
 }
 
+/// As [`conv2d_pass`], for a band of the disparity head.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn conv_lstm_with<M: Micro>(
-    m: M,
-    x: QSource<'_>,
-    h: &mut [i8],
-    zp_h: i32,
-    c: &mut [i16],
-    channels: usize,
-    hw: (usize, usize),
-    kernel: usize,
-    weights: &[i8],
-    params: &[i32],
-    gates: &mut [i16],
-) -> Result<LstmStats, ShapeError> {
-    int8::conv_lstm_i8_using(x, h, zp_h, c, channels, hw, params, gates, |x, h, gates| {
-        lstm_gates_with(m, x, h, hw, kernel, weights, params, 0, gates)
+fn disparity_pass<M: Micro>(m: M, x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, out: &mut [i16], work: &mut Work<'_>) -> Result<bool, ShapeError> {
+    ensure(params.len() == 3)?;
+    let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 1, act: Activation::None };
+    let n = out.len();
+    conv_sums(m, &[x], &g, false, weights, y0, n, work, |obase, _, _, s0, _| {
+        out[obase] = int8::disparity_output(params, s0[0] as i64);
     })
 }
 
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn disparity_head_with<M: Micro>(m: M, x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, out: &mut [i16]) -> Result<(), ShapeError> {
-    ensure(params.len() == 3)?;
-    let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 1, act: Activation::None };
-    let (mut raw, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
-    let n = out.len();
-    let done = conv_sums(m, &[x], &g, false, weights, y0, n, &mut raw, &mut ext, |obase, _, _, s0, _| {
-        out[obase] = int8::disparity_output(params, s0[0] as i64);
-    })?;
-    if done {
-        Ok(())
-    } else {
-        int8::disparity_head_i8_rows(x, hw, kernel, weights, params, y0, out)
+// ---------------------------------------------------------------------------------------------
+// One entry per op for every tier (docs/kernels.md section 1): an [`Engine`] plans the passes of a
+// band and makes their micro-kernels; a [`Band`] runs one pass of the driver with any of them.
+
+/// What an engine sees of a layer band when it plans its passes.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+pub(crate) struct LayerShape<'a> {
+    /// The sources (1, or 2 for a gate conv: x then h).
+    pub(crate) srcs: &'a [QSource<'a>],
+    /// Kernel size K and stride.
+    pub(crate) kernel: usize,
+    pub(crate) stride: usize,
+    /// Output channels.
+    pub(crate) cout: usize,
+    /// A transposed conv.
+    pub(crate) transposed: bool,
+    /// Elements of the band's output.
+    pub(crate) out_len: usize,
+}
+
+/// A band of one layer that the driver computes, pass by pass, with any micro-kernel.
+pub(crate) trait Band {
+    /// One pass of the driver with `m` over the band's channels `m.co_range(Cout)`, its buffers
+    /// carved from `scratch` ([`DRIVER_SCRATCH`] bytes); `Ok(false)`, having written nothing, when
+    /// the layer is outside the driver's limits.
+    fn pass<M: Micro>(&mut self, m: M, scratch: &mut [u8]) -> Result<bool, ShapeError>;
+}
+
+/// An ISA's engine: the proof that the CPU runs it and the way it splits a band into passes.
+pub(crate) trait Engine: Copy {
+    /// The engine, when this CPU runs its ISA.
+    fn new() -> Option<Self>;
+    /// Runs every pass of `band` (weights `weights`, the blob's packed copy `packed` where it has
+    /// one), its buffers in `scratch`; `Ok(false)` when the band is outside the engine's limits
+    /// (the caller runs the reference, which rewrites the whole band).
+    fn run(self, layer: &LayerShape<'_>, weights: &[i8], packed: Option<&[i8]>, scratch: &mut [u8], band: &mut impl Band) -> Result<bool, ShapeError>;
+}
+
+struct ConvBand<'l, 'o> {
+    l: &'l ConvLayer<'l>,
+    y0: usize,
+    out: &'o mut [i8],
+}
+
+impl Band for ConvBand<'_, '_> {
+    fn pass<M: Micro>(&mut self, m: M, scratch: &mut [u8]) -> Result<bool, ShapeError> {
+        let l = self.l;
+        conv2d_pass(m, l.src, &l.geometry, l.transposed, l.weights, l.params, l.zp_out, self.y0, self.out, &mut Work::carve(scratch)?)
     }
+}
+
+struct GateBand<'l, 'o> {
+    l: &'l GateLayer<'l>,
+    y0: usize,
+    gates: &'o mut [i16],
+}
+
+impl Band for GateBand<'_, '_> {
+    fn pass<M: Micro>(&mut self, m: M, scratch: &mut [u8]) -> Result<bool, ShapeError> {
+        let l = self.l;
+        lstm_gates_pass(m, l.x, l.h, l.hw, l.kernel, l.weights, l.params, self.y0, self.gates, &mut Work::carve(scratch)?)
+    }
+}
+
+struct DisparityBand<'l, 'o> {
+    l: &'l DisparityLayer<'l>,
+    y0: usize,
+    out: &'o mut [i16],
+}
+
+impl Band for DisparityBand<'_, '_> {
+    fn pass<M: Micro>(&mut self, m: M, scratch: &mut [u8]) -> Result<bool, ShapeError> {
+        let l = self.l;
+        disparity_pass(m, l.x, l.hw, l.kernel, l.weights, l.params, self.y0, self.out, &mut Work::carve(scratch)?)
+    }
+}
+
+/// The conv entry of a tier on engine `E` ([`crate::kernels::tier::ConvRows`]): the reference's
+/// contract and bits, the reference itself where the CPU lacks the ISA or the layer is outside the
+/// engine's limits.
+pub(crate) fn conv_rows<E: Engine>(l: &ConvLayer<'_>, y0: usize, out: &mut [i8], scratch: &mut [u8]) -> Result<(), ShapeError> {
+    if let Some(e) = E::new() {
+        let g = &l.geometry;
+        let srcs = [l.src];
+        let shape = LayerShape { srcs: &srcs, kernel: g.kernel, stride: g.stride, cout: g.cout, transposed: l.transposed, out_len: out.len() };
+        if e.run(&shape, l.weights, l.packed, scratch, &mut ConvBand { l, y0, out: &mut *out })? {
+            return Ok(());
+        }
+    }
+    int8::conv_rows(l, y0, out, scratch)
+}
+
+/// The ConvLSTM gate entry of a tier on engine `E` ([`crate::kernels::tier::GateRows`]), as
+/// [`conv_rows`].
+pub(crate) fn gate_rows<E: Engine>(l: &GateLayer<'_>, y0: usize, gates: &mut [i16], scratch: &mut [u8]) -> Result<(), ShapeError> {
+    if let Some(e) = E::new() {
+        let srcs = [l.x, l.h];
+        let shape = LayerShape { srcs: &srcs, kernel: l.kernel, stride: 1, cout: 4 * l.h.channels, transposed: false, out_len: gates.len() };
+        if e.run(&shape, l.weights, l.packed, scratch, &mut GateBand { l, y0, gates: &mut *gates })? {
+            return Ok(());
+        }
+    }
+    int8::gate_rows(l, y0, gates, scratch)
+}
+
+/// The disparity-head entry of a tier on engine `E` ([`crate::kernels::tier::DisparityRows`]), as
+/// [`conv_rows`].
+pub(crate) fn disparity_rows<E: Engine>(l: &DisparityLayer<'_>, y0: usize, out: &mut [i16], scratch: &mut [u8]) -> Result<(), ShapeError> {
+    if let Some(e) = E::new() {
+        let srcs = [l.x];
+        let shape = LayerShape { srcs: &srcs, kernel: l.kernel, stride: 1, cout: 1, transposed: false, out_len: out.len() };
+        if e.run(&shape, l.weights, None, scratch, &mut DisparityBand { l, y0, out: &mut *out })? {
+            return Ok(());
+        }
+    }
+    int8::disparity_rows(l, y0, out, scratch)
 }

@@ -14,8 +14,8 @@
 use core::fmt;
 
 use super::conv::{self, ConvGeometry, Source};
-use super::int8::{self, LstmStats, QSource};
-use super::{f16, ShapeError};
+use super::int8::{self, ConvLayer, DisparityLayer, GateLayer, QSource};
+use super::{f16, int8_tiles, ShapeError};
 
 /// A kernel tier. Every tier exists on every target (so names parse everywhere); only
 /// [`Tier::available`] ones can be selected.
@@ -103,142 +103,100 @@ impl fmt::Display for TierUnavailable {
     }
 }
 
-/// int8 conv or transposed conv with fused activation: the signature of [`int8::conv2d_i8`].
-pub type Conv2dI8 = fn(QSource<'_>, &ConvGeometry, bool, &[i8], &[i32], i32, &mut [i8]) -> Result<(), ShapeError>;
-/// int8 ConvLSTM step: the signature of [`int8::conv_lstm_i8`].
-pub type ConvLstmI8 =
-    fn(QSource<'_>, &mut [i8], i32, &mut [i16], usize, (usize, usize), usize, &[i8], &[i32], &mut [i16]) -> Result<LstmStats, ShapeError>;
-/// int8 disparity head: the signature of [`int8::disparity_head_i8`].
-pub type DisparityHeadI8 = fn(QSource<'_>, (usize, usize), usize, &[i8], &[i32], &mut [i16]) -> Result<(), ShapeError>;
-/// A band of output rows of an int8 conv: the signature of [`int8::conv2d_i8_rows`].
-pub type Conv2dRowsI8 = fn(QSource<'_>, &ConvGeometry, bool, &[i8], &[i32], i32, usize, &mut [i8]) -> Result<(), ShapeError>;
-/// A band of rows of an int8 ConvLSTM's gate conv: the signature of [`int8::lstm_gates_i8_rows`].
-pub type LstmGatesRowsI8 = fn(QSource<'_>, QSource<'_>, (usize, usize), usize, &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
-/// A band of output rows of an int8 conv with its packed weights too: the signature of
-/// [`int8::conv2d_i8_rows_packed`].
-pub type Conv2dRowsPackedI8 = fn(QSource<'_>, &ConvGeometry, bool, &[i8], &[i8], &[i32], i32, usize, &mut [i8]) -> Result<(), ShapeError>;
-/// A band of rows of an int8 ConvLSTM's gate conv with its packed weights too: the signature of
-/// [`int8::lstm_gates_i8_rows_packed`].
-pub type LstmGatesRowsPackedI8 =
-    fn(QSource<'_>, QSource<'_>, (usize, usize), usize, &[i8], &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
-/// A band of rows of the int8 disparity head: the signature of [`int8::disparity_head_i8_rows`].
-pub type DisparityHeadRowsI8 = fn(QSource<'_>, (usize, usize), usize, &[i8], &[i32], usize, &mut [i16]) -> Result<(), ShapeError>;
-/// int8 concat with requantization: the signature of [`int8::concat_i8`].
+/// A band of output rows of an int8 conv or transposed conv: `out` is the band `[rows, Wo, Cout]`
+/// starting at output row `y0`, `scratch` at least [`Int8Kernels::scratch_bytes`] bytes, 64-byte
+/// aligned, whose contents on entry do not matter. The contract and bits of
+/// [`int8::conv_rows`] (which is [`int8::conv2d_i8_rows`]); a scratch too short or misaligned is a
+/// [`ShapeError`].
+pub type ConvRows = fn(&ConvLayer<'_>, usize, &mut [i8], &mut [u8]) -> Result<(), ShapeError>;
+/// A band of rows of an int8 ConvLSTM's gate conv (`gates` the band of `[H, W, 4C]`); the contract
+/// and bits of [`int8::gate_rows`]; scratch as for [`ConvRows`].
+pub type GateRows = fn(&GateLayer<'_>, usize, &mut [i16], &mut [u8]) -> Result<(), ShapeError>;
+/// A band of rows of the int8 disparity head; the contract and bits of [`int8::disparity_rows`];
+/// scratch as for [`ConvRows`].
+pub type DisparityRows = fn(&DisparityLayer<'_>, usize, &mut [i16], &mut [u8]) -> Result<(), ShapeError>;
+/// int8 concat with requantization: the signature of [`int8::concat_i8`] (no scratch).
 pub type ConcatI8 = fn(QSource<'_>, QSource<'_>, usize, &[i32], i32, &mut [i8]) -> Result<(), ShapeError>;
-/// int8 pose head: the signature of [`int8::pose_head_i8`].
+/// int8 pose head: the signature of [`int8::pose_head_i8`] (no scratch).
 pub type PoseHeadI8 = fn(QSource<'_>, usize, &[i8], &[i32], &mut [i16]) -> Result<(), ShapeError>;
 
-/// The int8 kernels of one tier. Every entry has the contract (arguments, shape checks, outputs,
-/// bits) of the scalar reference it replaces, named in its type's doc.
+/// The int8 kernels of one tier: one entry per op. Each entry has the contract (arguments, shape
+/// checks, outputs, bits) of the scalar reference named in its type's doc; the convs take the
+/// layer's packed weights as an `Option` in their layer argument and a scratch buffer of
+/// [`Int8Kernels::scratch_bytes`] bytes instead of stack buffers.
 #[derive(Clone, Copy)]
 pub struct Int8Kernels {
     tier: Tier,
-    /// Conv and transposed conv ([`int8::conv2d_i8`]).
-    pub conv2d: Conv2dI8,
-    /// ConvLSTM step ([`int8::conv_lstm_i8`]).
-    pub conv_lstm: ConvLstmI8,
-    /// Disparity head ([`int8::disparity_head_i8`]).
-    pub disparity_head: DisparityHeadI8,
-    /// Pose head ([`int8::pose_head_i8`]).
-    pub pose_head: PoseHeadI8,
+    scratch: usize,
+    /// A band of a conv's or transposed conv's output rows.
+    pub conv_rows: ConvRows,
+    /// A band of a ConvLSTM's gate rows (the elementwise update, [`int8::lstm_finish`], is the same on
+    /// every tier).
+    pub gate_rows: GateRows,
+    /// A band of the disparity head's rows.
+    pub disparity_rows: DisparityRows,
     /// Concat ([`int8::concat_i8`]).
     pub concat: ConcatI8,
-    /// A band of a conv's output rows ([`int8::conv2d_i8_rows`]).
-    pub conv2d_rows: Conv2dRowsI8,
-    /// A band of a ConvLSTM's gate rows ([`int8::lstm_gates_i8_rows`]).
-    pub lstm_gates_rows: LstmGatesRowsI8,
-    /// A band of the disparity head's rows ([`int8::disparity_head_i8_rows`]).
-    pub disparity_head_rows: DisparityHeadRowsI8,
-    /// A band of a conv's output rows, packed weights given ([`int8::conv2d_i8_rows_packed`]).
-    pub conv2d_rows_packed: Conv2dRowsPackedI8,
-    /// A band of a ConvLSTM's gate rows, packed weights given ([`int8::lstm_gates_i8_rows_packed`]).
-    pub lstm_gates_rows_packed: LstmGatesRowsPackedI8,
+    /// Pose head ([`int8::pose_head_i8`]).
+    pub pose_head: PoseHeadI8,
 }
 
 impl fmt::Debug for Int8Kernels {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("Int8Kernels").field("tier", &self.tier).finish_non_exhaustive()
+        f.debug_struct("Int8Kernels").field("tier", &self.tier).field("scratch", &self.scratch).finish_non_exhaustive()
     }
 }
 
+/// Scratch bytes of one call of any entry of [`Tier::Avx2`], [`Tier::Avx512Vnni`] and
+/// [`Tier::NeonDot`]: the shared driver's buffers ([`int8_tiles::DRIVER_SCRATCH`]).
+pub const SIMD_SCRATCH_BYTES: usize = int8_tiles::DRIVER_SCRATCH;
+
+/// The most scratch bytes one call of any tier compiled for this target needs: what
+/// [`crate::Model::arena_len`] reserves per part. 0 on targets with only the scalar tier.
+pub const MAX_SCRATCH_BYTES: usize = {
+    #[cfg(target_arch = "x86_64")]
+    let n = super::x86::amx::SCRATCH_BYTES;
+    #[cfg(target_arch = "aarch64")]
+    let n = SIMD_SCRATCH_BYTES;
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
+    let n = 0;
+    n
+};
+
 impl Int8Kernels {
-    /// The scalar references.
+    /// The scalar references (no scratch).
     pub const SCALAR: Int8Kernels = Int8Kernels {
         tier: Tier::Scalar,
-        conv2d: int8::conv2d_i8,
-        conv_lstm: int8::conv_lstm_i8,
-        disparity_head: int8::disparity_head_i8,
-        pose_head: int8::pose_head_i8,
+        scratch: 0,
+        conv_rows: int8::conv_rows,
+        gate_rows: int8::gate_rows,
+        disparity_rows: int8::disparity_rows,
         concat: int8::concat_i8,
-        conv2d_rows: int8::conv2d_i8_rows,
-        lstm_gates_rows: int8::lstm_gates_i8_rows,
-        disparity_head_rows: int8::disparity_head_i8_rows,
-        conv2d_rows_packed: int8::conv2d_i8_rows_packed,
-        lstm_gates_rows_packed: int8::lstm_gates_i8_rows_packed,
+        pose_head: int8::pose_head_i8,
     };
 
-    /// The table of `tier`, or [`TierUnavailable`] when this CPU cannot run it.
+    /// The table of `tier`, or [`TierUnavailable`] when this CPU cannot run it. One line per tier:
+    /// the shared drivers of `int8_tiles` instantiated with the tier's engine.
     pub fn for_tier(tier: Tier) -> Result<Int8Kernels, TierUnavailable> {
         if !tier.available() {
             return Err(TierUnavailable(tier));
         }
+        #[cfg(target_arch = "x86_64")]
+        use super::x86::{amx::AmxCpu, int8::{concat_i8_table, Avx2, Vnni}};
+        #[cfg(target_arch = "aarch64")]
+        use super::aarch64::int8::Dot;
+        #[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
+        use int8_tiles::{conv_rows, disparity_rows, gate_rows};
         Ok(match tier {
             Tier::Scalar => Self::SCALAR,
             #[cfg(target_arch = "x86_64")]
-            Tier::Avx2 => Int8Kernels {
-                tier,
-                conv2d: super::x86::int8::conv2d_avx2,
-                conv_lstm: super::x86::int8::conv_lstm_avx2,
-                disparity_head: super::x86::int8::disparity_head_avx2,
-                conv2d_rows: super::x86::int8::conv2d_rows_avx2,
-                lstm_gates_rows: super::x86::int8::lstm_gates_rows_avx2,
-                disparity_head_rows: super::x86::int8::disparity_head_rows_avx2,
-                conv2d_rows_packed: super::x86::int8::conv2d_rows_packed_avx2,
-                lstm_gates_rows_packed: super::x86::int8::lstm_gates_rows_packed_avx2,
-                concat: super::x86::int8::concat_i8_table,
-                ..Self::SCALAR
-            },
+            Tier::Avx2 => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Avx2>, gate_rows: gate_rows::<Avx2>, disparity_rows: disparity_rows::<Avx2>, concat: concat_i8_table, ..Self::SCALAR },
             #[cfg(target_arch = "x86_64")]
-            Tier::Avx512Vnni => Int8Kernels {
-                tier,
-                conv2d: super::x86::int8::conv2d_avx512vnni,
-                conv_lstm: super::x86::int8::conv_lstm_avx512vnni,
-                disparity_head: super::x86::int8::disparity_head_avx512vnni,
-                conv2d_rows: super::x86::int8::conv2d_rows_avx512vnni,
-                lstm_gates_rows: super::x86::int8::lstm_gates_rows_avx512vnni,
-                disparity_head_rows: super::x86::int8::disparity_head_rows_avx512vnni,
-                conv2d_rows_packed: super::x86::int8::conv2d_rows_packed_avx512vnni,
-                lstm_gates_rows_packed: super::x86::int8::lstm_gates_rows_packed_avx512vnni,
-                concat: super::x86::int8::concat_i8_table,
-                ..Self::SCALAR
-            },
+            Tier::Avx512Vnni => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Vnni>, gate_rows: gate_rows::<Vnni>, disparity_rows: disparity_rows::<Vnni>, concat: concat_i8_table, ..Self::SCALAR },
             #[cfg(target_arch = "x86_64")]
-            Tier::Amx => Int8Kernels {
-                tier,
-                conv2d: super::x86::amx::conv2d_amx,
-                conv_lstm: super::x86::amx::conv_lstm_amx,
-                disparity_head: super::x86::int8::disparity_head_avx512vnni,
-                conv2d_rows: super::x86::amx::conv2d_rows_amx,
-                lstm_gates_rows: super::x86::amx::lstm_gates_rows_amx,
-                disparity_head_rows: super::x86::int8::disparity_head_rows_avx512vnni,
-                conv2d_rows_packed: super::x86::amx::conv2d_rows_packed_amx,
-                lstm_gates_rows_packed: super::x86::amx::lstm_gates_rows_packed_amx,
-                concat: super::x86::int8::concat_i8_table,
-                ..Self::SCALAR
-            },
+            Tier::Amx => Int8Kernels { tier, scratch: super::x86::amx::SCRATCH_BYTES, conv_rows: conv_rows::<AmxCpu>, gate_rows: gate_rows::<AmxCpu>, disparity_rows: disparity_rows::<Vnni>, concat: concat_i8_table, ..Self::SCALAR },
             #[cfg(target_arch = "aarch64")]
-            Tier::NeonDot => Int8Kernels {
-                tier,
-                conv2d: super::aarch64::int8::conv2d_neondot,
-                conv_lstm: super::aarch64::int8::conv_lstm_neondot,
-                disparity_head: super::aarch64::int8::disparity_head_neondot,
-                conv2d_rows: super::aarch64::int8::conv2d_rows_neondot,
-                lstm_gates_rows: super::aarch64::int8::lstm_gates_rows_neondot,
-                disparity_head_rows: super::aarch64::int8::disparity_head_rows_neondot,
-                conv2d_rows_packed: super::aarch64::int8::conv2d_rows_packed_neondot,
-                lstm_gates_rows_packed: super::aarch64::int8::lstm_gates_rows_packed_neondot,
-                ..Self::SCALAR
-            },
+            Tier::NeonDot => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Dot>, gate_rows: gate_rows::<Dot>, disparity_rows: disparity_rows::<Dot>, ..Self::SCALAR },
             #[cfg(not(target_arch = "aarch64"))]
             Tier::NeonDot => return Err(TierUnavailable(tier)),
             #[cfg(not(target_arch = "x86_64"))]
@@ -254,6 +212,12 @@ impl Int8Kernels {
     /// The tier this table belongs to.
     pub fn tier(&self) -> Tier {
         self.tier
+    }
+
+    /// The scratch bytes one call of any entry of this table needs (0 for the scalar tier), at most
+    /// [`MAX_SCRATCH_BYTES`].
+    pub fn scratch_bytes(&self) -> usize {
+        self.scratch
     }
 }
 

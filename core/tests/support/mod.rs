@@ -2,6 +2,8 @@
 //! returns every frame's output and state bytes, and the host's CPU flags.
 #![allow(dead_code)] // each test binary uses its own part
 
+pub mod calls;
+
 use dsn_blob::Rng;
 use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, Executor, Model, Tier};
 

@@ -20,9 +20,7 @@ use core::arch::aarch64::*;
 use core::arch::asm;
 
 use super::cpu;
-use crate::kernels::conv::ConvGeometry;
-use crate::kernels::int8::{self, LstmStats, QSource};
-use crate::kernels::int8_tiles::{conv2d_with, conv_lstm_with, disparity_head_with, lstm_gates_with, validate, Micro, Sums, Tile};
+use crate::kernels::int8_tiles::{validate, Band, Engine, LayerShape, Micro, Sums, Tile};
 use crate::kernels::packed::{PackShape, TILE_BYTES};
 use crate::kernels::{ensure, ShapeError};
 
@@ -35,12 +33,13 @@ const GROUP: usize = 4;
 /// Most taps (7 x 7).
 const MAX_TAPS: usize = 49;
 
-/// Proof that the CPU runs the dot-product extension (only [`Dot::new`] makes one).
+/// Proof that the CPU runs the dot-product extension (only [`Dot::new`] makes one): the engine of
+/// [`crate::kernels::tier::Tier::NeonDot`].
 #[derive(Clone, Copy)]
-struct Dot(());
+pub(crate) struct Dot(());
 
 impl Dot {
-    fn new() -> Option<Dot> {
+    pub(crate) fn new() -> Option<Dot> {
         cpu().dotprod.then_some(Dot(()))
     }
 }
@@ -250,134 +249,14 @@ impl Micro for Sdot<'_> {
     }
 }
 
-/// [`int8::conv2d_i8`] on NEON with `sdot`.
-pub fn conv2d_neondot(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
-    int8::check(&[src], g, weights, out.len())?;
-    conv2d_rows_neondot(src, g, transposed, weights, params, zp_out, 0, out)
-}
-
-/// [`int8::conv2d_i8_rows`] on NEON with `sdot` (the reference where the CPU lacks the extension,
-/// never the case for a table built by [`crate::kernels::tier::Int8Kernels::for_tier`]).
-#[allow(clippy::too_many_arguments)]
-pub fn conv2d_rows_neondot(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-    match Dot::new() {
-        Some(d) => conv2d_with(Sdot { _d: d, packed: None }, src, g, transposed, weights, params, zp_out, y0, out),
-        None => int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out),
+impl Engine for Dot {
+    fn new() -> Option<Dot> {
+        Dot::new()
     }
-}
-
-/// [`int8::conv_lstm_i8`] with the gate conv on NEON with `sdot`.
-#[allow(clippy::too_many_arguments)]
-pub fn conv_lstm_neondot(
-    x: QSource<'_>,
-    h: &mut [i8],
-    zp_h: i32,
-    c: &mut [i16],
-    channels: usize,
-    hw: (usize, usize),
-    kernel: usize,
-    weights: &[i8],
-    params: &[i32],
-    gates: &mut [i16],
-) -> Result<LstmStats, ShapeError> {
-    match Dot::new() {
-        Some(d) => conv_lstm_with(Sdot { _d: d, packed: None }, x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
-        None => int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
-    }
-}
-
-/// [`int8::lstm_gates_i8_rows`] on NEON with `sdot`.
-#[allow(clippy::too_many_arguments)]
-pub fn lstm_gates_rows_neondot(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-    match Dot::new() {
-        Some(d) => lstm_gates_with(Sdot { _d: d, packed: None }, x, h, hw, kernel, weights, params, y0, gates),
-        None => int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates),
-    }
-}
-
-/// [`int8::conv2d_i8_rows_packed`] on NEON with `sdot`: each group's weight vectors are loaded
-/// from `packed` as they are (the plain weights when `packed` does not fit the layer).
-#[allow(clippy::too_many_arguments)]
-pub fn conv2d_rows_packed_neondot(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-    match (Dot::new(), Packed::new(g.kernel, g.cout, &[src.channels], packed)) {
-        (Some(d), Some(p)) => conv2d_with(Sdot { _d: d, packed: Some(p) }, src, g, transposed, weights, params, zp_out, y0, out),
-        _ => conv2d_rows_neondot(src, g, transposed, weights, params, zp_out, y0, out),
-    }
-}
-
-/// [`int8::lstm_gates_i8_rows_packed`] on NEON with `sdot` (as [`conv2d_rows_packed_neondot`]).
-#[allow(clippy::too_many_arguments)]
-pub fn lstm_gates_rows_packed_neondot(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-    match (Dot::new(), Packed::new(kernel, 4 * h.channels, &[x.channels, h.channels], packed)) {
-        (Some(d), Some(p)) => lstm_gates_with(Sdot { _d: d, packed: Some(p) }, x, h, hw, kernel, weights, params, y0, gates),
-        _ => lstm_gates_rows_neondot(x, h, hw, kernel, weights, params, y0, gates),
-    }
-}
-
-/// [`int8::disparity_head_i8`] with the conv on NEON with `sdot`.
-pub fn disparity_head_neondot(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
-    ensure(out.len() == hw.0 * hw.1)?;
-    disparity_head_rows_neondot(x, hw, kernel, weights, params, 0, out)
-}
-
-/// [`int8::disparity_head_i8_rows`] on NEON with `sdot`.
-pub fn disparity_head_rows_neondot(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, out: &mut [i16]) -> Result<(), ShapeError> {
-    match Dot::new() {
-        Some(d) => disparity_head_with(Sdot { _d: d, packed: None }, x, hw, kernel, weights, params, y0, out),
-        None => int8::disparity_head_i8_rows(x, hw, kernel, weights, params, y0, out),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::kernels::int8_tiles::{conv_sums, Buf, BUF_BYTES, MAX_EXTRA};
-    use crate::layer::Activation;
-
-    /// Runs [`conv_sums`] and returns (whether the fast engine ran, elements emitted, the first
-    /// source's sum at output element `probe`).
-    fn sums_of(srcs: &[QSource<'_>], g: &ConvGeometry, transposed: bool, weights: &[i8], probe: usize) -> Option<(bool, usize, i32)> {
-        let d = Dot::new()?;
-        let (mut buf, mut ext) = (Buf([0; BUF_BYTES]), [0i32; MAX_EXTRA]);
-        let (mut n, mut at) = (0, 0);
-        let len = g.out_hw.0 * g.out_hw.1 * g.cout;
-        let ok = conv_sums(Sdot { _d: d, packed: None }, srcs, g, transposed, weights, 0, len, &mut buf, &mut ext, |obase, co0, nco, s0, _| {
-            n += nco;
-            if (obase + co0..obase + co0 + nco).contains(&probe) {
-                at = s0[probe - obase - co0];
-            }
-        })
-        .unwrap();
-        Some((ok, n, at))
-    }
-
-    /// The network's kinds of layers take the `sdot` engine (not the fallback), and a sum computed
-    /// by hand comes out.
-    #[test]
-    fn representative_layers_take_the_fast_path() {
-        let geom = |hw: (usize, usize), out_hw, kernel, stride, pad, cout| ConvGeometry { in_hw: hw, out_hw, kernel, stride, pad, cout, act: Activation::None };
-        let x = [3i8; 8 * 8 * 32];
-        let wt = [1i8; 9 * 32 * 40];
-        let src = QSource { data: &x, channels: 32, zero_point: -5 };
-        // 3x3 conv, 32 -> 40 channels: the corner pixel (0, 0) reads 4 input pixels and 5 padding.
-        let g = geom((8, 8), (8, 8), 3, 1, 1, 40);
-        let Some(r) = sums_of(&[src], &g, false, &wt, 7) else { return };
-        assert_eq!(r, (true, 8 * 8 * 40, 32 * (4 * 3 - 5 * 5)));
-        // Stride 2.
-        let g = geom((8, 8), (4, 4), 3, 2, 1, 40);
-        assert!(sums_of(&[src], &g, false, &wt, 0).is_some_and(|r| r.0 && r.1 == 4 * 4 * 40));
-        // Transposed, stride 2, pad 1: output (1, 1) reads all four input pixels (0..2, 0..2) at
-        // its odd taps and the zero point at the other five.
-        let g = geom((8, 8), (16, 16), 3, 2, 1, 40);
-        let r = sums_of(&[src], &g, true, &wt, (16 + 1) * 40).unwrap();
-        assert_eq!(r, (true, 16 * 16 * 40, 32 * (4 * 3 - 5 * 5)));
-        // A ConvLSTM gate conv: two sources.
-        let hs = [0i8; 8 * 8 * 8];
-        let wl = [1i8; 9 * 40 * 32];
-        let g = geom((8, 8), (8, 8), 3, 1, 1, 32);
-        assert!(sums_of(&[src, QSource { data: &hs, channels: 8, zero_point: 0 }], &g, false, &wl, 0).is_some_and(|r| r.0));
-        // Past the engine's limits: the caller runs the reference.
-        let g = geom((8, 8), (8, 8), 9, 1, 4, 1);
-        assert!(sums_of(&[src], &g, false, &[0; 81 * 32], 0).is_some_and(|r| !r.0 && r.1 == 0));
+    /// One pass of [`Sdot`], on the blob's packed weights when they match the layer.
+    fn run(self, layer: &LayerShape<'_>, _weights: &[i8], packed: Option<&[i8]>, scratch: &mut [u8], band: &mut impl Band) -> Result<bool, ShapeError> {
+        let channels: [usize; 2] = core::array::from_fn(|i| layer.srcs.get(i).map_or(0, |x| x.channels));
+        let packed = packed.and_then(|p| Packed::new(layer.kernel, layer.cout, &channels[..layer.srcs.len().min(2)], p));
+        band.pass(Sdot { _d: self, packed }, scratch)
     }
 }

@@ -32,9 +32,8 @@ use core::arch::asm;
 use core::arch::x86_64::*;
 
 use super::cpu;
-use super::int8::{self as vnni, ConvRq, GateRq, Micro, Sums, Tile, CO_BLOCK, IDX_NV1, MAX_NP};
-use crate::kernels::conv::ConvGeometry;
-use crate::kernels::int8::{LstmStats, QSource};
+use super::int8::{self as vnni, Band, ConvRq, Engine, GateRq, LayerShape, Micro, Sums, Tile, CO_BLOCK, IDX_NV1, MAX_NP};
+use crate::kernels::int8::QSource;
 use crate::kernels::packed::PackShape;
 use crate::kernels::{ensure, ShapeError};
 
@@ -44,18 +43,20 @@ pub const MIN_CIN: usize = 16;
 /// transposed conv to run on AMX (otherwise: the VNNI kernel). Measured on the paper preset: up.2
 /// (48 per class) ran 2.2 ms on AMX against about 1 ms on VNNI, up.3 (192 per class) 0.35 against 0.9.
 pub const MIN_CLASS_PIXELS: usize = 64;
-/// B tiles (1 KiB each) of the stack cache of repacked weights: 192 KiB.
+/// B tiles (1 KiB each) of the cache of repacked weights: 192 KiB.
 pub const PACK_TILES: usize = 192;
+/// Bytes of the cache of repacked weights (in the caller's scratch).
+const CACHE_BYTES: usize = PACK_TILES * BTILE;
 /// Most taps of one tile (7 x 7).
 const MAX_TAPS: usize = 49;
 
 /// Proof that the CPU runs AMX-INT8 with permission, and AVX-512 VNNI (only `AmxCpu::new` makes
-/// one).
+/// one): the engine of [`crate::kernels::tier::Tier::Amx`].
 #[derive(Clone, Copy)]
-pub(super) struct AmxCpu(());
+pub(crate) struct AmxCpu(());
 
 impl AmxCpu {
-    pub(super) fn new() -> Option<AmxCpu> {
+    pub(crate) fn new() -> Option<AmxCpu> {
         cpu().amx.then_some(AmxCpu(()))
     }
 }
@@ -108,10 +109,6 @@ struct BTile([[u8; 64]; 16]);
 
 /// Bytes of one B tile.
 const BTILE: usize = 1024;
-
-/// The stack cache of repacked B tiles.
-#[repr(C, align(64))]
-struct Cache([u8; PACK_TILES * BTILE]);
 
 /// A layer's weights for the output channels `co_lo .. co_hi` of one pass, as B tiles:
 /// tile `base_s + q * tap_s + cb * blk_s + kb` holds source `s`, tap `q`, output channels
@@ -170,7 +167,7 @@ impl Pack {
 
     /// Repacks output channels `lo .. hi` of `weights` (`[K, K, cin_total, cout]`). `false`, having
     /// changed nothing the kernels read, when the tensor or the range does not fit.
-    fn fill(&mut self, _cpu: AmxCpu, weights: &[i8], lo: usize, hi: usize, cache: &mut Cache) -> bool {
+    fn fill(&mut self, _cpu: AmxCpu, weights: &[i8], lo: usize, hi: usize, cache: &mut [u8]) -> bool {
         let ncb = hi.saturating_sub(lo).div_ceil(16);
         let need = self.kk.checked_mul(self.cin_total).and_then(|r| r.checked_mul(self.cout));
         if lo >= hi || hi > self.cout || need.is_none_or(|n| n > weights.len()) {
@@ -199,7 +196,7 @@ impl Pack {
                     let n = (hi - co).min(16);
                     for kb in 0..kbs {
                         let t = base + (q * ncb + cb) * kbs + kb;
-                        let Ok(tile) = bytemuck::try_from_bytes_mut::<[u8; BTILE]>(&mut cache.0[t * BTILE..][..BTILE]) else { return false };
+                        let Ok(tile) = bytemuck::try_from_bytes_mut::<[u8; BTILE]>(&mut cache[t * BTILE..][..BTILE]) else { return false };
                         // SAFETY: `_cpu` proves AVX-512 F, BW, VL, VBMI. Rows `wr .. wr + cin` end at
                         // `(q + 1) * cin_total` at most, so with `kk * cin_total * cout <=
                         // weights.len()` (checked above) every row is inside `weights` at channels
@@ -442,7 +439,7 @@ impl Micro for Amx<'_> {
 ///
 /// With `packed` (the blob's packed weights, when they match the layer) the tiles are read from
 /// there instead, in passes of [`PackShape::pass_channels`] (whose tiles stay in L2 while the pass
-/// runs over every output row); the 192 KiB cache is then not made at all.
+/// runs over every output row); the 192 KiB cache in `cache` is then not touched.
 #[allow(clippy::too_many_arguments)]
 fn passes(
     cpu: AmxCpu,
@@ -452,6 +449,7 @@ fn passes(
     rows: bool,
     weights: &[i8],
     packed: Option<&[i8]>,
+    cache: &mut [u8],
     mut pass: impl FnMut(Amx<'_>) -> Result<bool, ShapeError>,
 ) -> Result<bool, ShapeError> {
     let channels: [usize; 2] = core::array::from_fn(|i| srcs.get(i).map_or(0, |x| x.channels));
@@ -479,15 +477,18 @@ fn passes(
     if per_pass == 0 || cout == 0 {
         return Ok(false);
     }
-    let mut cache = Cache([0; PACK_TILES * BTILE]);
+    if cache.len() < CACHE_BYTES {
+        return Ok(false);
+    }
+    cache.fill(0);
     let mut lo = 0;
     while lo < cout {
         let hi = cout.min(lo + per_pass);
-        if !pack.fill(cpu, weights, lo, hi, &mut cache) {
+        if !pack.fill(cpu, weights, lo, hi, cache) {
             return Ok(false);
         }
         let tiles = Tiles::load(cpu);
-        if !pass(Amx { _tiles: &tiles, pack: &pack, bytes: &cache.0 })? {
+        if !pass(Amx { _tiles: &tiles, pack: &pack, bytes: &*cache })? {
             return Ok(false);
         }
         drop(tiles);
@@ -496,81 +497,38 @@ fn passes(
     Ok(true)
 }
 
-/// [`crate::kernels::int8::conv2d_i8`] on AMX-INT8.
-pub fn conv2d_amx(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
-    crate::kernels::int8::check(&[src], g, weights, out.len())?;
-    conv2d_rows_amx(src, g, transposed, weights, params, zp_out, 0, out)
-}
+/// Scratch bytes of one call of the AMX tier: the cache of repacked B tiles, then the driver's
+/// buffers ([`crate::kernels::int8_tiles::DRIVER_SCRATCH`]).
+pub const SCRATCH_BYTES: usize = CACHE_BYTES + crate::kernels::int8_tiles::DRIVER_SCRATCH;
 
-/// [`crate::kernels::int8::conv2d_i8_rows`] on AMX-INT8 (the VNNI kernel for fewer than
-/// [`MIN_CIN`] input channels or weights too large for the cache).
-#[allow(clippy::too_many_arguments)]
-pub fn conv2d_rows_amx(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-    conv2d_rows_amx_with(src, g, transposed, weights, None, params, zp_out, y0, out)
-}
-
-/// [`crate::kernels::int8::conv2d_i8_rows_packed`] on AMX-INT8: the B tiles come straight from
-/// `packed` when it matches the layer (otherwise as [`conv2d_rows_amx`]).
-#[allow(clippy::too_many_arguments)]
-pub fn conv2d_rows_packed_amx(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-    conv2d_rows_amx_with(src, g, transposed, weights, Some(packed), params, zp_out, y0, out)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn conv2d_rows_amx_with(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: Option<&[i8]>, params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-    // A conv's taps of one kernel row are merged (their window bytes are contiguous); a transposed
-    // conv's are not (a class's taps are `s` columns apart in the kernel).
-    let rows = !transposed;
-    let k_eff = if rows { g.kernel.saturating_mul(src.channels) } else { src.channels };
-    // A transposed conv's output pixels split into stride^2 parity classes, each its own tiles; with
-    // few pixels per class the repacking and the partly empty 16-pixel tiles cost more than VNNI.
-    let class_pixels = (out.len() / g.cout.max(1)) / g.stride.saturating_mul(g.stride).max(1);
-    let small_transposed = transposed && class_pixels < MIN_CLASS_PIXELS;
-    if let Some(cpu) = AmxCpu::new().filter(|_| k_eff >= MIN_CIN && !small_transposed) {
-        if passes(cpu, g.kernel, g.cout, &[src], rows, weights, packed, |m| vnni::conv2d_pass(m, src, g, transposed, weights, params, zp_out, y0, out))? {
-            return Ok(());
+impl Engine for AmxCpu {
+    fn new() -> Option<AmxCpu> {
+        AmxCpu::new()
+    }
+    /// AMX passes for convs and gate convs whose every source has at least [`MIN_CIN`] channels
+    /// per (merged) tap and, for transposed convs, at least [`MIN_CLASS_PIXELS`] output pixels per
+    /// parity class; the VNNI engine for the rest (and where the weights do not fit the cache).
+    fn run(self, layer: &LayerShape<'_>, weights: &[i8], packed: Option<&[i8]>, scratch: &mut [u8], band: &mut impl Band) -> Result<bool, ShapeError> {
+        // A conv's taps of one kernel row are merged (their window bytes are contiguous); a
+        // transposed conv's are not (a class's taps are `s` columns apart in the kernel), nor a
+        // gate conv's (two sources).
+        let rows = !layer.transposed && layer.srcs.len() == 1;
+        let merged = if rows { layer.kernel } else { 1 };
+        let wide = layer.srcs.iter().all(|x| x.channels.saturating_mul(merged) >= MIN_CIN);
+        // A transposed conv's output pixels split into stride^2 parity classes, each its own tiles;
+        // with few pixels per class the repacking and the partly empty 16-pixel tiles cost more
+        // than VNNI.
+        let class_pixels = (layer.out_len / layer.cout.max(1)) / layer.stride.saturating_mul(layer.stride).max(1);
+        let small_transposed = layer.transposed && class_pixels < MIN_CLASS_PIXELS;
+        if wide && !small_transposed && scratch.len() >= SCRATCH_BYTES {
+            let (cache, rest) = scratch.split_at_mut(CACHE_BYTES);
+            if passes(self, layer.kernel, layer.cout, layer.srcs, rows, weights, packed, cache, |m| band.pass(m, rest))? {
+                return Ok(true);
+            }
+        }
+        match vnni::Vnni::new() {
+            Some(v) => v.run(layer, weights, packed, scratch, band),
+            None => Ok(false),
         }
     }
-    vnni::conv2d_rows_avx512vnni(src, g, transposed, weights, params, zp_out, y0, out)
-}
-
-/// [`crate::kernels::int8::conv_lstm_i8`] with the gate conv on AMX-INT8.
-#[allow(clippy::too_many_arguments)]
-pub fn conv_lstm_amx(
-    x: QSource<'_>,
-    h: &mut [i8],
-    zp_h: i32,
-    c: &mut [i16],
-    channels: usize,
-    hw: (usize, usize),
-    kernel: usize,
-    weights: &[i8],
-    params: &[i32],
-    gates: &mut [i16],
-) -> Result<LstmStats, ShapeError> {
-    crate::kernels::int8::conv_lstm_i8_using(x, h, zp_h, c, channels, hw, params, gates, |x, h, gates| lstm_gates_rows_amx(x, h, hw, kernel, weights, params, 0, gates))
-}
-
-/// [`crate::kernels::int8::lstm_gates_i8_rows`] on AMX-INT8 (on VNNI for fewer than [`MIN_CIN`]
-/// channels in x or h or weights too large for the cache).
-#[allow(clippy::too_many_arguments)]
-pub fn lstm_gates_rows_amx(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-    lstm_gates_rows_amx_with(x, h, hw, kernel, weights, None, params, y0, gates)
-}
-
-/// [`crate::kernels::int8::lstm_gates_i8_rows_packed`] on AMX-INT8: the B tiles come straight from
-/// `packed` when it matches the layer (otherwise as [`lstm_gates_rows_amx`]).
-#[allow(clippy::too_many_arguments)]
-pub fn lstm_gates_rows_packed_amx(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-    lstm_gates_rows_amx_with(x, h, hw, kernel, weights, Some(packed), params, y0, gates)
-}
-
-#[allow(clippy::too_many_arguments)]
-fn lstm_gates_rows_amx_with(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], packed: Option<&[i8]>, params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-    if let Some(cpu) = AmxCpu::new().filter(|_| x.channels >= MIN_CIN && h.channels >= MIN_CIN) {
-        if passes(cpu, kernel, 4 * h.channels, &[x, h], false, weights, packed, |m| vnni::lstm_gates_pass(m, x, h, hw, kernel, weights, params, y0, gates))? {
-            return Ok(());
-        }
-    }
-    vnni::lstm_gates_rows_avx512vnni(x, h, hw, kernel, weights, params, y0, gates)
 }

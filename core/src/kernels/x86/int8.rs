@@ -6,8 +6,8 @@
 //!   per-source sums `sum_{taps, ci} x' * w` and then runs the reference's own requantization code
 //!   ([`int8::conv_output`], [`int8::lstm_gate`], [`int8::disparity_output`]) on them. Only the sums
 //!   are computed here.
-//! - For each output row, the input pixels that row reads are copied into a small buffer on the
-//!   stack, already padded (the zero point where a tap falls outside the input), encoded for the ISA
+//! - For each output row, the input pixels that row reads are copied into a small buffer in the
+//!   scratch, already padded (the zero point where a tap falls outside the input), encoded for the ISA
 //!   (VNNI: `x + 128` as u8; AVX2: `x` as i16) and with the channels padded to a whole dot-product
 //!   group. The inner loops then have no bounds tests and no tails in x.
 //! - VNNI: `vpdpbusd` multiplies u8 by i8 and adds groups of 4 into i32. Activations are the u8
@@ -30,10 +30,9 @@
 use core::arch::x86_64::*;
 
 use super::cpu;
-use crate::kernels::conv::ConvGeometry;
-use crate::kernels::int8::{self, LstmStats, QSource};
-pub(super) use crate::kernels::int8_tiles::{conv2d_pass, conv_out_scalar, gate_out_scalar, lstm_gates_pass, validate, ConvRq, GateRq, Micro, Sums, Tile, CO_BLOCK, MAX_NP};
-use crate::kernels::int8_tiles::{conv2d_with, conv_lstm_with, disparity_head_with, in_i32, lstm_gates_with, rq64, MAX_TAPS};
+use crate::kernels::int8::{self, QSource};
+pub(super) use crate::kernels::int8_tiles::{conv_out_scalar, gate_out_scalar, validate, Band, ConvRq, Engine, GateRq, LayerShape, Micro, Sums, Tile, CO_BLOCK, MAX_NP};
+use crate::kernels::int8_tiles::{in_i32, rq64, MAX_TAPS};
 use crate::kernels::packed::{PackShape, TILE_BYTES};
 use crate::kernels::{ensure, ShapeError};
 
@@ -201,9 +200,10 @@ pub(super) unsafe fn gate_out_avx512(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i3
     true
 }
 
-/// Proof that the CPU runs AVX-512 F, BW, VL, VBMI and VNNI (only [`Vnni::new`] makes one).
+/// Proof that the CPU runs AVX-512 F, BW, VL, VBMI and VNNI (only [`Vnni::new`] makes one): the
+/// engine of [`crate::kernels::tier::Tier::Avx512Vnni`].
 #[derive(Clone, Copy)]
-struct Vnni(());
+pub(crate) struct Vnni(());
 
 impl Vnni {
     fn new() -> Option<Vnni> {
@@ -211,9 +211,10 @@ impl Vnni {
     }
 }
 
-/// Proof that the CPU runs AVX2 (only [`Avx2::new`] makes one).
+/// Proof that the CPU runs AVX2 (only [`Avx2::new`] makes one): the engine of
+/// [`crate::kernels::tier::Tier::Avx2`].
 #[derive(Clone, Copy)]
-struct Avx2(());
+pub(crate) struct Avx2(());
 
 impl Avx2 {
     fn new() -> Option<Avx2> {
@@ -542,110 +543,33 @@ pub fn concat_i8_table(a: QSource<'_>, b: QSource<'_>, pixels: usize, params: &[
     Ok(())
 }
 
-/// Defines the public entry points of one ISA: the reference's contract and bits, falling back to
-/// the reference where the CPU lacks the ISA (never the case for a table built by
-/// [`crate::kernels::tier::Int8Kernels::for_tier`]) or a layer is outside this engine's limits.
-macro_rules! entry_points {
-    ($isa:ident, $name:literal, $conv:ident, $conv_rows:ident, $lstm:ident, $gates_rows:ident, $disp:ident, $disp_rows:ident) => {
-        #[doc = concat!("[`int8::conv2d_i8`] on ", $name, ".")]
-        pub fn $conv(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
-            int8::check(&[src], g, weights, out.len())?;
-            $conv_rows(src, g, transposed, weights, params, zp_out, 0, out)
-        }
-
-        #[doc = concat!("[`int8::conv2d_i8_rows`] on ", $name, ".")]
-        #[allow(clippy::too_many_arguments)]
-        pub fn $conv_rows(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-            match $isa::new() {
-                Some(m) => conv2d_with(m, src, g, transposed, weights, params, zp_out, y0, out),
-                None => int8::conv2d_i8_rows(src, g, transposed, weights, params, zp_out, y0, out),
-            }
-        }
-
-        #[doc = concat!("[`int8::conv_lstm_i8`] with the gate conv on ", $name, ".")]
-        #[allow(clippy::too_many_arguments)]
-        pub fn $lstm(
-            x: QSource<'_>,
-            h: &mut [i8],
-            zp_h: i32,
-            c: &mut [i16],
-            channels: usize,
-            hw: (usize, usize),
-            kernel: usize,
-            weights: &[i8],
-            params: &[i32],
-            gates: &mut [i16],
-        ) -> Result<LstmStats, ShapeError> {
-            match $isa::new() {
-                Some(m) => conv_lstm_with(m, x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
-                None => int8::conv_lstm_i8(x, h, zp_h, c, channels, hw, kernel, weights, params, gates),
-            }
-        }
-
-        #[doc = concat!("[`int8::lstm_gates_i8_rows`] on ", $name, ".")]
-        #[allow(clippy::too_many_arguments)]
-        pub fn $gates_rows(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-            match $isa::new() {
-                Some(m) => lstm_gates_with(m, x, h, hw, kernel, weights, params, y0, gates),
-                None => int8::lstm_gates_i8_rows(x, h, hw, kernel, weights, params, y0, gates),
-            }
-        }
-
-        #[doc = concat!("[`int8::disparity_head_i8`] with the conv on ", $name, ".")]
-        pub fn $disp(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], out: &mut [i16]) -> Result<(), ShapeError> {
-            ensure(out.len() == hw.0 * hw.1)?;
-            $disp_rows(x, hw, kernel, weights, params, 0, out)
-        }
-
-        #[doc = concat!("[`int8::disparity_head_i8_rows`] on ", $name, ".")]
-        pub fn $disp_rows(x: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], params: &[i32], y0: usize, out: &mut [i16]) -> Result<(), ShapeError> {
-            match $isa::new() {
-                Some(m) => disparity_head_with(m, x, hw, kernel, weights, params, y0, out),
-                None => int8::disparity_head_i8_rows(x, hw, kernel, weights, params, y0, out),
-            }
-        }
-    };
-}
-
-entry_points!(Vnni, "AVX-512 VNNI", conv2d_avx512vnni, conv2d_rows_avx512vnni, conv_lstm_avx512vnni, lstm_gates_rows_avx512vnni, disparity_head_avx512vnni, disparity_head_rows_avx512vnni);
-entry_points!(Avx2, "AVX2", conv2d_avx2, conv2d_rows_avx2, conv_lstm_avx2, lstm_gates_rows_avx2, disparity_head_avx2, disparity_head_rows_avx2);
-
-/// [`int8::conv2d_i8_rows_packed`] on AVX2 (reads the plain weights: its `vpmaddwd` operands are
-/// pairs of i16, not the packed groups of 4 bytes).
-#[allow(clippy::too_many_arguments)]
-pub fn conv2d_rows_packed_avx2(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], _packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-    conv2d_rows_avx2(src, g, transposed, weights, params, zp_out, y0, out)
-}
-
-/// [`int8::lstm_gates_i8_rows_packed`] on AVX2 (reads the plain weights, as
-/// [`conv2d_rows_packed_avx2`]).
-#[allow(clippy::too_many_arguments)]
-pub fn lstm_gates_rows_packed_avx2(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], _packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-    lstm_gates_rows_avx2(x, h, hw, kernel, weights, params, y0, gates)
-}
-
-/// [`int8::conv2d_i8_rows_packed`] on AVX-512 VNNI: the weight operands are loaded from `packed`
-/// as they are, in passes over groups of output channels (`packed_passes`); without matching
-/// packed weights, [`conv2d_rows_avx512vnni`].
-#[allow(clippy::too_many_arguments)]
-pub fn conv2d_rows_packed_avx512vnni(src: QSource<'_>, g: &ConvGeometry, transposed: bool, weights: &[i8], packed: &[i8], params: &[i32], zp_out: i32, y0: usize, out: &mut [i8]) -> Result<(), ShapeError> {
-    if let (Some(v), Some(shape)) = (Vnni::new(), PackShape::new(g.kernel, g.cout, &[src.channels])) {
-        if packed_passes(v, &shape, packed, |m| conv2d_pass(m, src, g, transposed, weights, params, zp_out, y0, out))? {
-            return Ok(());
-        }
+impl Engine for Vnni {
+    fn new() -> Option<Vnni> {
+        Vnni::new()
     }
-    conv2d_rows_avx512vnni(src, g, transposed, weights, params, zp_out, y0, out)
+    /// With packed weights that match the layer, passes of [`VnniPacked`] over groups of output
+    /// channels; otherwise (or when a packed pass finds the layer outside the driver's limits) one
+    /// pass over the plain weights.
+    fn run(self, layer: &LayerShape<'_>, _weights: &[i8], packed: Option<&[i8]>, scratch: &mut [u8], band: &mut impl Band) -> Result<bool, ShapeError> {
+        let channels: [usize; 2] = core::array::from_fn(|i| layer.srcs.get(i).map_or(0, |x| x.channels));
+        if let (Some(p), Some(shape)) = (packed, PackShape::new(layer.kernel, layer.cout, &channels[..layer.srcs.len().min(2)])) {
+            if packed_passes(self, &shape, p, |m| band.pass(m, scratch))? {
+                return Ok(true);
+            }
+        }
+        band.pass(self, scratch)
+    }
 }
 
-/// [`int8::lstm_gates_i8_rows_packed`] on AVX-512 VNNI (as [`conv2d_rows_packed_avx512vnni`]).
-#[allow(clippy::too_many_arguments)]
-pub fn lstm_gates_rows_packed_avx512vnni(x: QSource<'_>, h: QSource<'_>, hw: (usize, usize), kernel: usize, weights: &[i8], packed: &[i8], params: &[i32], y0: usize, gates: &mut [i16]) -> Result<(), ShapeError> {
-    if let (Some(v), Some(shape)) = (Vnni::new(), PackShape::new(kernel, 4 * h.channels, &[x.channels, h.channels])) {
-        if packed_passes(v, &shape, packed, |m| lstm_gates_pass(m, x, h, hw, kernel, weights, params, y0, gates))? {
-            return Ok(());
-        }
+impl Engine for Avx2 {
+    fn new() -> Option<Avx2> {
+        Avx2::new()
     }
-    lstm_gates_rows_avx512vnni(x, h, hw, kernel, weights, params, y0, gates)
+    /// One pass over the plain weights (the `vpmaddwd` operands are pairs of i16, not the packed
+    /// groups of 4 bytes).
+    fn run(self, _layer: &LayerShape<'_>, _weights: &[i8], _packed: Option<&[i8]>, scratch: &mut [u8], band: &mut impl Band) -> Result<bool, ShapeError> {
+        band.pass(self, scratch)
+    }
 }
 
 /// Runs `pass` once per group of output channels (multiples of 64 where at least 64 fit
