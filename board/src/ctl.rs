@@ -3,11 +3,11 @@
 //! Used on the box to adjust a camera, and by the VM test to drive vivid's error-injection
 //! controls ("Disconnect", "Inject V4L2_BUF_FLAG_ERROR", ...) from the guest's init script.
 
+use crate::sys as ffi;
 use std::io;
-use std::os::raw::{c_int, c_void};
+use std::os::raw::c_int;
 use std::path::Path;
 use v4l::v4l2;
-use v4l::v4l2::vidioc;
 use v4l::v4l_sys as sys;
 
 /// A control's type, as far as this module can set it.
@@ -92,22 +92,15 @@ fn open(path: &Path) -> io::Result<Fd> {
     v4l2::open(path, libc::O_RDWR | libc::O_NONBLOCK | libc::O_CLOEXEC).map(Fd)
 }
 
-fn ioctl<T>(fd: &Fd, request: vidioc::_IOC_TYPE, arg: &mut T) -> io::Result<()> {
-    // SAFETY: `arg` is a live, exclusively borrowed value of the struct type that `request`
-    // encodes (each caller pairs them), so the kernel touches only memory we own.
-    unsafe { v4l2::ioctl(fd.0, request, arg as *mut T as *mut c_void) }
-}
-
 /// Lists the device's controls (disabled ones and class headings are left out).
 pub fn list(path: &Path) -> Result<Vec<ControlInfo>, CtlError> {
     let fd = open(path)?;
     let mut out = Vec::new();
     let mut id = 0u32;
     for _ in 0..4096 {
-        // SAFETY: v4l2_queryctrl is plain integers and byte arrays; zero is valid.
-        let mut q: sys::v4l2_queryctrl = unsafe { std::mem::zeroed() };
+        let mut q: sys::v4l2_queryctrl = ffi::zeroed();
         q.id = id | sys::V4L2_CTRL_FLAG_NEXT_CTRL;
-        if ioctl(&fd, vidioc::VIDIOC_QUERYCTRL, &mut q).is_err() {
+        if ffi::ioctl(fd.0, ffi::VIDIOC_QUERYCTRL, &mut q).is_err() {
             break;
         }
         id = q.id;
@@ -158,7 +151,7 @@ pub fn set(path: &Path, name: &str, value: i32) -> Result<ControlInfo, CtlError>
     };
     let fd = open(path)?;
     let mut v = sys::v4l2_control { id: c.id, value };
-    ioctl(&fd, vidioc::VIDIOC_S_CTRL, &mut v)?;
+    ffi::ioctl(fd.0, ffi::VIDIOC_S_CTRL, &mut v)?;
     Ok(c)
 }
 

@@ -3,10 +3,11 @@
 //! A frame flows: capture ([`capture`]) -> a one-slot mailbox where the newest frame wins
 //! ([`mailbox`]) -> the per-frame work behind [`processor::FrameProcessor`] -> display
 //! ([`display`]) and sinks ([`sinks`]), with telemetry as JSON lines ([`telemetry`]). The threads
-//! are started by [`app::run`]. `unsafe` appears only at the V4L2, framebuffer and signal
-//! boundaries.
+//! are started by [`app::run`]. Every `unsafe` block (ioctls, mappings, `poll`, signal
+//! dispositions) is in [`sys`]; the rest of the crate denies unsafe code.
 
 #![warn(missing_docs)]
+#![deny(unsafe_code)]
 
 pub mod app;
 pub mod capture;
@@ -24,5 +25,7 @@ pub mod seq;
 pub mod signals;
 pub mod sinks;
 pub mod stats;
+#[allow(unsafe_code)]
+pub mod sys;
 pub mod telemetry;
 pub mod v4l2_abi;

@@ -2,6 +2,8 @@
 //! or a Y4M file (`replay`), estimate depth and motion, draw the result, write telemetry.
 //! `ctl` lists and sets V4L2 controls (maintenance and tests).
 
+#![deny(unsafe_code)]
+
 use clap::{Args, Parser, Subcommand};
 use dsn_board::app::{self, RunOptions};
 use dsn_board::capture::pattern::PatternSource;

@@ -16,21 +16,9 @@ extern "C" fn on_signal(sig: libc::c_int) {
 /// pipe is an error to report, not a kill).
 pub fn install() -> std::io::Result<()> {
     for sig in [libc::SIGINT, libc::SIGTERM] {
-        // SAFETY: a zeroed sigaction is a valid "no flags, empty mask" value; the handler is
-        // an `extern "C" fn(c_int)` that only performs atomic stores, which is
-        // async-signal-safe; `sigemptyset` and `sigaction` get valid pointers to locals.
-        let r = unsafe {
-            let mut sa: libc::sigaction = std::mem::zeroed();
-            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-            libc::sigemptyset(&mut sa.sa_mask);
-            libc::sigaction(sig, &sa, std::ptr::null_mut())
-        };
-        if r != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
+        crate::sys::set_signal_handler(sig, on_signal)?;
     }
-    // SAFETY: setting SIGPIPE to SIG_IGN passes no memory and no handler code.
-    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_IGN) };
+    crate::sys::ignore_signal(libc::SIGPIPE);
     Ok(())
 }
 

@@ -2,6 +2,8 @@
 //! reported as the stop's reason (`signal`), not as the source ending (in its own test process,
 //! since the stop flag is process-wide).
 
+#![deny(unsafe_code)]
+
 use dsn_board::app::{run, RunOptions};
 use dsn_board::capture::{FrameSource, Next, SourceError};
 use dsn_board::frame::{FrameBuf, FrameMeta, PixelFormat};
@@ -23,8 +25,7 @@ impl FrameSource for SignalThenEnd {
             // Let the display show the last frame and wait on the mailbox, then signal and end
             // at once: the display wakes to a closed mailbox with the signal already set.
             std::thread::sleep(std::time::Duration::from_millis(50));
-            // SAFETY: raise() sends a signal to this process; the handler only stores to atomics.
-            unsafe { libc::raise(libc::SIGTERM) };
+            dsn_board::sys::raise(libc::SIGTERM).expect("raise");
             self.0 += 1;
             return Ok(Next::Ended);
         }

@@ -1,6 +1,8 @@
 //! SIGTERM stops a running board cleanly with a summary (in its own test process, since the
 //! stop flag is process-wide).
 
+#![deny(unsafe_code)]
+
 use dsn_board::app::{run, RunOptions};
 use dsn_board::capture::pattern::PatternSource;
 use dsn_board::frame::PixelFormat;
@@ -21,9 +23,7 @@ fn sigterm_stops_the_board_with_a_summary() {
     let flag = raised.clone();
     let probe = Box::new(move |shown: u64| {
         if shown == 20 && !flag.swap(true, SeqCst) {
-            // SAFETY: raise() sends a signal to this process; the handler installed above only
-            // stores to atomics.
-            unsafe { libc::raise(libc::SIGTERM) };
+            dsn_board::sys::raise(libc::SIGTERM).expect("raise");
         }
     });
     let opts = RunOptions {

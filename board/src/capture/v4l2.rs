@@ -25,16 +25,16 @@
 use super::{FrameSource, Next, SourceError};
 use crate::frame::{FrameBuf, FrameMeta, PixelFormat, PREFERRED_FORMATS};
 use crate::seq::SequenceTracker;
+use crate::sys as ffi;
 use crate::stats::{Counters, SourceState};
 use crate::telemetry::{errno_name, Event, Telemetry};
 use std::io;
-use std::os::raw::{c_int, c_void};
+use std::os::raw::c_int;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use v4l::v4l2;
-use v4l::v4l2::vidioc;
 use v4l::v4l_sys as sys;
 
 /// How to open and run the camera.
@@ -82,24 +82,8 @@ impl Default for CameraConfig {
     }
 }
 
-/// An ioctl on `fd` with `arg`, errors as `io::Error`.
-fn ioctl<T>(fd: c_int, request: vidioc::_IOC_TYPE, arg: &mut T) -> io::Result<()> {
-    // SAFETY: `arg` is a live, exclusively borrowed value of the struct type the request
-    // encodes (each caller pairs the request with its matching v4l2 struct), so the kernel
-    // reads and writes only memory we own for the duration of the call.
-    unsafe { v4l2::ioctl(fd, request, arg as *mut T as *mut c_void) }
-}
-
 fn errno(e: &io::Error) -> i32 {
     e.raw_os_error().unwrap_or(libc::EIO)
-}
-
-/// A zeroed v4l2 struct.
-fn zeroed<T: Copy>() -> T {
-    // SAFETY: only used for the plain-data `v4l2_*` C structs from the bindings (integers,
-    // arrays, unions of those and raw pointers), for which all-zero bytes are a valid value
-    // and the value the V4L2 API expects for unused fields.
-    unsafe { std::mem::zeroed() }
 }
 
 fn c_text(bytes: &[u8]) -> &str {
@@ -120,17 +104,6 @@ impl Drop for Fd {
         let _ = v4l2::close(self.0);
     }
 }
-
-/// One mmap'ed driver buffer.
-#[derive(Debug)]
-struct Mapping {
-    ptr: *mut c_void,
-    len: usize,
-}
-
-// SAFETY: the mapping is plain process memory owned by the `Stream` that created it; it is
-// only read by the thread that owns the stream, and unmapped once in `Stream::teardown`.
-unsafe impl Send for Mapping {}
 
 /// What the camera negotiated.
 #[derive(Clone, Copy, Debug)]
@@ -185,7 +158,7 @@ impl OpenError {
 /// An open, configured camera with its buffers mapped.
 struct Stream {
     fd: Fd,
-    maps: Vec<Mapping>,
+    maps: Vec<ffi::Mmap>,
     /// `queued[i]`: the driver owns buffer `i`.
     queued: Vec<bool>,
     streaming: bool,
@@ -221,7 +194,7 @@ fn set_format(
     w: u32,
     h: u32,
 ) -> Result<Result<(sys::v4l2_pix_format, PixelFormat), &'static str>, OpenError> {
-    let mut f: sys::v4l2_format = zeroed();
+    let mut f: sys::v4l2_format = ffi::zeroed();
     f.type_ = BUF_TYPE;
     // `pix` is the union member the kernel reads for a VIDEO_CAPTURE format.
     f.fmt.pix.width = w;
@@ -231,10 +204,8 @@ fn set_format(
     // The extended fields (Y'CbCr encoding, quantization) are valid only with the magic; zero
     // in them asks for the driver's defaults.
     f.fmt.pix.priv_ = sys::V4L2_PIX_FMT_PRIV_MAGIC;
-    ioctl(fd, vidioc::VIDIOC_S_FMT, &mut f).map_err(|e| OpenError::os(&e, "s_fmt"))?;
-    // SAFETY: the kernel filled the `pix` member for a VIDEO_CAPTURE format; all its fields are
-    // plain integers, valid for any bit pattern.
-    let pix = unsafe { f.fmt.pix };
+    ffi::ioctl(fd, ffi::VIDIOC_S_FMT, &mut f).map_err(|e| OpenError::os(&e, "s_fmt"))?;
+    let pix = ffi::format_pix(&f);
     Ok(match PixelFormat::from_fourcc(pix.pixelformat.to_le_bytes()) {
         Some(format) => Ok((pix, format)),
         None => Err("driver substituted an unsupported format"),
@@ -289,8 +260,8 @@ impl Stream {
 
     fn configure(&mut self, cfg: &CameraConfig, refusals: &mut Refusals) -> Result<(), OpenError> {
         let fd = self.fd.0;
-        let mut cap: sys::v4l2_capability = zeroed();
-        ioctl(fd, vidioc::VIDIOC_QUERYCAP, &mut cap).map_err(|e| OpenError::os(&e, "querycap"))?;
+        let mut cap: sys::v4l2_capability = ffi::zeroed();
+        ffi::ioctl(fd, ffi::VIDIOC_QUERYCAP, &mut cap).map_err(|e| OpenError::os(&e, "querycap"))?;
         self.driver = cap.driver;
         self.card = cap.card;
         let caps = if cap.capabilities & sys::V4L2_CAP_DEVICE_CAPS != 0 {
@@ -305,10 +276,10 @@ impl Stream {
         // Formats the device offers, then the first of ours in order of preference.
         let mut offered: heapless::Vec<[u8; 4], 64> = heapless::Vec::new();
         for index in 0..64 {
-            let mut d: sys::v4l2_fmtdesc = zeroed();
+            let mut d: sys::v4l2_fmtdesc = ffi::zeroed();
             d.index = index;
             d.type_ = BUF_TYPE;
-            if ioctl(fd, vidioc::VIDIOC_ENUM_FMT, &mut d).is_err() {
+            if ffi::ioctl(fd, ffi::VIDIOC_ENUM_FMT, &mut d).is_err() {
                 break;
             }
             let _ = offered.push(d.pixelformat.to_le_bytes());
@@ -362,33 +333,30 @@ impl Stream {
                 },
             ));
         };
-        // SAFETY: both members of this union are plain `u32`s, valid for any bit pattern.
-        let ycbcr_enc = unsafe { pix.__bindgen_anon_1.ycbcr_enc };
+        let ycbcr_enc = ffi::pix_ycbcr_enc(&pix);
 
         // Frame interval: best effort (not every driver can set one).
         let mut interval = [0, 0];
         if cfg.fps > 0 {
-            let mut p: sys::v4l2_streamparm = zeroed();
+            let mut p: sys::v4l2_streamparm = ffi::zeroed();
             p.type_ = BUF_TYPE;
             // `capture` is the member the kernel reads for a VIDEO_CAPTURE stream.
             p.parm.capture.timeperframe.numerator = 1;
             p.parm.capture.timeperframe.denominator = cfg.fps;
-            let _ = ioctl(fd, vidioc::VIDIOC_S_PARM, &mut p);
+            let _ = ffi::ioctl(fd, ffi::VIDIOC_S_PARM, &mut p);
         }
-        let mut p: sys::v4l2_streamparm = zeroed();
+        let mut p: sys::v4l2_streamparm = ffi::zeroed();
         p.type_ = BUF_TYPE;
-        if ioctl(fd, vidioc::VIDIOC_G_PARM, &mut p).is_ok() {
-            // SAFETY: the kernel filled the `capture` member; plain integers.
-            let t = unsafe { p.parm.capture.timeperframe };
-            interval = [t.numerator, t.denominator];
+        if ffi::ioctl(fd, ffi::VIDIOC_G_PARM, &mut p).is_ok() {
+            interval = ffi::capture_interval(&p);
         }
 
         // Buffers.
-        let mut rb: sys::v4l2_requestbuffers = zeroed();
+        let mut rb: sys::v4l2_requestbuffers = ffi::zeroed();
         rb.count = cfg.buffers.max(2);
         rb.type_ = BUF_TYPE;
         rb.memory = MEMORY;
-        ioctl(fd, vidioc::VIDIOC_REQBUFS, &mut rb).map_err(|e| OpenError::os(&e, "reqbufs"))?;
+        ffi::ioctl(fd, ffi::VIDIOC_REQBUFS, &mut rb).map_err(|e| OpenError::os(&e, "reqbufs"))?;
         if rb.count < 2 {
             return Err(OpenError::usable(
                 "buffers",
@@ -396,32 +364,16 @@ impl Stream {
             ));
         }
         for index in 0..rb.count {
-            let mut b: sys::v4l2_buffer = zeroed();
+            let mut b: sys::v4l2_buffer = ffi::zeroed();
             b.index = index;
             b.type_ = BUF_TYPE;
             b.memory = MEMORY;
-            ioctl(fd, vidioc::VIDIOC_QUERYBUF, &mut b)
+            ffi::ioctl(fd, ffi::VIDIOC_QUERYBUF, &mut b)
                 .map_err(|e| OpenError::os(&e, "querybuf"))?;
-            // SAFETY: `offset` is the member the kernel fills for MMAP buffers.
-            let offset = unsafe { b.m.offset };
-            // SAFETY: maps `length` bytes of the driver buffer at the offset the driver gave
-            // for this fd; the result is checked and only used through `Mapping`, whose
-            // length is the mapped length.
-            let ptr = unsafe {
-                v4l2::mmap(
-                    std::ptr::null_mut(),
-                    b.length as usize,
-                    libc::PROT_READ | libc::PROT_WRITE,
-                    libc::MAP_SHARED,
-                    fd,
-                    offset as libc::off_t,
-                )
-            }
-            .map_err(|e| OpenError::os(&e, "mmap"))?;
-            self.maps.push(Mapping {
-                ptr,
-                len: b.length as usize,
-            });
+            let offset = ffi::buffer_offset(&b);
+            let map = ffi::Mmap::map(fd, b.length as usize, offset as libc::off_t)
+                .map_err(|e| OpenError::os(&e, "mmap"))?;
+            self.maps.push(map);
             self.queued.push(false);
         }
         self.fmt = Negotiated {
@@ -453,7 +405,7 @@ impl Stream {
             }
         }
         let mut t = BUF_TYPE as c_int;
-        ioctl(self.fd.0, vidioc::VIDIOC_STREAMON, &mut t)?;
+        ffi::ioctl(self.fd.0, ffi::VIDIOC_STREAMON, &mut t)?;
         self.streaming = true;
         Ok(())
     }
@@ -462,7 +414,7 @@ impl Stream {
     /// call fails on a device that is gone (its queue is torn down either way).
     fn stop(&mut self) -> io::Result<()> {
         let mut t = BUF_TYPE as c_int;
-        let r = ioctl(self.fd.0, vidioc::VIDIOC_STREAMOFF, &mut t);
+        let r = ffi::ioctl(self.fd.0, ffi::VIDIOC_STREAMOFF, &mut t);
         self.streaming = false;
         self.queued.iter_mut().for_each(|q| *q = false);
         r
@@ -474,21 +426,21 @@ impl Stream {
             // Never queue a buffer the driver already holds.
             return Ok(());
         }
-        let mut b: sys::v4l2_buffer = zeroed();
+        let mut b: sys::v4l2_buffer = ffi::zeroed();
         b.index = index;
         b.type_ = BUF_TYPE;
         b.memory = MEMORY;
-        ioctl(self.fd.0, vidioc::VIDIOC_QBUF, &mut b)?;
+        ffi::ioctl(self.fd.0, ffi::VIDIOC_QBUF, &mut b)?;
         self.queued[i] = true;
         Ok(())
     }
 
     /// Dequeues a filled buffer. On error no buffer changes owner.
     fn dequeue(&mut self) -> io::Result<sys::v4l2_buffer> {
-        let mut b: sys::v4l2_buffer = zeroed();
+        let mut b: sys::v4l2_buffer = ffi::zeroed();
         b.type_ = BUF_TYPE;
         b.memory = MEMORY;
-        ioctl(self.fd.0, vidioc::VIDIOC_DQBUF, &mut b)?;
+        ffi::ioctl(self.fd.0, ffi::VIDIOC_DQBUF, &mut b)?;
         let i = b.index as usize;
         if i >= self.maps.len() {
             return Err(io::Error::from_raw_os_error(libc::EINVAL));
@@ -499,26 +451,15 @@ impl Stream {
 
     /// Waits up to `timeout` for the fd; returns `revents` (0 on timeout).
     fn poll(&self, timeout: Duration) -> io::Result<i16> {
-        let mut p = [libc::pollfd {
-            fd: self.fd.0,
-            events: libc::POLLIN | libc::POLLPRI,
-            revents: 0,
-        }];
         let ms = timeout.as_millis().min(i32::MAX as u128) as c_int;
-        // SAFETY: `p` is a valid array of one pollfd for the duration of the call.
-        let r = unsafe { libc::poll(p.as_mut_ptr(), 1, ms) };
-        if r < 0 {
-            return Err(io::Error::last_os_error());
-        }
-        Ok(if r == 0 { 0 } else { p[0].revents })
+        ffi::poll(self.fd.0, libc::POLLIN | libc::POLLPRI, ms)
     }
 
+    /// The first `bytes` bytes of buffer `index`. The board owns the buffer (it was just
+    /// dequeued and is not queued again until the borrow ends), so the driver does not write it
+    /// meanwhile.
     fn buffer(&self, index: usize, bytes: usize) -> &[u8] {
-        let m = &self.maps[index];
-        // SAFETY: `m.ptr` is a live mapping of `m.len` bytes (unmapped only in teardown,
-        // which takes `&mut self`); the board owns this buffer (it was just dequeued and is
-        // not queued again until the borrow ends), so the driver does not write it meanwhile.
-        unsafe { std::slice::from_raw_parts(m.ptr as *const u8, bytes.min(m.len)) }
+        self.maps[index].bytes(bytes)
     }
 
     /// Stream off, unmap, free the buffers; every error is collected, none is fatal.
@@ -529,18 +470,15 @@ impl Stream {
             }
         }
         for m in self.maps.drain(..) {
-            // SAFETY: `m` was returned by a successful mmap of `m.len` bytes and is unmapped
-            // exactly once here (it is removed from `maps`); no borrow of it outlives this
-            // `&mut self` call.
-            if let Err(e) = unsafe { v4l2::munmap(m.ptr, m.len) } {
+            if let Err(e) = m.unmap() {
                 log("munmap", &e);
             }
         }
         self.queued.clear();
-        let mut rb: sys::v4l2_requestbuffers = zeroed();
+        let mut rb: sys::v4l2_requestbuffers = ffi::zeroed();
         rb.type_ = BUF_TYPE;
         rb.memory = MEMORY;
-        if let Err(e) = ioctl(self.fd.0, vidioc::VIDIOC_REQBUFS, &mut rb) {
+        if let Err(e) = ffi::ioctl(self.fd.0, ffi::VIDIOC_REQBUFS, &mut rb) {
             log("reqbufs0", &e);
         }
     }
@@ -922,7 +860,7 @@ mod tests {
     use super::*;
 
     fn pix(w: u32, h: u32, bpl: u32) -> sys::v4l2_pix_format {
-        let mut p: sys::v4l2_pix_format = zeroed();
+        let mut p: sys::v4l2_pix_format = ffi::zeroed();
         p.width = w;
         p.height = h;
         p.bytesperline = bpl;

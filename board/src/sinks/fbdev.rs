@@ -5,76 +5,10 @@ use super::{Sink, SinkError};
 use crate::display::Canvas;
 use std::fs::{File, OpenOptions};
 use std::os::fd::AsRawFd;
-use std::os::raw::{c_int, c_ulong, c_void};
+use crate::sys as ffi;
+use std::os::raw::c_int;
 use std::path::Path;
 
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default)]
-struct FbBitfield {
-    offset: u32,
-    length: u32,
-    msb_right: u32,
-}
-
-/// `struct fb_var_screeninfo` from `<linux/fb.h>`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default)]
-struct FbVarScreeninfo {
-    xres: u32,
-    yres: u32,
-    xres_virtual: u32,
-    yres_virtual: u32,
-    xoffset: u32,
-    yoffset: u32,
-    bits_per_pixel: u32,
-    grayscale: u32,
-    red: FbBitfield,
-    green: FbBitfield,
-    blue: FbBitfield,
-    transp: FbBitfield,
-    nonstd: u32,
-    activate: u32,
-    height: u32,
-    width: u32,
-    accel_flags: u32,
-    pixclock: u32,
-    left_margin: u32,
-    right_margin: u32,
-    upper_margin: u32,
-    lower_margin: u32,
-    hsync_len: u32,
-    vsync_len: u32,
-    sync: u32,
-    vmode: u32,
-    rotate: u32,
-    colorspace: u32,
-    reserved: [u32; 4],
-}
-
-/// `struct fb_fix_screeninfo` from `<linux/fb.h>`.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default)]
-struct FbFixScreeninfo {
-    id: [u8; 16],
-    smem_start: c_ulong,
-    smem_len: u32,
-    type_: u32,
-    type_aux: u32,
-    visual: u32,
-    xpanstep: u16,
-    ypanstep: u16,
-    ywrapstep: u16,
-    line_length: u32,
-    mmio_start: c_ulong,
-    mmio_len: u32,
-    accel: u32,
-    capabilities: u16,
-    reserved: [u16; 2],
-}
-
-const FBIOGET_VSCREENINFO: c_ulong = 0x4600;
-const FBIOGET_FSCREENINFO: c_ulong = 0x4602;
-const KDSETMODE: c_ulong = 0x4B3A;
 const KD_TEXT: c_int = 0;
 const KD_GRAPHICS: c_int = 1;
 
@@ -161,16 +95,11 @@ pub fn blit(canvas: &Canvas, layout: &FbLayout, dst: &mut [u8]) {
 
 /// `/dev/fb0` (or another fbdev node), mapped.
 pub struct FbDevSink {
+    map: ffi::Mmap,
     _file: File,
-    ptr: *mut u8,
-    len: usize,
     layout: FbLayout,
     tty: Option<File>,
 }
-
-// SAFETY: the mapping belongs to this sink alone and is only written through `&mut self`;
-// moving the sink to the display thread moves that exclusive ownership with it.
-unsafe impl Send for FbDevSink {}
 
 impl FbDevSink {
     /// Opens and maps the framebuffer at `path`; with `graphics_tty`, also switches the
@@ -183,29 +112,12 @@ impl FbDevSink {
             .open(path)
             .map_err(|e| SinkError::Io("open framebuffer", e))?;
         let fd = file.as_raw_fd();
-        let mut var = FbVarScreeninfo::default();
-        let mut fix = FbFixScreeninfo::default();
-        // SAFETY: FBIOGET_VSCREENINFO and FBIOGET_FSCREENINFO write one `fb_var_screeninfo`
-        // and one `fb_fix_screeninfo`; both are `#[repr(C)]` copies of the kernel structs and
-        // live for the duration of the calls.
-        let r = unsafe {
-            let a = libc::ioctl(
-                fd,
-                FBIOGET_VSCREENINFO as _,
-                &mut var as *mut FbVarScreeninfo,
-            );
-            let b = libc::ioctl(
-                fd,
-                FBIOGET_FSCREENINFO as _,
-                &mut fix as *mut FbFixScreeninfo,
-            );
-            a.min(b)
-        };
-        if r < 0 {
-            return Err(SinkError::Io(
-                "framebuffer info",
-                std::io::Error::last_os_error(),
-            ));
+        let mut var: ffi::FbVarScreeninfo = ffi::zeroed();
+        let mut fix: ffi::FbFixScreeninfo = ffi::zeroed();
+        let r = ffi::ioctl(fd, ffi::FBIOGET_VSCREENINFO, &mut var)
+            .and_then(|()| ffi::ioctl(fd, ffi::FBIOGET_FSCREENINFO, &mut fix));
+        if let Err(e) = r {
+            return Err(SinkError::Io("framebuffer info", e));
         }
         let bpp = var.bits_per_pixel as usize / 8;
         if !(2..=4).contains(&bpp) || var.xres == 0 || var.yres == 0 {
@@ -232,33 +144,15 @@ impl FbDevSink {
                 "framebuffer memory smaller than its mode".into(),
             ));
         }
-        // SAFETY: maps `len` bytes of the framebuffer device at offset 0, the size the driver
-        // reports; the result is checked before use and unmapped once in Drop.
-        let ptr = unsafe {
-            libc::mmap(
-                std::ptr::null_mut(),
-                len,
-                libc::PROT_READ | libc::PROT_WRITE,
-                libc::MAP_SHARED,
-                fd,
-                0,
-            )
-        };
-        if ptr == libc::MAP_FAILED {
-            return Err(SinkError::Io(
-                "map framebuffer",
-                std::io::Error::last_os_error(),
-            ));
-        }
+        let map = ffi::Mmap::map(fd, len, 0).map_err(|e| SinkError::Io("map framebuffer", e))?;
         let tty = if graphics_tty {
             set_console_mode(KD_GRAPHICS)
         } else {
             None
         };
         Ok(FbDevSink {
+            map,
             _file: file,
-            ptr: ptr as *mut u8,
-            len,
             layout,
             tty,
         })
@@ -276,9 +170,7 @@ fn set_console_mode(mode: c_int) -> Option<File> {
         .write(true)
         .open("/dev/tty0")
         .ok()?;
-    // SAFETY: KDSETMODE takes an integer argument by value; no memory is passed.
-    let r = unsafe { libc::ioctl(tty.as_raw_fd(), KDSETMODE as _, mode) };
-    (r == 0).then_some(tty)
+    ffi::set_console_mode(tty.as_raw_fd(), mode).then_some(tty)
 }
 
 impl Sink for FbDevSink {
@@ -291,10 +183,7 @@ impl Sink for FbDevSink {
     }
 
     fn write(&mut self, canvas: &Canvas, _index: u64) -> Result<(), SinkError> {
-        // SAFETY: `ptr` is a live mapping of `len` bytes owned by this sink (unmapped only in
-        // Drop); `&mut self` makes this the only access while the slice exists.
-        let dst = unsafe { std::slice::from_raw_parts_mut(self.ptr, self.len) };
-        blit(canvas, &self.layout, dst);
+        blit(canvas, &self.layout, self.map.bytes_mut());
         Ok(())
     }
 }
@@ -302,12 +191,9 @@ impl Sink for FbDevSink {
 impl Drop for FbDevSink {
     fn drop(&mut self) {
         if let Some(tty) = &self.tty {
-            // SAFETY: KDSETMODE takes an integer argument by value.
-            let _ = unsafe { libc::ioctl(tty.as_raw_fd(), KDSETMODE as _, KD_TEXT) };
+            let _ = ffi::set_console_mode(tty.as_raw_fd(), KD_TEXT);
         }
-        // SAFETY: unmaps the mapping made in `open`, exactly once; no slice of it outlives
-        // `write`. A failure cannot be acted on and is ignored.
-        let _ = unsafe { libc::munmap(self.ptr as *mut c_void, self.len) };
+        // The mapping is unmapped when `map` drops.
     }
 }
 
@@ -317,19 +203,6 @@ mod tests {
     use crate::display::pack;
     use embedded_graphics::prelude::*;
     use embedded_graphics::primitives::Rectangle;
-
-    #[test]
-    fn struct_sizes_match_the_kernel() {
-        assert_eq!(std::mem::size_of::<FbVarScreeninfo>(), 160);
-        assert_eq!(
-            std::mem::size_of::<FbFixScreeninfo>(),
-            if cfg!(target_pointer_width = "64") {
-                80
-            } else {
-                68
-            }
-        );
-    }
 
     #[test]
     fn xrgb_and_rgb565_blits() {
