@@ -2,6 +2,8 @@
 //! thread (capture, inference, display and sinks, telemetry) over 1000 drawn frames, with the
 //! passthrough processor and with the depth network (the runtime's generated test model, and the
 //! committed int8 model on 2 threads).
+//!
+//! Run without libtest (`harness = false` in Cargo.toml): the harness's own messages allocate.
 
 #[path = "../../runtime/tests/common/mod.rs"]
 mod tinynet;
@@ -109,7 +111,11 @@ fn allocations_with(
     b - a
 }
 
-#[test]
+fn main() {
+    steady_state_allocates_nothing_over_1000_frames();
+    println!("no_alloc: steady_state_allocates_nothing_over_1000_frames ... ok");
+}
+
 fn steady_state_allocates_nothing_over_1000_frames() {
     // The counter sees allocations at all.
     let before = counting_alloc::allocations();
