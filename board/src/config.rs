@@ -261,7 +261,7 @@ pub fn parse_formats(names: &[String]) -> Result<Vec<PixelFormat>, ConfigError> 
                 }
                 _ => [0; 4],
             };
-            PixelFormat::from_fourcc(code)
+            crate::capture::formats::from_fourcc(code)
                 .ok_or_else(|| ConfigError::Value(format!("unsupported pixel format {n:?}")))
         })
         .collect()

@@ -1,161 +1,23 @@
-//! Camera frames: pixel formats, a borrowed view ([`FrameRef`]) and an owned, reusable buffer
-//! ([`FrameBuf`]), plus conversion of any supported format to RGB888 for display.
+//! Camera frames: a borrowed view ([`FrameRef`]) and an owned, reusable buffer ([`FrameBuf`]),
+//! with the board's metadata (sequence, epoch, receipt time, colour encoding, decimation).
+//!
+//! Formats, geometry checks and pixel decoding are the runtime's: a [`FrameRef`] is checked by
+//! [`dsn_runtime::frame::frame_len`] and wraps a [`dsn_runtime::Frame`], whose decoder both the
+//! display and the network input use.
 
-use dsn_runtime::color::{decode_rgb, decode_yuv, expand_limited};
-use dsn_runtime::ColorEncoding;
+use dsn_runtime::frame::frame_len;
+use dsn_runtime::{ColorEncoding, Frame};
 use std::time::Instant;
 
-/// A pixel format the board accepts from a camera (the ones the runtime takes).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum PixelFormat {
-    /// Packed 4:2:2, bytes `Y0 U Y1 V`, 2 bytes per pixel (V4L2 `YUYV`).
-    Yuyv,
-    /// Packed 4:2:2, bytes `U Y0 V Y1`, 2 bytes per pixel (V4L2 `UYVY`).
-    Uyvy,
-    /// Planar 4:2:0: a Y plane, then one interleaved `U V` plane at half height (V4L2 `NV12`).
-    Nv12,
-    /// Packed `R G B`, 3 bytes per pixel (V4L2 `RGB3`).
-    Rgb24,
-    /// Packed `B G R`, 3 bytes per pixel (V4L2 `BGR3`).
-    Bgr24,
-    /// 8-bit luma only, 1 byte per pixel (V4L2 `GREY`).
-    Grey,
-}
-
-/// Every format, in the order the board prefers them when a camera offers several.
-pub const PREFERRED_FORMATS: [PixelFormat; 6] = [
-    PixelFormat::Yuyv,
-    PixelFormat::Uyvy,
-    PixelFormat::Nv12,
-    PixelFormat::Rgb24,
-    PixelFormat::Bgr24,
-    PixelFormat::Grey,
-];
-
-impl PixelFormat {
-    /// The V4L2 four-character code of this format.
-    pub const fn fourcc(self) -> [u8; 4] {
-        match self {
-            PixelFormat::Yuyv => *b"YUYV",
-            PixelFormat::Uyvy => *b"UYVY",
-            PixelFormat::Nv12 => *b"NV12",
-            PixelFormat::Rgb24 => *b"RGB3",
-            PixelFormat::Bgr24 => *b"BGR3",
-            PixelFormat::Grey => *b"GREY",
-        }
-    }
-
-    /// The format with this V4L2 four-character code, if the board supports it.
-    pub fn from_fourcc(code: [u8; 4]) -> Option<Self> {
-        PREFERRED_FORMATS
-            .iter()
-            .copied()
-            .find(|f| f.fourcc() == code)
-    }
-
-    /// The four-character code as text (for logs and telemetry).
-    pub fn name(self) -> &'static str {
-        match self {
-            PixelFormat::Yuyv => "YUYV",
-            PixelFormat::Uyvy => "UYVY",
-            PixelFormat::Nv12 => "NV12",
-            PixelFormat::Rgb24 => "RGB3",
-            PixelFormat::Bgr24 => "BGR3",
-            PixelFormat::Grey => "GREY",
-        }
-    }
-
-    /// Bytes per pixel in the first plane (1 for the Y plane of NV12).
-    pub const fn bytes_per_pixel(self) -> usize {
-        match self {
-            PixelFormat::Yuyv | PixelFormat::Uyvy => 2,
-            PixelFormat::Rgb24 | PixelFormat::Bgr24 => 3,
-            PixelFormat::Nv12 | PixelFormat::Grey => 1,
-        }
-    }
-
-    /// The runtime's name for the same layout.
-    pub const fn to_runtime(self) -> dsn_runtime::PixelFormat {
-        match self {
-            PixelFormat::Yuyv => dsn_runtime::PixelFormat::Yuyv,
-            PixelFormat::Uyvy => dsn_runtime::PixelFormat::Uyvy,
-            PixelFormat::Nv12 => dsn_runtime::PixelFormat::Nv12,
-            PixelFormat::Rgb24 => dsn_runtime::PixelFormat::Rgb24,
-            PixelFormat::Bgr24 => dsn_runtime::PixelFormat::Bgr24,
-            PixelFormat::Grey => dsn_runtime::PixelFormat::Grey,
-        }
-    }
-
-    /// The smallest valid stride (bytes per line of the first plane) for `width` pixels.
-    pub const fn min_stride(self, width: u32) -> usize {
-        let w = width as usize;
-        match self {
-            // 4:2:2 packs two pixels in four bytes; an odd width still needs the full pair.
-            PixelFormat::Yuyv | PixelFormat::Uyvy => w.div_ceil(2) * 4,
-            // The interleaved chroma line holds a U V pair per two pixels.
-            PixelFormat::Nv12 => w.div_ceil(2) * 2,
-            _ => w * self.bytes_per_pixel(),
-        }
-    }
-
-    /// Bytes one frame needs with this stride and height (both planes for NV12; the chroma
-    /// plane of NV12 has the same stride as the luma plane and `ceil(height / 2)` lines).
-    pub const fn frame_bytes(self, stride: usize, height: u32) -> usize {
-        let h = height as usize;
-        match self {
-            PixelFormat::Nv12 => stride * h + stride * h.div_ceil(2),
-            _ => stride * h,
-        }
-    }
-}
-
-/// Why a frame was refused.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum FrameError {
-    /// Width or height is zero, or larger than [`MAX_DIMENSION`].
-    BadSize {
-        /// Width in pixels.
-        width: u32,
-        /// Height in pixels.
-        height: u32,
-    },
-    /// The stride is smaller than one line of pixels needs.
-    StrideTooSmall {
-        /// The stride given, in bytes.
-        stride: usize,
-        /// The smallest valid stride, in bytes.
-        min: usize,
-    },
-    /// Fewer bytes than the format, stride and height need.
-    Truncated {
-        /// Bytes present.
-        len: usize,
-        /// Bytes needed.
-        need: usize,
-    },
-}
-
-impl core::fmt::Display for FrameError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            FrameError::BadSize { width, height } => write!(f, "bad frame size {width}x{height}"),
-            FrameError::StrideTooSmall { stride, min } => {
-                write!(
-                    f,
-                    "stride {stride} bytes is below the {min} bytes a line needs"
-                )
-            }
-            FrameError::Truncated { len, need } => {
-                write!(f, "frame has {len} bytes, its format needs {need}")
-            }
-        }
-    }
-}
-
-impl std::error::Error for FrameError {}
-
-/// The largest width or height the board accepts, in pixels.
-pub const MAX_DIMENSION: u32 = 8192;
+/// The one pixel format type: the runtime's (the board adds only V4L2 codes and preferences,
+/// in [`crate::capture::formats`]).
+pub use dsn_runtime::frame::PixelFormat;
+/// The largest frame width or height accepted, in pixels (the runtime's limit).
+pub use dsn_runtime::frame::MAX_FRAME_DIM;
+/// Why a frame was refused: the runtime's error ([`RuntimeError::FrameSize`],
+/// [`RuntimeError::OddDimension`], [`RuntimeError::StrideTooSmall`],
+/// [`RuntimeError::BufferTooShort`]).
+pub use dsn_runtime::RuntimeError;
 
 /// Where a frame came from and when: everything about a frame except its pixels.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -166,7 +28,7 @@ pub struct FrameMeta {
     pub width: u32,
     /// Height in pixels.
     pub height: u32,
-    /// Bytes per line of the first plane (at least [`PixelFormat::min_stride`]).
+    /// Bytes per line of the first plane (at least [`PixelFormat::min_stride`] of the width).
     pub stride: usize,
     /// The source's frame sequence number (V4L2 `sequence`; wraps at 2^32).
     pub sequence: u32,
@@ -195,7 +57,7 @@ impl FrameMeta {
             format,
             width,
             height,
-            stride: format.min_stride(width),
+            stride: format.min_stride(width as usize),
             sequence: 0,
             timestamp_us: 0,
             epoch: 0,
@@ -206,47 +68,33 @@ impl FrameMeta {
         }
     }
 
-    /// Checks size and stride and returns the byte count a frame with this metadata needs.
-    pub fn required_bytes(&self) -> Result<usize, FrameError> {
-        if self.width == 0
-            || self.height == 0
-            || self.width > MAX_DIMENSION
-            || self.height > MAX_DIMENSION
-        {
-            return Err(FrameError::BadSize {
-                width: self.width,
-                height: self.height,
-            });
-        }
-        let min = self.format.min_stride(self.width);
-        if self.stride < min {
-            return Err(FrameError::StrideTooSmall {
-                stride: self.stride,
-                min,
-            });
-        }
-        Ok(self.format.frame_bytes(self.stride, self.height))
+    /// Checks size and stride and returns the bytes a frame with this metadata needs: the
+    /// runtime's one validation ([`frame_len`]: sizes within [`MAX_FRAME_DIM`], even where the
+    /// format shares chroma between pixels, a stride that holds a row, a last row that may stop
+    /// at its last pixel).
+    pub fn required_bytes(&self) -> Result<usize, RuntimeError> {
+        frame_len(self.format, self.width, self.height, self.stride)
     }
 }
 
-/// A borrowed camera frame: metadata plus the bytes, checked to be long enough.
+/// A borrowed camera frame: metadata plus the bytes, checked once to hold the whole frame.
 #[derive(Clone, Copy, Debug)]
 pub struct FrameRef<'a> {
     meta: FrameMeta,
     data: &'a [u8],
+    frame: Frame<'a>,
 }
 
 impl<'a> FrameRef<'a> {
     /// Wraps `data`, checking it holds a whole frame as `meta` describes (extra bytes are cut).
-    pub fn new(meta: FrameMeta, data: &'a [u8]) -> Result<Self, FrameError> {
+    pub fn new(meta: FrameMeta, data: &'a [u8]) -> Result<Self, RuntimeError> {
         let need = meta.required_bytes()?;
-        match data.get(..need) {
-            Some(data) => Ok(FrameRef { meta, data }),
-            None => Err(FrameError::Truncated {
-                len: data.len(),
-                need,
-            }),
-        }
+        let data = data.get(..need).ok_or(RuntimeError::BufferTooShort {
+            needed: need,
+            got: data.len(),
+        })?;
+        let frame = Frame::new(meta.format, meta.width, meta.height, meta.stride, data)?;
+        Ok(FrameRef { meta, data, frame })
     }
 
     /// The frame's metadata.
@@ -289,66 +137,25 @@ impl<'a> FrameRef<'a> {
         self.data
     }
 
-    /// The RGB888 colour of pixel (`x`, `y`); both must be inside the frame. Decoded with the
-    /// runtime's decoder in the frame's [`FrameMeta::color`], as the network input is.
+    /// The same frame as the runtime reads it (untagged: no sequence or timestamp).
+    pub fn runtime(&self) -> Frame<'a> {
+        self.frame
+    }
+
+    /// The RGB888 colour of pixel (`x`, `y`), black outside the frame. Decoded by the runtime
+    /// ([`Frame::rgb_at`]) in the frame's [`FrameMeta::color`], as the network input is.
     #[inline]
     pub fn rgb_at(&self, x: u32, y: u32) -> [u8; 3] {
-        let (x, y, s, d) = (x as usize, y as usize, self.meta.stride, self.data);
-        let enc = self.meta.color;
-        match self.meta.format {
-            PixelFormat::Yuyv => {
-                let p = y * s + (x & !1) * 2;
-                decode_yuv(d[p + (x & 1) * 2], d[p + 1], d[p + 3], enc)
-            }
-            PixelFormat::Uyvy => {
-                let p = y * s + (x & !1) * 2;
-                decode_yuv(d[p + 1 + (x & 1) * 2], d[p], d[p + 2], enc)
-            }
-            PixelFormat::Nv12 => {
-                let luma = d[y * s + x];
-                let c = s * self.meta.height as usize + (y / 2) * s + (x & !1);
-                decode_yuv(luma, d[c], d[c + 1], enc)
-            }
-            PixelFormat::Rgb24 => {
-                let p = y * s + x * 3;
-                decode_rgb([d[p], d[p + 1], d[p + 2]], enc)
-            }
-            PixelFormat::Bgr24 => {
-                let p = y * s + x * 3;
-                decode_rgb([d[p + 2], d[p + 1], d[p]], enc)
-            }
-            PixelFormat::Grey => {
-                let v = d[y * s + x];
-                let v = if enc.rgb_limited() { expand_limited(v) } else { v };
-                [v, v, v]
-            }
-        }
+        self.frame.rgb_at(x, y, self.meta.color).unwrap_or([0; 3])
     }
 
     /// Converts the frame to RGB888 into `dst` (`[dst_h, dst_w, 3]`, nearest-neighbour
-    /// resampling). `dst` must hold at least `dst_w * dst_h * 3` bytes.
+    /// resampling), decoded by the runtime ([`Frame::to_rgb_nearest`]) in the frame's
+    /// [`FrameMeta::color`]. `dst` must hold at least `dst_w * dst_h * 3` bytes (only whole rows
+    /// it holds are written).
     pub fn to_rgb_scaled(&self, dst: &mut [u8], dst_w: u32, dst_h: u32) {
-        if dst_w == 0 || dst_h == 0 {
-            return;
-        }
-        let (w, h) = (self.meta.width, self.meta.height);
-        let rows = dst
-            .chunks_exact_mut(dst_w as usize * 3)
-            .take(dst_h as usize);
-        for (dy, row) in rows.enumerate() {
-            let sy = ((dy as u64 * h as u64) / dst_h as u64) as u32;
-            for (dx, px) in row.chunks_exact_mut(3).enumerate() {
-                let sx = ((dx as u64 * w as u64) / dst_w as u64) as u32;
-                px.copy_from_slice(&self.rgb_at(sx, sy));
-            }
-        }
+        self.frame.to_rgb_nearest(self.meta.color, dst, dst_w, dst_h);
     }
-}
-
-/// BT.601 limited-range YCbCr to RGB888: the runtime's decoder ([`dsn_runtime::color`]).
-#[inline]
-pub fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [u8; 3] {
-    dsn_runtime::color::yuv_to_rgb(y, u, v, dsn_runtime::YuvRange::Limited)
 }
 
 /// RGB888 to BT.601 limited-range YCbCr, in integer arithmetic.
@@ -426,7 +233,7 @@ impl FrameBuf {
     }
 
     /// A checked borrowed view of the current frame.
-    pub fn as_frame(&self) -> Result<FrameRef<'_>, FrameError> {
+    pub fn as_frame(&self) -> Result<FrameRef<'_>, RuntimeError> {
         FrameRef::new(self.meta, self.bytes())
     }
 }
@@ -468,6 +275,8 @@ impl RgbImage {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::capture::formats::PREFERRED_FORMATS;
+    use dsn_runtime::color::decode_yuv;
 
     fn meta(format: PixelFormat, w: u32, h: u32) -> FrameMeta {
         FrameMeta::new(format, w, h)
@@ -478,15 +287,15 @@ mod tests {
         use dsn_runtime::{Quantization, YcbcrMatrix};
         // Every format and encoding: the board's pixel equals the runtime's for the same bytes.
         let (w, h) = (6u32, 4u32);
-        for format in [PixelFormat::Yuyv, PixelFormat::Uyvy, PixelFormat::Nv12, PixelFormat::Rgb24, PixelFormat::Bgr24, PixelFormat::Grey] {
+        for format in PREFERRED_FORMATS {
             let mut m = meta(format, w, h);
             let n = m.required_bytes().unwrap();
             let bytes: Vec<u8> = (0..n).map(|i| (i * 37 % 256) as u8).collect();
             for matrix in [YcbcrMatrix::Bt601, YcbcrMatrix::Bt709, YcbcrMatrix::Bt2020] {
                 for quantization in [Quantization::Default, Quantization::Limited, Quantization::Full] {
                     m.color = ColorEncoding { matrix, quantization };
-                    let f = FrameRef { meta: m, data: &bytes };
-                    let rf = dsn_runtime::Frame::new(format.to_runtime(), w, h, m.stride, &bytes).unwrap();
+                    let f = FrameRef::new(m, &bytes).unwrap();
+                    let rf = Frame::new(format, w, h, m.stride, &bytes).unwrap();
                     for y in 0..h {
                         for x in 0..w {
                             assert_eq!(Some(f.rgb_at(x, y)), rf.rgb_at(x, y, m.color), "{format:?} {matrix:?} {quantization:?} ({x}, {y})");
@@ -498,20 +307,38 @@ mod tests {
     }
 
     #[test]
-    fn fourcc_round_trip_and_unknown_codes() {
-        for f in PREFERRED_FORMATS {
-            assert_eq!(PixelFormat::from_fourcc(f.fourcc()), Some(f));
+    fn the_board_accepts_exactly_what_the_runtime_accepts() {
+        let buf = [0u8; 4096];
+        for format in PREFERRED_FORMATS {
+            for (w, h) in [(4, 4), (5, 4), (4, 5), (5, 5), (1, 1), (0, 2)] {
+                for extra in [0usize, 3] {
+                    let stride = format.min_stride(w as usize) + extra;
+                    let m = FrameMeta { stride, ..meta(format, w, h) };
+                    let board = FrameRef::new(m, &buf).map(|_| ());
+                    let runtime = Frame::new(format, w, h, stride, &buf).map(|_| ());
+                    assert_eq!(board, runtime, "{format:?} {w}x{h} stride {stride}");
+                }
+            }
         }
-        assert_eq!(PixelFormat::from_fourcc(*b"MJPG"), None);
     }
 
     #[test]
-    fn sizes_per_format() {
-        assert_eq!(PixelFormat::Yuyv.min_stride(5), 12);
-        assert_eq!(PixelFormat::Rgb24.min_stride(5), 15);
-        assert_eq!(PixelFormat::Nv12.min_stride(5), 6);
-        assert_eq!(PixelFormat::Nv12.frame_bytes(8, 5), 8 * 5 + 8 * 3);
-        assert_eq!(PixelFormat::Grey.frame_bytes(7, 3), 21);
+    fn sizes_strides_and_lengths() {
+        // Odd widths of shared-chroma formats are refused (a V4L2 camera is asked for the even
+        // width instead; the pattern and Y4M sources deliver it).
+        for f in [PixelFormat::Yuyv, PixelFormat::Uyvy, PixelFormat::Nv12] {
+            assert!(matches!(meta(f, 5, 4).required_bytes(), Err(RuntimeError::OddDimension { .. })), "{f:?}");
+        }
+        assert!(matches!(meta(PixelFormat::Nv12, 4, 5).required_bytes(), Err(RuntimeError::OddDimension { .. })));
+        assert_eq!(meta(PixelFormat::Rgb24, 5, 3).required_bytes(), Ok(45));
+        // NV12: the UV plane starts after `stride * height` bytes and has `height / 2` rows.
+        assert_eq!(meta(PixelFormat::Nv12, 8, 6).required_bytes(), Ok(8 * 6 + 8 * 3));
+        // A last row that stops at its last pixel is enough.
+        let m = FrameMeta { stride: 16, ..meta(PixelFormat::Grey, 7, 3) };
+        assert_eq!(m.required_bytes(), Ok(16 * 2 + 7));
+        // The largest size is the runtime's.
+        assert!(meta(PixelFormat::Grey, MAX_FRAME_DIM, 1).required_bytes().is_ok());
+        assert!(matches!(meta(PixelFormat::Grey, MAX_FRAME_DIM + 1, 1).required_bytes(), Err(RuntimeError::FrameSize { .. })));
     }
 
     #[test]
@@ -519,34 +346,33 @@ mod tests {
         let m = meta(PixelFormat::Yuyv, 4, 2);
         assert_eq!(
             FrameRef::new(m, &[0; 15]).unwrap_err(),
-            FrameError::Truncated { len: 15, need: 16 }
+            RuntimeError::BufferTooShort { needed: 16, got: 15 }
         );
         let mut s = m;
         s.stride = 6;
         assert!(matches!(
             FrameRef::new(s, &[0; 64]),
-            Err(FrameError::StrideTooSmall { .. })
+            Err(RuntimeError::StrideTooSmall { .. })
         ));
         let z = meta(PixelFormat::Grey, 0, 2);
         assert!(matches!(
             FrameRef::new(z, &[0; 64]),
-            Err(FrameError::BadSize { .. })
+            Err(RuntimeError::FrameSize { .. })
         ));
         // Extra bytes (a driver buffer larger than the image) are cut off.
         let f = FrameRef::new(m, &[0; 40]).unwrap();
         assert_eq!(f.data().len(), 16);
+        assert_eq!(f.rgb_at(4, 0), [0; 3], "outside the frame is black");
     }
 
     #[test]
-    fn yuv_conversion_of_reference_colours() {
-        assert_eq!(yuv_to_rgb(16, 128, 128), [0, 0, 0]);
-        assert_eq!(yuv_to_rgb(235, 128, 128), [255, 255, 255]);
-        // BT.601 red is about (81, 90, 240).
-        let red = yuv_to_rgb(81, 90, 240);
-        assert!(red[0] > 250 && red[1] < 5 && red[2] < 5, "{red:?}");
+    fn the_encoder_round_trips_through_the_runtime_decoder() {
+        let dec = |y, u, v| decode_yuv(y, u, v, ColorEncoding::DEFAULT);
+        assert_eq!(dec(16, 128, 128), [0, 0, 0]);
+        assert_eq!(dec(235, 128, 128), [255, 255, 255]);
         for c in [[255u8, 0, 0], [0, 255, 0], [0, 0, 255], [128, 64, 32]] {
             let [y, u, v] = rgb_to_yuv(c[0], c[1], c[2]);
-            let back = yuv_to_rgb(y, u, v);
+            let back = dec(y, u, v);
             for k in 0..3 {
                 assert!(
                     (back[k] as i32 - c[k] as i32).abs() <= 3,

@@ -12,7 +12,7 @@ use dsn_board::capture::v4l2::{CameraConfig, V4l2Source};
 use dsn_board::capture::y4m::Y4mSource;
 use dsn_board::capture::FrameSource;
 use dsn_board::config::{self, ConfigError, ConfigFile, SinkKind};
-use dsn_board::frame::PREFERRED_FORMATS;
+use dsn_board::capture::formats::PREFERRED_FORMATS;
 use dsn_board::processor::{FrameProcessor, Passthrough};
 use dsn_board::capture::dataset::DatasetSource;
 use dsn_board::record::{RecordConfig, Recorder};

@@ -8,13 +8,13 @@
 //! - [`crate::runtime_processor::RuntimeProcessor`]: the depth network through
 //!   `dsn_runtime::Pipeline`.
 
-use crate::frame::{FrameError, FrameMeta, FrameRef, RgbImage, TruthDepth};
+use crate::frame::{FrameMeta, FrameRef, RgbImage, RuntimeError, TruthDepth};
 
 /// Why a frame could not be processed (the board skips it and counts it).
 #[derive(Debug)]
 pub enum ProcessError {
     /// The frame itself is malformed.
-    Frame(FrameError),
+    Frame(RuntimeError),
     /// The frame's size or format is not one the processor can take.
     Unsupported(&'static str),
     /// The processor failed; the text says where.
@@ -36,8 +36,8 @@ impl core::fmt::Display for ProcessError {
 
 impl std::error::Error for ProcessError {}
 
-impl From<FrameError> for ProcessError {
-    fn from(e: FrameError) -> Self {
+impl From<RuntimeError> for ProcessError {
+    fn from(e: RuntimeError) -> Self {
         ProcessError::Frame(e)
     }
 }

@@ -18,7 +18,7 @@ use core::fmt::Write as _;
 use dsn_core::{as_bytes, as_bytes_mut, blocks_for, Block64, Model};
 use dsn_runtime::pool::WorkerPool;
 use dsn_runtime::{
-    Config, Frame, Intrinsics, Parallel, Pipeline, PolicyConfig, ResetReason, Sequential, StdClock,
+    Config, Intrinsics, Parallel, Pipeline, PolicyConfig, ResetReason, Sequential, StdClock,
 };
 use std::path::Path;
 
@@ -353,15 +353,9 @@ impl FrameProcessor for RuntimeProcessor {
         if p.config().color != frame.meta().color {
             p.set_color(frame.meta().color);
         }
-        let rf = Frame::new(
-            frame.format().to_runtime(),
-            w,
-            h,
-            frame.stride(),
-            frame.data(),
-        )
-        .map_err(|_| ProcessError::Unsupported("frame refused by the runtime"))?
-        .with_sequence(self.network_seq)
+        let rf = frame
+            .runtime()
+            .with_sequence(self.network_seq)
         .with_timestamp_us(frame.timestamp_us());
         let o = match p.process_timed_with(&rf, clock, par) {
             Ok(o) => o,

@@ -111,13 +111,45 @@ fn check_len(got: usize, needed: usize) -> Result<(), RuntimeError> {
     Ok(())
 }
 
+/// The bytes a frame in one buffer (as [`Frame::new`] takes it) needs, after checking its
+/// geometry: `width` and `height` in pixels within 1..=[`MAX_FRAME_DIM`], an even width for
+/// YUYV, UYVY and NV12 and an even height for NV12 (their chroma is shared by pixel pairs),
+/// and a `stride` (bytes between row starts) that holds a row. Each plane needs
+/// `stride * (rows - 1) + row_bytes` bytes, so a last row that stops at its last pixel is
+/// enough; NV12's UV plane starts at byte `stride * height` and has `height / 2` rows.
+///
+/// The one validation of frame geometry: [`Frame::new`] and the board's frames use it.
+///
+/// Errors: [`RuntimeError::FrameSize`], [`RuntimeError::OddDimension`],
+/// [`RuntimeError::StrideTooSmall`].
+pub fn frame_len(
+    format: PixelFormat,
+    width: u32,
+    height: u32,
+    stride: usize,
+) -> Result<usize, RuntimeError> {
+    check_size(format, width, height)?;
+    let (w, h) = (width as usize, height as usize);
+    let row = format.min_stride(w);
+    check_stride(stride, row)?;
+    Ok(if format == PixelFormat::Nv12 {
+        // The UV row holds a U V pair per two pixels: `width` bytes.
+        stride
+            .saturating_mul(h)
+            .saturating_add(plane_need(stride, h / 2, w))
+    } else {
+        plane_need(stride, h, row)
+    })
+}
+
 impl<'a> Frame<'a> {
     /// A frame in one buffer. `width`, `height` in pixels; `stride` in bytes between the starts of
     /// consecutive rows. For NV12 the UV plane follows the Y plane at byte `stride * height`, with
     /// the same stride (V4L2's single-planar NV12).
     ///
-    /// Errors: [`RuntimeError::FrameSize`], [`RuntimeError::OddDimension`],
-    /// [`RuntimeError::StrideTooSmall`], [`RuntimeError::BufferTooShort`].
+    /// Checked by [`frame_len`]; errors: [`RuntimeError::FrameSize`],
+    /// [`RuntimeError::OddDimension`], [`RuntimeError::StrideTooSmall`],
+    /// [`RuntimeError::BufferTooShort`].
     pub fn new(
         format: PixelFormat,
         width: u32,
@@ -125,16 +157,9 @@ impl<'a> Frame<'a> {
         stride: usize,
         data: &'a [u8],
     ) -> Result<Self, RuntimeError> {
-        check_size(format, width, height)?;
-        let (w, h) = (width as usize, height as usize);
-        check_stride(stride, format.min_stride(w))?;
+        check_len(data.len(), frame_len(format, width, height, stride)?)?;
         if format == PixelFormat::Nv12 {
-            let y_len = stride.saturating_mul(h);
-            check_len(
-                data.len(),
-                y_len.saturating_add(plane_need(stride, h / 2, w)),
-            )?;
-            let (y, uv) = data.split_at(y_len);
+            let (y, uv) = data.split_at(stride * height as usize);
             return Ok(Frame {
                 format,
                 width,
@@ -147,7 +172,6 @@ impl<'a> Frame<'a> {
                 timestamp_us: None,
             });
         }
-        check_len(data.len(), plane_need(stride, h, format.min_stride(w)))?;
         Ok(Frame {
             format,
             width,
@@ -248,6 +272,36 @@ impl<'a> Frame<'a> {
             PixelFormat::Bgr24 => Bgr24::fetch(rows, x as usize, enc),
             PixelFormat::Grey => Grey::fetch(rows, x as usize, enc),
         })
+    }
+
+    /// Decodes the whole frame to RGB8 at `dst_w` x `dst_h` pixels by nearest neighbour into
+    /// `dst` (row-major, 3 bytes a pixel): destination pixel (`dx`, `dy`) is source pixel
+    /// (`dx * width / dst_w`, `dy * height / dst_h`) as [`Frame::rgb_at`] decodes it in `enc`.
+    /// Only whole rows that `dst` holds are written; nothing when a size is 0.
+    pub fn to_rgb_nearest(&self, enc: ColorEncoding, dst: &mut [u8], dst_w: u32, dst_h: u32) {
+        match self.format {
+            PixelFormat::Yuyv => self.nearest::<Yuyv>(enc, dst, dst_w, dst_h),
+            PixelFormat::Uyvy => self.nearest::<Uyvy>(enc, dst, dst_w, dst_h),
+            PixelFormat::Nv12 => self.nearest::<Nv12>(enc, dst, dst_w, dst_h),
+            PixelFormat::Rgb24 => self.nearest::<Rgb24>(enc, dst, dst_w, dst_h),
+            PixelFormat::Bgr24 => self.nearest::<Bgr24>(enc, dst, dst_w, dst_h),
+            PixelFormat::Grey => self.nearest::<Grey>(enc, dst, dst_w, dst_h),
+        }
+    }
+
+    fn nearest<F: Fetch>(&self, enc: ColorEncoding, dst: &mut [u8], dst_w: u32, dst_h: u32) {
+        if dst_w == 0 || dst_h == 0 {
+            return;
+        }
+        let (w, h) = (u64::from(self.width), u64::from(self.height));
+        let rows = dst.chunks_exact_mut(dst_w as usize * 3).take(dst_h as usize);
+        for (dy, row) in rows.enumerate() {
+            let src = self.rows((dy as u64 * h / u64::from(dst_h)) as usize);
+            for (dx, px) in row.chunks_exact_mut(3).enumerate() {
+                let sx = (dx as u64 * w / u64::from(dst_w)) as usize;
+                px.copy_from_slice(&F::fetch(src, sx, enc));
+            }
+        }
     }
 
     /// The byte rows that hold pixel row `y` (which must be < height): the first plane's row and, for
@@ -407,6 +461,10 @@ mod tests {
         assert!(Frame::nv12_planes(4, 4, &buf[..28], 8, &buf[..11], 8).is_err());
         assert!(Frame::nv12_planes(4, 4, &buf[..28], 8, &buf[..12], 3).is_err());
         assert!(Frame::new(PixelFormat::Grey, MAX_FRAME_DIM + 1, 1, 1 << 15, &buf).is_err());
+        // The lengths `Frame::new` asks for are `frame_len`'s.
+        assert_eq!(frame_len(PixelFormat::Rgb24, 4, 4, 16), Ok(60));
+        assert_eq!(frame_len(PixelFormat::Nv12, 4, 4, 8), Ok(44));
+        assert_eq!(frame_len(PixelFormat::Yuyv, 6, 2, 12), Ok(24));
     }
 
     #[test]
@@ -416,6 +474,26 @@ mod tests {
         assert_eq!(f.rgb_at(3, 3, ColorEncoding::DEFAULT), Some([7, 7, 7]));
         assert_eq!(f.rgb_at(4, 0, ColorEncoding::DEFAULT), None);
         assert_eq!(f.rgb_at(0, 4, ColorEncoding::DEFAULT), None);
+    }
+
+    #[test]
+    fn nearest_rgb_samples_rgb_at() {
+        let buf: [u8; 48] = core::array::from_fn(|i| (i * 7) as u8);
+        let f = Frame::new(PixelFormat::Yuyv, 6, 4, 12, &buf).unwrap();
+        let enc = ColorEncoding::DEFAULT;
+        let mut out = [0u8; 4 * 3 * 3];
+        f.to_rgb_nearest(enc, &mut out, 4, 3);
+        for dy in 0..3u32 {
+            for dx in 0..4u32 {
+                let i = (dy * 4 + dx) as usize * 3;
+                assert_eq!(Some([out[i], out[i + 1], out[i + 2]]), f.rgb_at(dx * 6 / 4, dy * 4 / 3, enc));
+            }
+        }
+        // A destination too short for the last row leaves it out; a zero size writes nothing.
+        let mut short = [9u8; 4 * 3 * 2 + 5];
+        f.to_rgb_nearest(enc, &mut short, 4, 3);
+        assert_eq!(&short[24..], &[9; 5]);
+        f.to_rgb_nearest(enc, &mut short, 0, 3);
     }
 
     #[test]

@@ -5,6 +5,7 @@
 
 pub mod color;
 pub mod dataset;
+pub mod formats;
 pub mod pattern;
 pub mod sim;
 pub mod v4l2;

@@ -5,6 +5,7 @@
 //! and to give the allocation test a source that allocates nothing per frame.
 
 use super::{FrameSource, Next, Pacer, SourceError};
+use super::formats::carried_size;
 use crate::frame::{rgb_to_yuv, FrameBuf, FrameMeta, PixelFormat};
 use std::time::Instant;
 
@@ -36,7 +37,9 @@ const BARS: [[u8; 3]; 8] = [
 
 impl PatternSource {
     /// A pattern of `width` x `height` in `format`, `frames` frames long (`None` = endless),
-    /// paced at `fps` (0 = as fast as possible).
+    /// paced at `fps` (0 = as fast as possible). As a camera would, a format whose chroma is
+    /// shared by pixel pairs gets the even size below the one asked for
+    /// ([`carried_size`]).
     pub fn new(
         format: PixelFormat,
         width: u32,
@@ -44,6 +47,7 @@ impl PatternSource {
         frames: Option<u64>,
         fps: f64,
     ) -> Self {
+        let (width, height) = carried_size(format, width, height);
         PatternSource {
             format,
             width,
@@ -142,7 +146,7 @@ impl FrameSource for PatternSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::frame::PREFERRED_FORMATS;
+    use crate::capture::formats::PREFERRED_FORMATS;
 
     #[test]
     fn pattern_frames_are_valid_in_every_format_and_end() {
@@ -151,7 +155,13 @@ mod tests {
             let mut b = FrameBuf::with_capacity(0);
             assert_eq!(p.next_frame(&mut b).unwrap(), Next::Frame);
             let fr = b.as_frame().unwrap();
-            assert_eq!((fr.width(), fr.height()), (33, 17));
+            // Odd sizes: shared-chroma formats deliver the even size below.
+            let want = match f {
+                PixelFormat::Yuyv | PixelFormat::Uyvy => (32, 17),
+                PixelFormat::Nv12 => (32, 16),
+                _ => (33, 17),
+            };
+            assert_eq!((fr.width(), fr.height()), want, "{f:?}");
             // First bar is white.
             let c = fr.rgb_at(0, 0);
             assert!(c.iter().all(|&v| v > 240), "{f:?} {c:?}");

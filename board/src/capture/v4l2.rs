@@ -23,7 +23,8 @@
 //! - sequence gaps are counted as dropped frames; wrap-around is not a loss.
 
 use super::{FrameSource, Next, SourceError};
-use crate::frame::{FrameBuf, FrameMeta, PixelFormat, PREFERRED_FORMATS};
+use super::formats::{carried_size, fourcc, from_fourcc, name, PREFERRED_FORMATS};
+use crate::frame::{FrameBuf, FrameMeta, PixelFormat, RuntimeError};
 use crate::seq::SequenceTracker;
 use crate::sys as ffi;
 use crate::stats::{Counters, SourceState};
@@ -199,34 +200,33 @@ fn set_format(
     // `pix` is the union member the kernel reads for a VIDEO_CAPTURE format.
     f.fmt.pix.width = w;
     f.fmt.pix.height = h;
-    f.fmt.pix.pixelformat = u32::from_le_bytes(want.fourcc());
+    f.fmt.pix.pixelformat = u32::from_le_bytes(fourcc(want));
     f.fmt.pix.field = sys::v4l2_field_V4L2_FIELD_NONE;
     // The extended fields (Y'CbCr encoding, quantization) are valid only with the magic; zero
     // in them asks for the driver's defaults.
     f.fmt.pix.priv_ = sys::V4L2_PIX_FMT_PRIV_MAGIC;
     ffi::ioctl(fd, ffi::VIDIOC_S_FMT, &mut f).map_err(|e| OpenError::os(&e, "s_fmt"))?;
     let pix = ffi::format_pix(&f);
-    Ok(match PixelFormat::from_fourcc(pix.pixelformat.to_le_bytes()) {
+    Ok(match from_fourcc(pix.pixelformat.to_le_bytes()) {
         Some(format) => Ok((pix, format)),
         None => Err("driver substituted an unsupported format"),
     })
 }
 
-/// The stride and frame size of a negotiated format, if the board and the runtime can read it:
-/// a size within limits, a stride that holds a row, an even width for 4:2:2 and 4:2:0 formats
-/// and an even height for NV12 (their chroma is shared by pixel pairs).
+/// The stride and frame size (bytes) of a negotiated format, if the board and the runtime can
+/// read it, by the runtime's one check ([`FrameMeta::required_bytes`]): a size within limits, a
+/// stride that holds a row, an even width for 4:2:2 and 4:2:0 formats and an even height for
+/// NV12 (their chroma is shared by pixel pairs). The frame size lets the last row stop at its
+/// last pixel. The error is the `format_refused` reason.
 pub fn usable_size(format: PixelFormat, pix: &sys::v4l2_pix_format) -> Result<(usize, usize), &'static str> {
-    let yuv = matches!(format, PixelFormat::Yuyv | PixelFormat::Uyvy | PixelFormat::Nv12);
-    if yuv && pix.width % 2 == 1 {
-        return Err("odd width for a 4:2:x format");
-    }
-    if format == PixelFormat::Nv12 && pix.height % 2 == 1 {
-        return Err("odd height for NV12");
-    }
-    let stride = if pix.bytesperline == 0 { format.min_stride(pix.width) } else { pix.bytesperline as usize };
+    let stride = if pix.bytesperline == 0 { format.min_stride(pix.width as usize) } else { pix.bytesperline as usize };
     let meta = FrameMeta { stride, ..FrameMeta::new(format, pix.width, pix.height) };
-    let frame_bytes = meta.required_bytes().map_err(|_| "bad size or stride")?;
-    Ok((stride, frame_bytes))
+    match meta.required_bytes() {
+        Ok(frame_bytes) => Ok((stride, frame_bytes)),
+        Err(RuntimeError::OddDimension { width, .. }) if width % 2 == 1 => Err("odd width for a 4:2:x format"),
+        Err(RuntimeError::OddDimension { .. }) => Err("odd height for NV12"),
+        Err(_) => Err("bad size or stride"),
+    }
 }
 
 impl Stream {
@@ -289,7 +289,7 @@ impl Stream {
         // for again at the even size below; if the driver still gives an unusable one, the next
         // format is tried. Each refusal is kept for a `format_refused` event.
         refusals.clear();
-        let candidates = cfg.formats.iter().copied().filter(|f| offered.contains(&f.fourcc()));
+        let candidates = cfg.formats.iter().copied().filter(|&f| offered.contains(&fourcc(f)));
         let mut chosen = None;
         for want in candidates {
             let (mut w, mut h) = (cfg.width, cfg.height);
@@ -310,8 +310,7 @@ impl Stream {
                     }
                     Err(reason) => {
                         let _ = refusals.push(Refusal { format, width: pix.width, height: pix.height, reason });
-                        let even_w = pix.width & !1;
-                        let even_h = if format == PixelFormat::Nv12 { pix.height & !1 } else { pix.height };
+                        let (even_w, even_h) = carried_size(format, pix.width, pix.height);
                         if tries >= 2 || even_w == 0 || even_h == 0 || (even_w, even_h) == (pix.width, pix.height) {
                             break;
                         }
@@ -585,7 +584,7 @@ impl V4l2Source {
         if refusals != self.last_refusals {
             for r in &refusals {
                 self.telemetry.emit(&Event::FormatRefused {
-                    format: r.format.name(),
+                    format: name(r.format),
                     width: r.width,
                     height: r.height,
                     reason: r.reason,
@@ -600,7 +599,7 @@ impl V4l2Source {
                     device: &self.device_text,
                     driver: c_text(&s.driver),
                     card: c_text(&s.card),
-                    format: f.format.name(),
+                    format: name(f.format),
                     width: f.width,
                     height: f.height,
                     stride: f.stride,
@@ -878,6 +877,9 @@ mod tests {
         assert_eq!(usable_size(PixelFormat::Rgb24, &pix(333, 251, 999)), Ok((999, 999 * 251)));
         assert_eq!(usable_size(PixelFormat::Grey, &pix(333, 251, 0)), Ok((333, 333 * 251)));
         assert_eq!(usable_size(PixelFormat::Rgb24, &pix(333, 251, 998)), Err("bad size or stride"));
+        // A padded stride: the last row may stop at its last pixel (the runtime's rule).
+        assert_eq!(usable_size(PixelFormat::Grey, &pix(333, 251, 384)), Ok((384, 384 * 250 + 333)));
+        assert_eq!(usable_size(PixelFormat::Nv12, &pix(332, 250, 384)), Ok((384, 384 * 250 + 384 * 124 + 332)));
     }
 
     #[test]

@@ -1,11 +1,16 @@
 //! Replay of a YUV4MPEG2 (Y4M) file as a camera.
 //!
 //! 8-bit colour spaces only: `C420jpeg`, `C420paldv`, `C420mpeg2`, `C420` (all delivered as
-//! NV12), `C422` (as YUYV), `C444` (as RGB24) and `Cmono` (as GREY). Frame sequence numbers
+//! NV12), `C422` (as YUYV), `C444` (as RGB24) and `Cmono` (as GREY). NV12 and YUYV frames are
+//! delivered at an even width (and NV12 at an even height), the last column or row of an
+//! odd-sized file cropped ([`crate::capture::formats::carried_size`]). Frame sequence numbers
 //! count from 0; timestamps follow the file's frame rate.
 
 use super::{FrameSource, Next, Pacer, SourceError};
-use crate::frame::{yuv_to_rgb, FrameBuf, FrameMeta, PixelFormat};
+use super::formats::carried_size;
+use crate::frame::{FrameBuf, FrameMeta, PixelFormat, MAX_FRAME_DIM};
+use dsn_runtime::color::decode_yuv;
+use dsn_runtime::ColorEncoding;
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
@@ -74,8 +79,19 @@ impl Y4mHeader {
                 _ => {}
             }
         }
-        if w == 0 || h == 0 || w > crate::frame::MAX_DIMENSION || h > crate::frame::MAX_DIMENSION {
+        if w == 0 || h == 0 || w > MAX_FRAME_DIM || h > MAX_FRAME_DIM {
             return Err(bad("missing or bad size"));
+        }
+        let header = Y4mHeader {
+            width: w,
+            height: h,
+            fps_num: num,
+            fps_den: den,
+            chroma,
+        };
+        let (dw, dh) = header.delivered_size();
+        if dw == 0 || dh == 0 {
+            return Err(bad("size too small for its chroma subsampling"));
         }
         if num == 0 || den == 0 {
             num = 30;
@@ -118,6 +134,12 @@ impl Y4mHeader {
         }
     }
 
+    /// The size frames are delivered at: the file's, cropped to what the delivered format
+    /// carries (an even width for NV12 and YUYV, an even height for NV12).
+    pub fn delivered_size(&self) -> (u32, u32) {
+        carried_size(self.delivered_format(), self.width, self.height)
+    }
+
     /// Frames per second.
     pub fn fps(&self) -> f64 {
         self.fps_num as f64 / self.fps_den as f64
@@ -143,6 +165,47 @@ fn read_line<R: BufRead>(r: &mut R, buf: &mut [u8]) -> Result<Option<usize>, Sou
             }
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
             Err(e) => return Err(e.into()),
+        }
+    }
+}
+
+/// Converts one frame's planes (`planes`, the file's layout) into `out`, the delivered format
+/// with `stride` bytes per line at the delivered size.
+fn convert(h: &Y4mHeader, planes: &[u8], s: usize, out: &mut [u8]) {
+    let w = h.width as usize;
+    let (dw, dh) = h.delivered_size();
+    let (dw, dh) = (dw as usize, dh as usize);
+    let (cw, ch) = h.chroma_size();
+    let (y, rest) = planes.split_at(w * h.height as usize);
+    let (u, v) = rest.split_at(cw * ch);
+    match h.chroma {
+        Chroma::Mono => out.copy_from_slice(y),
+        Chroma::C420 => {
+            for row in 0..dh {
+                out[row * s..row * s + dw].copy_from_slice(&y[row * w..row * w + dw]);
+            }
+            let uv = &mut out[s * dh..];
+            for cy in 0..dh / 2 {
+                for cx in 0..dw / 2 {
+                    uv[cy * s + cx * 2] = u[cy * cw + cx];
+                    uv[cy * s + cx * 2 + 1] = v[cy * cw + cx];
+                }
+            }
+        }
+        Chroma::C422 => {
+            for row in 0..dh {
+                for x in 0..dw {
+                    out[row * s + x * 2] = y[row * w + x];
+                    let c = row * cw + x / 2;
+                    out[row * s + (x & !1) * 2 + 1] = u[c];
+                    out[row * s + (x & !1) * 2 + 3] = v[c];
+                }
+            }
+        }
+        Chroma::C444 => {
+            for i in 0..dw * dh {
+                out[i * 3..i * 3 + 3].copy_from_slice(&decode_yuv(y[i], u[i], v[i], ColorEncoding::DEFAULT));
+            }
         }
     }
 }
@@ -218,46 +281,15 @@ impl FrameSource for Y4mSource {
         })?;
         self.pacer.wait();
         let h = self.header;
-        let fmt = h.delivered_format();
-        let mut meta = FrameMeta::new(fmt, h.width, h.height);
+        let (dw, dh) = h.delivered_size();
+        let mut meta = FrameMeta::new(h.delivered_format(), dw, dh);
         meta.sequence = self.seq;
         meta.timestamp_us = self.seq as u64 * 1_000_000 * h.fps_den as u64 / h.fps_num as u64;
         let need = meta
             .required_bytes()
             .map_err(|e| SourceError::Format(e.to_string()))?;
-        let (w, hh, s) = (h.width as usize, h.height as usize, meta.stride);
-        let (cw, ch) = h.chroma_size();
-        let (y, rest) = self.planes.split_at(w * hh);
-        let (u, v) = rest.split_at(cw * ch);
         let out = dst.prepare(meta, need);
-        match h.chroma {
-            Chroma::Mono => out.copy_from_slice(y),
-            Chroma::C420 => {
-                out[..w * hh].copy_from_slice(y);
-                let uv = &mut out[s * hh..];
-                for cy in 0..ch {
-                    for cx in 0..cw {
-                        uv[cy * s + cx * 2] = u[cy * cw + cx];
-                        uv[cy * s + cx * 2 + 1] = v[cy * cw + cx];
-                    }
-                }
-            }
-            Chroma::C422 => {
-                for row in 0..hh {
-                    for x in 0..w {
-                        out[row * s + x * 2] = y[row * w + x];
-                        let c = row * cw + x / 2;
-                        out[row * s + (x & !1) * 2 + 1] = u[c];
-                        out[row * s + (x & !1) * 2 + 3] = v[c];
-                    }
-                }
-            }
-            Chroma::C444 => {
-                for i in 0..w * hh {
-                    out[i * 3..i * 3 + 3].copy_from_slice(&yuv_to_rgb(y[i], u[i], v[i]));
-                }
-            }
-        }
+        convert(&h, &self.planes, meta.stride, out);
         dst.meta.received_at = Instant::now();
         self.seq = self.seq.wrapping_add(1);
         Ok(Next::Frame)
@@ -316,6 +348,23 @@ mod tests {
         assert_eq!(b.meta.sequence, 1);
         assert_eq!(b.meta.timestamp_us, 40_000);
         assert_eq!(s.next_frame(&mut b).unwrap(), Next::Ended);
+    }
+
+    #[test]
+    fn odd_sized_420_files_are_cropped_to_an_even_size() {
+        // 3x3: Y 0..9, chroma 2x2 planes.
+        let mut f: Vec<u8> = (0..9u8).map(|i| 16 + i).collect();
+        f.extend_from_slice(&[100, 101, 102, 103, 200, 201, 202, 203]);
+        let p = write_file("odd.y4m", "YUV4MPEG2 W3 H3 C420", &[f]);
+        let mut s = Y4mSource::open(&p, Some(0.0), false).unwrap();
+        assert_eq!(s.header().delivered_size(), (2, 2));
+        let mut b = FrameBuf::with_capacity(0);
+        assert_eq!(s.next_frame(&mut b).unwrap(), Next::Frame);
+        assert_eq!((b.meta.width, b.meta.height), (2, 2));
+        assert_eq!(b.bytes(), &[16, 17, 19, 20, 100, 200]);
+        assert!(b.as_frame().is_ok());
+        assert!(Y4mHeader::parse(b"YUV4MPEG2 W1 H4 C422").is_err());
+        assert_eq!(Y4mHeader::parse(b"YUV4MPEG2 W3 H3 C422").unwrap().delivered_size(), (2, 3));
     }
 
     #[test]

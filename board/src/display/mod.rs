@@ -422,7 +422,7 @@ impl Display {
                 v.meta.epoch,
                 v.meta.width,
                 v.meta.height,
-                v.meta.format.name()
+                crate::capture::formats::name(v.meta.format)
             );
             let at = labels[5].at + Point::new(16 * cw, 0);
             self.text(&s, at, LABEL, true);
