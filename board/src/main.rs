@@ -262,15 +262,14 @@ fn main() -> ExitCode {
 }
 
 fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
-    if let Some(Command::Ctl(args)) = &cli.command {
-        return Ok(run_ctl(args));
-    }
-    if let Some(Command::Score(a)) = &cli.command {
-        return run_score(a);
-    }
-    if let Some(Command::Abi) = &cli.command {
-        print!("{}", dsn_board::v4l2_abi::render());
-        return Ok(ExitCode::SUCCESS);
+    match &cli.command {
+        Some(Command::Ctl(args)) => return Ok(run_ctl(args)),
+        Some(Command::Score(a)) => return run_score(a),
+        Some(Command::Abi) => {
+            print!("{}", dsn_board::v4l2_abi::render());
+            return Ok(ExitCode::SUCCESS);
+        }
+        _ => {}
     }
     let file = match &cli.config {
         Some(p) => ConfigFile::load(p)?,
@@ -281,33 +280,78 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
     signals::install()
         .map_err(|e| BoardError::Setup(format!("cannot install signal handlers: {e}")))?;
     let counters = Arc::new(Counters::default());
-    let mode: &'static str = match &cli.command {
-        Some(Command::Run(_)) => "run",
-        Some(Command::Replay(_)) => "replay",
-        Some(Command::Pattern(_)) => "pattern",
-        Some(Command::Sim(_)) | None => "sim",
-        Some(Command::Ctl(_)) | Some(Command::Abi) | Some(Command::Score(_)) => {
-            unreachable!("handled above")
-        }
-    };
-
-    // Output folder and telemetry.
+    let mode = mode_name(&cli.command);
     let png_dir = cli
         .png_dir
         .clone()
         .or(file.display.png_dir.clone())
         .unwrap_or_else(|| PathBuf::from("out/board"));
-    // A recording keeps its telemetry beside it, unless a path is given.
-    if let Some(dir) = &cli.record {
-        let choice = cli.processor.as_deref().or(file.model.processor.as_deref());
-        if choice == Some("passthrough") {
-            return Err(BoardError::Setup(
-                "--record needs the depth network (--processor model): passthrough computes nothing to record".into(),
-            ));
+    check_record_folder(&cli, &file)?;
+    let tpath = telemetry_path(&cli, &file, mode, &png_dir);
+    let telemetry = open_telemetry(&tpath)?;
+    let (sinks, display) = open_sinks(&cli, &file, mode, &png_dir, &telemetry)?;
+    let source = open_source(&cli, &file, &telemetry, &counters)?;
+    let (processor, recorder) = open_processor(&cli, &file, mode, threads, &source, &telemetry)?;
+    let opts = RunOptions {
+        mode,
+        max_frames: cli.frames.or(file.run.frames).filter(|&n| n > 0),
+        stats_every: Duration::from_millis(
+            cli.stats_ms
+                .or(file.telemetry.stats_ms)
+                .unwrap_or(1000)
+                .max(10),
+        ),
+        display,
+        depth_range_mm: (
+            file.display.near_mm.unwrap_or(5.0),
+            file.display.far_mm.unwrap_or(120.0),
+        ),
+        print_summary: true,
+        summary_on_stderr: tpath == Path::new("-"),
+        lockstep: source.lockstep,
+        recorder,
+        decimation: decimation(&cli, &file, source.lockstep)?,
+        ..RunOptions::default()
+    };
+    let summary = app::run(source.source, processor, sinks, telemetry, counters, opts);
+    Ok(if summary.reason == "error" {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// The run's mode name for telemetry (`run`, `replay`, `pattern` or `sim`).
+fn mode_name(command: &Option<Command>) -> &'static str {
+    match command {
+        Some(Command::Run(_)) => "run",
+        Some(Command::Replay(_)) => "replay",
+        Some(Command::Pattern(_)) => "pattern",
+        Some(Command::Sim(_)) | None => "sim",
+        Some(Command::Ctl(_)) | Some(Command::Abi) | Some(Command::Score(_)) => {
+            unreachable!("handled before a run")
         }
-        dsn_board::record::check_new_folder(dir)
-            .map_err(|e| BoardError::Setup(format!("--record: {e}")))?;
     }
+}
+
+/// With `--record`: the processor must compute something and the folder must be new.
+fn check_record_folder(cli: &Cli, file: &ConfigFile) -> Result<(), BoardError> {
+    let Some(dir) = &cli.record else {
+        return Ok(());
+    };
+    let choice = cli.processor.as_deref().or(file.model.processor.as_deref());
+    if choice == Some("passthrough") {
+        return Err(BoardError::Setup(
+            "--record needs the depth network (--processor model): passthrough computes nothing to record".into(),
+        ));
+    }
+    dsn_board::record::check_new_folder(dir).map_err(|e| BoardError::Setup(format!("--record: {e}")))
+}
+
+/// Where telemetry goes: the flag, the file, else beside a recording, stdout for `run`, or
+/// the output folder.
+fn telemetry_path(cli: &Cli, file: &ConfigFile, mode: &str, png_dir: &Path) -> PathBuf {
+    // A recording keeps its telemetry beside it, unless a path is given.
     let default_telemetry = if let Some(dir) = &cli.record {
         dir.join(dsn_board::record::TELEMETRY_FILE)
     } else if mode == "run" {
@@ -315,14 +359,24 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
     } else {
         png_dir.join("telemetry.jsonl")
     };
-    let tpath = cli
-        .telemetry
+    cli.telemetry
         .clone()
         .or(file.telemetry.path.clone())
-        .unwrap_or(default_telemetry);
-    let telemetry = open_telemetry(&tpath)?;
+        .unwrap_or(default_telemetry)
+}
 
-    // Sinks (the framebuffer, if any, decides the display size).
+/// The display's sinks, in the order they are written.
+type Sinks = Vec<Box<dyn Sink>>;
+
+/// Opens the sinks; returns them and the display size (the framebuffer's, if one is drawn
+/// on and no size is given).
+fn open_sinks(
+    cli: &Cli,
+    file: &ConfigFile,
+    mode: &str,
+    png_dir: &Path,
+    telemetry: &Telemetry,
+) -> Result<(Sinks, (u32, u32)), BoardError> {
     let sink_names = if !cli.sinks.is_empty() {
         cli.sinks.clone()
     } else if let Some(s) = &file.display.sinks {
@@ -340,7 +394,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
             _ => None,
         },
     };
-    let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    let mut sinks: Sinks = Vec::new();
     if kinds.contains(&SinkKind::Fbdev) {
         let fb = cli
             .fb
@@ -356,7 +410,7 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
     let (dw, dh) = display.unwrap_or((960, 540));
     if kinds.contains(&SinkKind::Png) {
         let every = cli.png_every.or(file.display.png_every).unwrap_or(0);
-        let s = PngSink::new(&png_dir, every, telemetry.clone())
+        let s = PngSink::new(png_dir, every, telemetry.clone())
             .map_err(|e| BoardError::Setup(format!("png sink: {e}")))?;
         sinks.push(Box::new(s));
     }
@@ -370,242 +424,262 @@ fn real_main(cli: Cli) -> Result<ExitCode, BoardError> {
             .map_err(|e| BoardError::Setup(format!("y4m sink: {e}")))?;
         sinks.push(Box::new(s));
     }
+    Ok((sinks, (dw, dh)))
+}
 
-    // Source.
-    let mut calibration: Option<Calibration> = None;
-    let mut lockstep = false;
-    let source: Box<dyn FrameSource> = match &cli.command {
-        Some(Command::Run(a)) => {
-            let cam = &file.camera;
-            let formats = match a
-                .formats
-                .as_ref()
-                .map(|s| vec![s.clone()])
-                .or(cam.formats.clone())
-            {
-                Some(f) => config::parse_formats(&split_list(&f))?,
-                None => PREFERRED_FORMATS.to_vec(),
-            };
-            if let Some(k) = cam.intrinsics {
-                let size = (
-                    a.width.or(cam.width).unwrap_or(640),
-                    a.height.or(cam.height).unwrap_or(480),
-                );
-                calibration = Some(Calibration {
-                    intrinsics: k,
-                    size,
-                });
-            }
-            let cfg = CameraConfig {
-                device: a
-                    .device
-                    .clone()
-                    .or(cam.device.clone())
-                    .unwrap_or_else(|| PathBuf::from("/dev/video0")),
-                width: a.width.or(cam.width).unwrap_or(640),
-                height: a.height.or(cam.height).unwrap_or(480),
-                fps: a.fps.or(cam.fps).unwrap_or(30),
-                buffers: a.buffers.or(cam.buffers).unwrap_or(4),
-                formats,
-                poll_timeout: Duration::from_millis(
-                    cam.poll_timeout_ms.unwrap_or(200).clamp(10, 1000),
-                ),
-                retry: Duration::from_millis(a.retry_ms.or(cam.retry_ms).unwrap_or(500)),
-                stall_after: Duration::from_secs(2),
-                matrix_override: match cam.ycbcr_encoding.as_deref() {
-                    None => None,
-                    Some(n) => Some(dsn_runtime::YcbcrMatrix::from_name(n).ok_or_else(|| {
-                        BoardError::Setup(format!(
-                            "[camera] ycbcr_encoding = {n:?}: want bt601, bt709 or bt2020"
-                        ))
-                    })?),
-                },
-                quantization_override: match cam.quantization.as_deref() {
-                    None => None,
-                    Some(n @ ("limited" | "full")) => dsn_runtime::Quantization::from_name(n),
-                    Some(n) => {
-                        return Err(BoardError::Setup(format!(
-                            "[camera] quantization = {n:?}: want limited or full"
-                        )))
-                    }
-                },
-            };
+/// The opened frame source and what it says about how to run it.
+struct OpenedSource {
+    source: Box<dyn FrameSource>,
+    /// The camera's intrinsics at its frame size, when known.
+    calibration: Option<Calibration>,
+    /// Every frame waits for the network (a simulated or recorded source).
+    lockstep: bool,
+}
+
+impl OpenedSource {
+    fn free(source: Box<dyn FrameSource>, calibration: Option<Calibration>) -> Self {
+        OpenedSource {
+            source,
+            calibration,
+            lockstep: false,
+        }
+    }
+}
+
+/// Opens the source the command names.
+fn open_source(
+    cli: &Cli,
+    file: &ConfigFile,
+    telemetry: &Telemetry,
+    counters: &Arc<Counters>,
+) -> Result<OpenedSource, BoardError> {
+    match &cli.command {
+        Some(Command::Run(a)) => camera_source(a, file, telemetry, counters),
+        Some(Command::Replay(a)) if a.path.is_dir() => dataset_source(a),
+        Some(Command::Replay(a)) => Ok(OpenedSource::free(
             Box::new(
-                V4l2Source::new(cfg, telemetry.clone(), counters.clone())
-                    .map_err(|e| BoardError::Setup(e.to_string()))?,
-            )
-        }
-        Some(Command::Replay(a)) if a.path.is_dir() => {
-            let mut opts = dsn_dataset::Options::default();
-            if let Some(k) = &a.intrinsics {
-                let v = config::parse_intrinsics(k)?;
-                opts.intrinsics = Some(dsn_dataset::Intrinsics {
-                    fx: f64::from(v[0]),
-                    fy: f64::from(v[1]),
-                    cx: f64::from(v[2]),
-                    cy: f64::from(v[3]),
-                });
-            }
-            let src = DatasetSource::open(&a.path, a.fps, a.looping, &opts)
-                .map_err(|e| BoardError::Setup(format!("{}: {e}", a.path.display())))?;
-            let ds = src.dataset();
-            eprintln!(
-                "dsn-board: replaying {} ({} layout, {} frames, {}x{}){}",
-                a.path.display(),
-                ds.layout,
-                ds.frames.len(),
-                ds.width,
-                ds.height,
-                ds.notes.iter().map(|n| format!("\n  note: {n}")).collect::<String>()
-            );
-            calibration = Some(Calibration {
-                intrinsics: src.intrinsics(),
-                size: (ds.width, ds.height),
-            });
-            // Every frame of a recorded sequence is processed, as in `sim` without `--realtime`.
-            lockstep = true;
-            Box::new(src)
-        }
-        Some(Command::Replay(a)) => Box::new(
-            Y4mSource::open(&a.path, a.fps, a.looping)
-                .map_err(|e| BoardError::Setup(format!("{}: {e}", a.path.display())))?,
-        ),
+                Y4mSource::open(&a.path, a.fps, a.looping)
+                    .map_err(|e| BoardError::Setup(format!("{}: {e}", a.path.display())))?,
+            ),
+            None,
+        )),
         Some(Command::Pattern(a)) => {
             let f = config::parse_formats(std::slice::from_ref(&a.format))?;
             let (w, h) = config::parse_size(&a.size)?;
-            Box::new(PatternSource::new(f[0], w, h, None, a.fps))
+            Ok(OpenedSource::free(Box::new(PatternSource::new(f[0], w, h, None, a.fps)), None))
         }
-        Some(Command::Sim(_)) | None => {
-            let default_args = SimArgs {
-                fps: 30.0,
-                seed: 1,
-                size: "320x240".into(),
-                length: 100,
-                realtime: false,
-            };
-            let a = match &cli.command {
-                Some(Command::Sim(a)) => a,
-                _ => &default_args,
-            };
-            let (w, h) = config::parse_size(&a.size)?;
-            lockstep = !a.realtime;
-            let fps = if a.realtime { a.fps } else { 0.0 };
-            let src = SimSource::new(a.seed, w, h, fps, (a.length > 0).then_some(a.length))
-                .map_err(|e| BoardError::Setup(e.to_string()))?;
-            calibration = Some(Calibration {
-                intrinsics: src.intrinsics(),
-                size: (w, h),
-            });
-            Box::new(src)
-        }
+        Some(Command::Sim(a)) => sim_source(a),
+        None => sim_source(&SimArgs {
+            fps: 30.0,
+            seed: 1,
+            size: "320x240".into(),
+            length: 100,
+            realtime: false,
+        }),
         Some(Command::Ctl(_)) | Some(Command::Abi) | Some(Command::Score(_)) => {
-            unreachable!("handled above")
+            unreachable!("handled before a run")
         }
-    };
+    }
+}
 
-    // Processor.
+/// A V4L2 camera, configured from the flags over the `[camera]` table.
+fn camera_source(
+    a: &RunArgs,
+    file: &ConfigFile,
+    telemetry: &Telemetry,
+    counters: &Arc<Counters>,
+) -> Result<OpenedSource, BoardError> {
+    let cam = &file.camera;
+    let formats = match a.formats.as_ref().map(|s| vec![s.clone()]).or(cam.formats.clone()) {
+        Some(f) => config::parse_formats(&split_list(&f))?,
+        None => PREFERRED_FORMATS.to_vec(),
+    };
+    let (width, height) = (a.width.or(cam.width).unwrap_or(640), a.height.or(cam.height).unwrap_or(480));
+    let calibration = cam.intrinsics.map(|k| Calibration {
+        intrinsics: k,
+        size: (width, height),
+    });
+    let cfg = CameraConfig {
+        device: a
+            .device
+            .clone()
+            .or(cam.device.clone())
+            .unwrap_or_else(|| PathBuf::from("/dev/video0")),
+        width,
+        height,
+        fps: a.fps.or(cam.fps).unwrap_or(30),
+        buffers: a.buffers.or(cam.buffers).unwrap_or(4),
+        formats,
+        poll_timeout: Duration::from_millis(cam.poll_timeout_ms.unwrap_or(200).clamp(10, 1000)),
+        retry: Duration::from_millis(a.retry_ms.or(cam.retry_ms).unwrap_or(500)),
+        stall_after: Duration::from_secs(2),
+        matrix_override: match cam.ycbcr_encoding.as_deref() {
+            None => None,
+            Some(n) => Some(dsn_runtime::YcbcrMatrix::from_name(n).ok_or_else(|| {
+                BoardError::Setup(format!("[camera] ycbcr_encoding = {n:?}: want bt601, bt709 or bt2020"))
+            })?),
+        },
+        quantization_override: match cam.quantization.as_deref() {
+            None => None,
+            Some(n @ ("limited" | "full")) => dsn_runtime::Quantization::from_name(n),
+            Some(n) => {
+                return Err(BoardError::Setup(format!("[camera] quantization = {n:?}: want limited or full")))
+            }
+        },
+    };
+    let source = V4l2Source::new(cfg, telemetry.clone(), counters.clone())
+        .map_err(|e| BoardError::Setup(e.to_string()))?;
+    Ok(OpenedSource::free(Box::new(source), calibration))
+}
+
+/// A recorded sequence folder, every frame processed (lockstep).
+fn dataset_source(a: &ReplayArgs) -> Result<OpenedSource, BoardError> {
+    let mut opts = dsn_dataset::Options::default();
+    if let Some(k) = &a.intrinsics {
+        let v = config::parse_intrinsics(k)?;
+        opts.intrinsics = Some(dsn_dataset::Intrinsics {
+            fx: f64::from(v[0]),
+            fy: f64::from(v[1]),
+            cx: f64::from(v[2]),
+            cy: f64::from(v[3]),
+        });
+    }
+    let src = DatasetSource::open(&a.path, a.fps, a.looping, &opts)
+        .map_err(|e| BoardError::Setup(format!("{}: {e}", a.path.display())))?;
+    let ds = src.dataset();
+    eprintln!(
+        "dsn-board: replaying {} ({} layout, {} frames, {}x{}){}",
+        a.path.display(),
+        ds.layout,
+        ds.frames.len(),
+        ds.width,
+        ds.height,
+        ds.notes.iter().map(|n| format!("\n  note: {n}")).collect::<String>()
+    );
+    let calibration = Some(Calibration {
+        intrinsics: src.intrinsics(),
+        size: (ds.width, ds.height),
+    });
+    // Every frame of a recorded sequence is processed, as in `sim` without `--realtime`.
+    Ok(OpenedSource {
+        source: Box::new(src),
+        calibration,
+        lockstep: true,
+    })
+}
+
+/// The simulated endoscope: lockstep unless `--realtime`.
+fn sim_source(a: &SimArgs) -> Result<OpenedSource, BoardError> {
+    let (w, h) = config::parse_size(&a.size)?;
+    let fps = if a.realtime { a.fps } else { 0.0 };
+    let src = SimSource::new(a.seed, w, h, fps, (a.length > 0).then_some(a.length))
+        .map_err(|e| BoardError::Setup(e.to_string()))?;
+    let calibration = Some(Calibration {
+        intrinsics: src.intrinsics(),
+        size: (w, h),
+    });
+    Ok(OpenedSource {
+        source: Box::new(src),
+        calibration,
+        lockstep: !a.realtime,
+    })
+}
+
+/// Builds the processor the flags and file choose, and the recorder when `--record` is given.
+fn open_processor(
+    cli: &Cli,
+    file: &ConfigFile,
+    mode: &'static str,
+    threads: usize,
+    source: &OpenedSource,
+    telemetry: &Telemetry,
+) -> Result<(Box<dyn FrameProcessor>, Option<Recorder>), BoardError> {
     let choice = cli
         .processor
         .clone()
         .or(file.model.processor.clone())
         .unwrap_or_else(|| "model".into());
-    let mut recorder = None;
-    let processor: Box<dyn FrameProcessor> = match choice.as_str() {
-        "passthrough" => Box::new(Passthrough::new(640, 480)),
-        "model" => {
-            let path = match cli.model.clone().or(file.model.path.clone()) {
-                Some(p) => p,
-                None => bundled_model_paths().into_iter().find(|p| p.is_file()).ok_or_else(|| {
-                    let looked: Vec<String> =
-                        bundled_model_paths().iter().map(|p| p.display().to_string()).collect();
-                    BoardError::Setup(format!(
-                        "no model: pass --model FILE.dsn (no bundled blob found at {}), or --processor passthrough to show the camera without depth",
-                        looked.join(" or ")
-                    ))
-                })?,
-            };
-            let model = load_model(&path)
-                .map_err(|e| BoardError::Setup(format!("{}: {e}", path.display())))?;
-            let mut policy = PolicyConfig::default();
-            if let Some(g) = file.run.max_gap {
-                policy.max_sequence_gap = g.max(1);
-            }
-            let tier = tier_from_env().map_err(BoardError::Setup)?;
-            if let Some(dir) = &cli.record {
-                let m = model.meta();
-                let k = dsn_runtime::model_intrinsics(m);
-                let cfg = RecordConfig {
-                    dir: dir.clone(),
-                    queue: cli.record_queue.max(1),
-                    width: u32::from(m.input_width),
-                    height: u32::from(m.input_height),
-                    intrinsics: [k.fx, k.fy, k.cx, k.cy],
-                    notes: vec![
-                        ("recorder".into(), format!("dsn-board {}", env!("CARGO_PKG_VERSION"))),
-                        ("mode".into(), mode.into()),
-                        ("model".into(), path.display().to_string()),
-                        ("source".into(), source.name().into()),
-                    ],
-                };
-                recorder = Some(
-                    Recorder::start(cfg, telemetry.clone())
-                        .map_err(|e| BoardError::Setup(format!("--record: {e}")))?,
-                );
-            }
-            let mut rp = RuntimeProcessor::new(model, calibration, policy);
-            match cli.fov.as_deref() {
-                None | Some("detect") => {}
-                Some("full") => rp = rp.with_fov(dsn_runtime::FovConfig::Full),
-                Some(other) => {
-                    return Err(BoardError::Setup(format!(
-                        "--fov {other:?}: want detect or full"
-                    )))
-                }
-            }
-            Box::new(
-                rp.with_tier(tier)
-                    .with_threads(threads)
-                    .map_err(BoardError::Setup)?,
-            )
-        }
-        other => {
-            return Err(BoardError::Setup(format!(
-                "unknown processor {other:?} (model or passthrough)"
-            )))
-        }
-    };
+    match choice.as_str() {
+        "passthrough" => Ok((Box::new(Passthrough::new(640, 480)), None)),
+        "model" => model_processor(cli, file, mode, threads, source, telemetry),
+        other => Err(BoardError::Setup(format!(
+            "unknown processor {other:?} (model or passthrough)"
+        ))),
+    }
+}
 
-    let decimation = match cli.decimate.as_deref().or(file.run.decimate.as_deref()) {
+/// The depth network from `--model`, the file, or the bundled blob.
+fn model_processor(
+    cli: &Cli,
+    file: &ConfigFile,
+    mode: &'static str,
+    threads: usize,
+    source: &OpenedSource,
+    telemetry: &Telemetry,
+) -> Result<(Box<dyn FrameProcessor>, Option<Recorder>), BoardError> {
+    let path = match cli.model.clone().or(file.model.path.clone()) {
+        Some(p) => p,
+        None => bundled_model_paths().into_iter().find(|p| p.is_file()).ok_or_else(|| {
+            let looked: Vec<String> = bundled_model_paths().iter().map(|p| p.display().to_string()).collect();
+            BoardError::Setup(format!(
+                "no model: pass --model FILE.dsn (no bundled blob found at {}), or --processor passthrough to show the camera without depth",
+                looked.join(" or ")
+            ))
+        })?,
+    };
+    let model = load_model(&path).map_err(|e| BoardError::Setup(format!("{}: {e}", path.display())))?;
+    let mut policy = PolicyConfig::default();
+    if let Some(g) = file.run.max_gap {
+        policy.max_sequence_gap = g.max(1);
+    }
+    let tier = tier_from_env().map_err(BoardError::Setup)?;
+    let recorder = match &cli.record {
+        Some(dir) => Some(start_recorder(cli, dir, mode, &path, model.meta(), source, telemetry)?),
+        None => None,
+    };
+    let mut rp = RuntimeProcessor::new(model, source.calibration, policy);
+    match cli.fov.as_deref() {
+        None | Some("detect") => {}
+        Some("full") => rp = rp.with_fov(dsn_runtime::FovConfig::Full),
+        Some(other) => return Err(BoardError::Setup(format!("--fov {other:?}: want detect or full"))),
+    }
+    let rp = rp.with_tier(tier).with_threads(threads).map_err(BoardError::Setup)?;
+    Ok((Box::new(rp), recorder))
+}
+
+/// Starts the recorder for `--record DIR` at the model's input size and intrinsics.
+fn start_recorder(
+    cli: &Cli,
+    dir: &Path,
+    mode: &'static str,
+    model_path: &Path,
+    m: &dsn_core::Meta,
+    source: &OpenedSource,
+    telemetry: &Telemetry,
+) -> Result<Recorder, BoardError> {
+    let k = dsn_runtime::model_intrinsics(m);
+    let cfg = RecordConfig {
+        dir: dir.to_path_buf(),
+        queue: cli.record_queue.max(1),
+        width: u32::from(m.input_width),
+        height: u32::from(m.input_height),
+        intrinsics: [k.fx, k.fy, k.cx, k.cy],
+        notes: vec![
+            ("recorder".into(), format!("dsn-board {}", env!("CARGO_PKG_VERSION"))),
+            ("mode".into(), mode.into()),
+            ("model".into(), model_path.display().to_string()),
+            ("source".into(), source.source.name().into()),
+        ],
+    };
+    Recorder::start(cfg, telemetry.clone()).map_err(|e| BoardError::Setup(format!("--record: {e}")))
+}
+
+/// The decimation: the flag or file, else 1 for a lockstep source and automatic otherwise.
+fn decimation(cli: &Cli, file: &ConfigFile, lockstep: bool) -> Result<app::Decimation, BoardError> {
+    Ok(match cli.decimate.as_deref().or(file.run.decimate.as_deref()) {
         Some(s) => config::parse_decimation(s)?,
-        None if lockstep => dsn_board::app::Decimation::Fixed(1),
-        None => dsn_board::app::Decimation::Auto,
-    };
-    let opts = RunOptions {
-        mode,
-        max_frames: cli.frames.or(file.run.frames).filter(|&n| n > 0),
-        stats_every: Duration::from_millis(
-            cli.stats_ms
-                .or(file.telemetry.stats_ms)
-                .unwrap_or(1000)
-                .max(10),
-        ),
-        display: (dw, dh),
-        depth_range_mm: (
-            file.display.near_mm.unwrap_or(5.0),
-            file.display.far_mm.unwrap_or(120.0),
-        ),
-        print_summary: true,
-        summary_on_stderr: tpath == Path::new("-"),
-        lockstep,
-        recorder,
-        decimation,
-        ..RunOptions::default()
-    };
-    let summary = app::run(source, processor, sinks, telemetry, counters, opts);
-    Ok(if summary.reason == "error" {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
+        None if lockstep => app::Decimation::Fixed(1),
+        None => app::Decimation::Auto,
     })
 }
 
