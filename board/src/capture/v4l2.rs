@@ -229,6 +229,91 @@ pub fn usable_size(format: PixelFormat, pix: &sys::v4l2_pix_format) -> Result<(u
     }
 }
 
+/// The fourccs the device offers (at most 64).
+fn offered_formats(fd: c_int) -> heapless::Vec<[u8; 4], 64> {
+    let mut offered: heapless::Vec<[u8; 4], 64> = heapless::Vec::new();
+    for index in 0..64 {
+        let mut d: sys::v4l2_fmtdesc = ffi::zeroed();
+        d.index = index;
+        d.type_ = BUF_TYPE;
+        if ffi::ioctl(fd, ffi::VIDIOC_ENUM_FMT, &mut d).is_err() {
+            break;
+        }
+        let _ = offered.push(d.pixelformat.to_le_bytes());
+    }
+    offered
+}
+
+/// Our formats the device offers, in our order of preference: the first that gives a usable
+/// size, as `(pix, format, stride, frame_bytes)`, or `None`.
+fn negotiate(
+    fd: c_int,
+    cfg: &CameraConfig,
+    offered: &[[u8; 4]],
+    refusals: &mut Refusals,
+) -> Result<Option<(sys::v4l2_pix_format, PixelFormat, usize, usize)>, OpenError> {
+    // Our formats the device offers, in our order of preference; the first that gives a
+    // usable size wins. A 4:2:x format at an odd width (or NV12 at an odd height) is asked
+    // for again at the even size below; if the driver still gives an unusable one, the next
+    // format is tried. Each refusal is kept for a `format_refused` event.
+    refusals.clear();
+    let candidates = cfg.formats.iter().copied().filter(|&f| offered.contains(&fourcc(f)));
+    let mut chosen = None;
+    for want in candidates {
+        let (mut w, mut h) = (cfg.width, cfg.height);
+        let mut tries = 0;
+        loop {
+            tries += 1;
+            let (pix, format) = match set_format(fd, want, w, h)? {
+                Ok(v) => v,
+                Err(reason) => {
+                    let _ = refusals.push(Refusal { format: want, width: w, height: h, reason });
+                    break;
+                }
+            };
+            match usable_size(format, &pix) {
+                Ok((stride, frame_bytes)) => {
+                    chosen = Some((pix, format, stride, frame_bytes));
+                    break;
+                }
+                Err(reason) => {
+                    let _ = refusals.push(Refusal { format, width: pix.width, height: pix.height, reason });
+                    let (even_w, even_h) = carried_size(format, pix.width, pix.height);
+                    if tries >= 2 || even_w == 0 || even_h == 0 || (even_w, even_h) == (pix.width, pix.height) {
+                        break;
+                    }
+                    (w, h) = (even_w, even_h);
+                }
+            }
+        }
+        if chosen.is_some() {
+            break;
+        }
+    }
+    Ok(chosen)
+}
+
+/// Asks for `fps` frames per second (0: leave the driver's default) and returns the frame
+/// interval in force as `[numerator, denominator]` seconds (`[0, 0]` if unknown).
+fn frame_interval(fd: c_int, fps: u32) -> [u32; 2] {
+    // Best effort: not every driver can set one.
+    let mut interval = [0, 0];
+    if fps > 0 {
+        let mut p: sys::v4l2_streamparm = ffi::zeroed();
+        p.type_ = BUF_TYPE;
+        // `capture` is the member the kernel reads for a VIDEO_CAPTURE stream.
+        p.parm.capture.timeperframe.numerator = 1;
+        p.parm.capture.timeperframe.denominator = fps;
+        let _ = ffi::ioctl(fd, ffi::VIDIOC_S_PARM, &mut p);
+    }
+    let mut p: sys::v4l2_streamparm = ffi::zeroed();
+    p.type_ = BUF_TYPE;
+    if ffi::ioctl(fd, ffi::VIDIOC_G_PARM, &mut p).is_ok() {
+        interval = ffi::capture_interval(&p);
+    }
+    interval
+}
+
 impl Stream {
     fn open(cfg: &CameraConfig, refusals: &mut Refusals) -> Result<Stream, OpenError> {
         let fd = v4l2::open(
@@ -260,6 +345,46 @@ impl Stream {
 
     fn configure(&mut self, cfg: &CameraConfig, refusals: &mut Refusals) -> Result<(), OpenError> {
         let fd = self.fd.0;
+        self.query_caps()?;
+        let offered = offered_formats(fd);
+        let chosen = negotiate(fd, cfg, &offered, refusals)?;
+        let Some((pix, format, stride, frame_bytes)) = chosen else {
+            return Err(OpenError::usable(
+                "format",
+                if refusals.is_empty() {
+                    "no supported pixel format offered"
+                } else {
+                    "no offered format gives a usable size"
+                },
+            ));
+        };
+        let ycbcr_enc = ffi::pix_ycbcr_enc(&pix);
+        let interval = frame_interval(fd, cfg.fps);
+        let buffers = self.map_buffers(cfg.buffers)?;
+        self.fmt = Negotiated {
+            format,
+            width: pix.width,
+            height: pix.height,
+            stride,
+            frame_bytes,
+            interval,
+            buffers,
+            color: super::color::resolve(
+                format,
+                pix.colorspace,
+                ycbcr_enc,
+                pix.quantization,
+                pix.priv_ == sys::V4L2_PIX_FMT_PRIV_MAGIC,
+                cfg.matrix_override,
+                cfg.quantization_override,
+            ),
+        };
+        Ok(())
+    }
+
+    /// The driver's and card's names, and whether it is a streaming capture device.
+    fn query_caps(&mut self) -> Result<(), OpenError> {
+        let fd = self.fd.0;
         let mut cap: sys::v4l2_capability = ffi::zeroed();
         ffi::ioctl(fd, ffi::VIDIOC_QUERYCAP, &mut cap).map_err(|e| OpenError::os(&e, "querycap"))?;
         self.driver = cap.driver;
@@ -272,87 +397,14 @@ impl Stream {
         if caps & sys::V4L2_CAP_VIDEO_CAPTURE == 0 || caps & sys::V4L2_CAP_STREAMING == 0 {
             return Err(OpenError::usable("caps", "not a streaming capture device"));
         }
+        Ok(())
+    }
 
-        // Formats the device offers, then the first of ours in order of preference.
-        let mut offered: heapless::Vec<[u8; 4], 64> = heapless::Vec::new();
-        for index in 0..64 {
-            let mut d: sys::v4l2_fmtdesc = ffi::zeroed();
-            d.index = index;
-            d.type_ = BUF_TYPE;
-            if ffi::ioctl(fd, ffi::VIDIOC_ENUM_FMT, &mut d).is_err() {
-                break;
-            }
-            let _ = offered.push(d.pixelformat.to_le_bytes());
-        }
-        // Our formats the device offers, in our order of preference; the first that gives a
-        // usable size wins. A 4:2:x format at an odd width (or NV12 at an odd height) is asked
-        // for again at the even size below; if the driver still gives an unusable one, the next
-        // format is tried. Each refusal is kept for a `format_refused` event.
-        refusals.clear();
-        let candidates = cfg.formats.iter().copied().filter(|&f| offered.contains(&fourcc(f)));
-        let mut chosen = None;
-        for want in candidates {
-            let (mut w, mut h) = (cfg.width, cfg.height);
-            let mut tries = 0;
-            loop {
-                tries += 1;
-                let (pix, format) = match set_format(fd, want, w, h)? {
-                    Ok(v) => v,
-                    Err(reason) => {
-                        let _ = refusals.push(Refusal { format: want, width: w, height: h, reason });
-                        break;
-                    }
-                };
-                match usable_size(format, &pix) {
-                    Ok((stride, frame_bytes)) => {
-                        chosen = Some((pix, format, stride, frame_bytes));
-                        break;
-                    }
-                    Err(reason) => {
-                        let _ = refusals.push(Refusal { format, width: pix.width, height: pix.height, reason });
-                        let (even_w, even_h) = carried_size(format, pix.width, pix.height);
-                        if tries >= 2 || even_w == 0 || even_h == 0 || (even_w, even_h) == (pix.width, pix.height) {
-                            break;
-                        }
-                        (w, h) = (even_w, even_h);
-                    }
-                }
-            }
-            if chosen.is_some() {
-                break;
-            }
-        }
-        let Some((pix, format, stride, frame_bytes)) = chosen else {
-            return Err(OpenError::usable(
-                "format",
-                if refusals.is_empty() {
-                    "no supported pixel format offered"
-                } else {
-                    "no offered format gives a usable size"
-                },
-            ));
-        };
-        let ycbcr_enc = ffi::pix_ycbcr_enc(&pix);
-
-        // Frame interval: best effort (not every driver can set one).
-        let mut interval = [0, 0];
-        if cfg.fps > 0 {
-            let mut p: sys::v4l2_streamparm = ffi::zeroed();
-            p.type_ = BUF_TYPE;
-            // `capture` is the member the kernel reads for a VIDEO_CAPTURE stream.
-            p.parm.capture.timeperframe.numerator = 1;
-            p.parm.capture.timeperframe.denominator = cfg.fps;
-            let _ = ffi::ioctl(fd, ffi::VIDIOC_S_PARM, &mut p);
-        }
-        let mut p: sys::v4l2_streamparm = ffi::zeroed();
-        p.type_ = BUF_TYPE;
-        if ffi::ioctl(fd, ffi::VIDIOC_G_PARM, &mut p).is_ok() {
-            interval = ffi::capture_interval(&p);
-        }
-
-        // Buffers.
+    /// Requests `count` (at least 2) mmap buffers and maps each; returns how many there are.
+    fn map_buffers(&mut self, count: u32) -> Result<u32, OpenError> {
+        let fd = self.fd.0;
         let mut rb: sys::v4l2_requestbuffers = ffi::zeroed();
-        rb.count = cfg.buffers.max(2);
+        rb.count = count.max(2);
         rb.type_ = BUF_TYPE;
         rb.memory = MEMORY;
         ffi::ioctl(fd, ffi::VIDIOC_REQBUFS, &mut rb).map_err(|e| OpenError::os(&e, "reqbufs"))?;
@@ -375,25 +427,7 @@ impl Stream {
             self.maps.push(map);
             self.queued.push(false);
         }
-        self.fmt = Negotiated {
-            format,
-            width: pix.width,
-            height: pix.height,
-            stride,
-            frame_bytes,
-            interval,
-            buffers: rb.count,
-            color: super::color::resolve(
-                format,
-                pix.colorspace,
-                ycbcr_enc,
-                pix.quantization,
-                pix.priv_ == sys::V4L2_PIX_FMT_PRIV_MAGIC,
-                cfg.matrix_override,
-                cfg.quantization_override,
-            ),
-        };
-        Ok(())
+        Ok(rb.count)
     }
 
     /// Queues every buffer the board owns, then streams on.
