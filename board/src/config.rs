@@ -267,7 +267,12 @@ pub fn parse_formats(names: &[String]) -> Result<Vec<PixelFormat>, ConfigError> 
         .collect()
 }
 
-/// Parses `WIDTHxHEIGHT`.
+/// The largest width or height, in pixels, that a size given on the command line or in the file
+/// may have (a display, a simulated or a pattern frame: all are drawn or rendered by the board).
+/// Frames from a camera or a file may be up to the runtime's [`crate::frame::MAX_FRAME_DIM`].
+pub const MAX_REQUESTED_SIZE: u32 = 8192;
+
+/// Parses `WIDTHxHEIGHT`, each within 1..=[`MAX_REQUESTED_SIZE`].
 pub fn parse_size(s: &str) -> Result<(u32, u32), ConfigError> {
     let bad = || ConfigError::Value(format!("bad size {s:?} (want e.g. 960x540)"));
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(bad)?;
@@ -275,7 +280,7 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), ConfigError> {
         w.trim().parse().map_err(|_| bad())?,
         h.trim().parse().map_err(|_| bad())?,
     );
-    if w == 0 || h == 0 || w > 8192 || h > 8192 {
+    if w == 0 || h == 0 || w > MAX_REQUESTED_SIZE || h > MAX_REQUESTED_SIZE {
         return Err(bad());
     }
     Ok((w, h))
