@@ -23,18 +23,19 @@
 //! - sequence gaps are counted as dropped frames; wrap-around is not a loss.
 
 use super::{FrameSource, Next, SourceError};
-use crate::frame::{FrameBuf, FrameMeta, PixelFormat, PREFERRED_FORMATS};
+use super::formats::{carried_size, fourcc, from_fourcc, name, PREFERRED_FORMATS};
+use crate::frame::{FrameBuf, FrameMeta, PixelFormat, RuntimeError};
 use crate::seq::SequenceTracker;
+use crate::sys as ffi;
 use crate::stats::{Counters, SourceState};
 use crate::telemetry::{errno_name, Event, Telemetry};
 use std::io;
-use std::os::raw::{c_int, c_void};
+use std::os::raw::c_int;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use v4l::v4l2;
-use v4l::v4l2::vidioc;
 use v4l::v4l_sys as sys;
 
 /// How to open and run the camera.
@@ -82,24 +83,8 @@ impl Default for CameraConfig {
     }
 }
 
-/// An ioctl on `fd` with `arg`, errors as `io::Error`.
-fn ioctl<T>(fd: c_int, request: vidioc::_IOC_TYPE, arg: &mut T) -> io::Result<()> {
-    // SAFETY: `arg` is a live, exclusively borrowed value of the struct type the request
-    // encodes (each caller pairs the request with its matching v4l2 struct), so the kernel
-    // reads and writes only memory we own for the duration of the call.
-    unsafe { v4l2::ioctl(fd, request, arg as *mut T as *mut c_void) }
-}
-
 fn errno(e: &io::Error) -> i32 {
     e.raw_os_error().unwrap_or(libc::EIO)
-}
-
-/// A zeroed v4l2 struct.
-fn zeroed<T: Copy>() -> T {
-    // SAFETY: only used for the plain-data `v4l2_*` C structs from the bindings (integers,
-    // arrays, unions of those and raw pointers), for which all-zero bytes are a valid value
-    // and the value the V4L2 API expects for unused fields.
-    unsafe { std::mem::zeroed() }
 }
 
 fn c_text(bytes: &[u8]) -> &str {
@@ -120,17 +105,6 @@ impl Drop for Fd {
         let _ = v4l2::close(self.0);
     }
 }
-
-/// One mmap'ed driver buffer.
-#[derive(Debug)]
-struct Mapping {
-    ptr: *mut c_void,
-    len: usize,
-}
-
-// SAFETY: the mapping is plain process memory owned by the `Stream` that created it; it is
-// only read by the thread that owns the stream, and unmapped once in `Stream::teardown`.
-unsafe impl Send for Mapping {}
 
 /// What the camera negotiated.
 #[derive(Clone, Copy, Debug)]
@@ -185,7 +159,7 @@ impl OpenError {
 /// An open, configured camera with its buffers mapped.
 struct Stream {
     fd: Fd,
-    maps: Vec<Mapping>,
+    maps: Vec<ffi::Mmap>,
     /// `queued[i]`: the driver owns buffer `i`.
     queued: Vec<bool>,
     streaming: bool,
@@ -221,41 +195,123 @@ fn set_format(
     w: u32,
     h: u32,
 ) -> Result<Result<(sys::v4l2_pix_format, PixelFormat), &'static str>, OpenError> {
-    let mut f: sys::v4l2_format = zeroed();
+    let mut f: sys::v4l2_format = ffi::zeroed();
     f.type_ = BUF_TYPE;
     // `pix` is the union member the kernel reads for a VIDEO_CAPTURE format.
     f.fmt.pix.width = w;
     f.fmt.pix.height = h;
-    f.fmt.pix.pixelformat = u32::from_le_bytes(want.fourcc());
+    f.fmt.pix.pixelformat = u32::from_le_bytes(fourcc(want));
     f.fmt.pix.field = sys::v4l2_field_V4L2_FIELD_NONE;
     // The extended fields (Y'CbCr encoding, quantization) are valid only with the magic; zero
     // in them asks for the driver's defaults.
     f.fmt.pix.priv_ = sys::V4L2_PIX_FMT_PRIV_MAGIC;
-    ioctl(fd, vidioc::VIDIOC_S_FMT, &mut f).map_err(|e| OpenError::os(&e, "s_fmt"))?;
-    // SAFETY: the kernel filled the `pix` member for a VIDEO_CAPTURE format; all its fields are
-    // plain integers, valid for any bit pattern.
-    let pix = unsafe { f.fmt.pix };
-    Ok(match PixelFormat::from_fourcc(pix.pixelformat.to_le_bytes()) {
+    ffi::ioctl(fd, ffi::VIDIOC_S_FMT, &mut f).map_err(|e| OpenError::os(&e, "s_fmt"))?;
+    let pix = ffi::format_pix(&f);
+    Ok(match from_fourcc(pix.pixelformat.to_le_bytes()) {
         Some(format) => Ok((pix, format)),
         None => Err("driver substituted an unsupported format"),
     })
 }
 
-/// The stride and frame size of a negotiated format, if the board and the runtime can read it:
-/// a size within limits, a stride that holds a row, an even width for 4:2:2 and 4:2:0 formats
-/// and an even height for NV12 (their chroma is shared by pixel pairs).
+/// The stride and frame size (bytes) of a negotiated format, if the board and the runtime can
+/// read it, by the runtime's one check ([`FrameMeta::required_bytes`]): a size within limits, a
+/// stride that holds a row, an even width for 4:2:2 and 4:2:0 formats and an even height for
+/// NV12 (their chroma is shared by pixel pairs). The frame size lets the last row stop at its
+/// last pixel. The error is the `format_refused` reason.
 pub fn usable_size(format: PixelFormat, pix: &sys::v4l2_pix_format) -> Result<(usize, usize), &'static str> {
-    let yuv = matches!(format, PixelFormat::Yuyv | PixelFormat::Uyvy | PixelFormat::Nv12);
-    if yuv && pix.width % 2 == 1 {
-        return Err("odd width for a 4:2:x format");
-    }
-    if format == PixelFormat::Nv12 && pix.height % 2 == 1 {
-        return Err("odd height for NV12");
-    }
-    let stride = if pix.bytesperline == 0 { format.min_stride(pix.width) } else { pix.bytesperline as usize };
+    let stride = if pix.bytesperline == 0 { format.min_stride(pix.width as usize) } else { pix.bytesperline as usize };
     let meta = FrameMeta { stride, ..FrameMeta::new(format, pix.width, pix.height) };
-    let frame_bytes = meta.required_bytes().map_err(|_| "bad size or stride")?;
-    Ok((stride, frame_bytes))
+    match meta.required_bytes() {
+        Ok(frame_bytes) => Ok((stride, frame_bytes)),
+        Err(RuntimeError::OddDimension { width, .. }) if width % 2 == 1 => Err("odd width for a 4:2:x format"),
+        Err(RuntimeError::OddDimension { .. }) => Err("odd height for NV12"),
+        Err(_) => Err("bad size or stride"),
+    }
+}
+
+/// The fourccs the device offers (at most 64).
+fn offered_formats(fd: c_int) -> heapless::Vec<[u8; 4], 64> {
+    let mut offered: heapless::Vec<[u8; 4], 64> = heapless::Vec::new();
+    for index in 0..64 {
+        let mut d: sys::v4l2_fmtdesc = ffi::zeroed();
+        d.index = index;
+        d.type_ = BUF_TYPE;
+        if ffi::ioctl(fd, ffi::VIDIOC_ENUM_FMT, &mut d).is_err() {
+            break;
+        }
+        let _ = offered.push(d.pixelformat.to_le_bytes());
+    }
+    offered
+}
+
+/// Our formats the device offers, in our order of preference: the first that gives a usable
+/// size, as `(pix, format, stride, frame_bytes)`, or `None`.
+fn negotiate(
+    fd: c_int,
+    cfg: &CameraConfig,
+    offered: &[[u8; 4]],
+    refusals: &mut Refusals,
+) -> Result<Option<(sys::v4l2_pix_format, PixelFormat, usize, usize)>, OpenError> {
+    // Our formats the device offers, in our order of preference; the first that gives a
+    // usable size wins. A 4:2:x format at an odd width (or NV12 at an odd height) is asked
+    // for again at the even size below; if the driver still gives an unusable one, the next
+    // format is tried. Each refusal is kept for a `format_refused` event.
+    refusals.clear();
+    let candidates = cfg.formats.iter().copied().filter(|&f| offered.contains(&fourcc(f)));
+    let mut chosen = None;
+    for want in candidates {
+        let (mut w, mut h) = (cfg.width, cfg.height);
+        let mut tries = 0;
+        loop {
+            tries += 1;
+            let (pix, format) = match set_format(fd, want, w, h)? {
+                Ok(v) => v,
+                Err(reason) => {
+                    let _ = refusals.push(Refusal { format: want, width: w, height: h, reason });
+                    break;
+                }
+            };
+            match usable_size(format, &pix) {
+                Ok((stride, frame_bytes)) => {
+                    chosen = Some((pix, format, stride, frame_bytes));
+                    break;
+                }
+                Err(reason) => {
+                    let _ = refusals.push(Refusal { format, width: pix.width, height: pix.height, reason });
+                    let (even_w, even_h) = carried_size(format, pix.width, pix.height);
+                    if tries >= 2 || even_w == 0 || even_h == 0 || (even_w, even_h) == (pix.width, pix.height) {
+                        break;
+                    }
+                    (w, h) = (even_w, even_h);
+                }
+            }
+        }
+        if chosen.is_some() {
+            break;
+        }
+    }
+    Ok(chosen)
+}
+
+/// Asks for `fps` frames per second (0: leave the driver's default) and returns the frame
+/// interval in force as `[numerator, denominator]` seconds (`[0, 0]` if unknown).
+fn frame_interval(fd: c_int, fps: u32) -> [u32; 2] {
+    // Best effort: not every driver can set one.
+    let mut interval = [0, 0];
+    if fps > 0 {
+        let mut p: sys::v4l2_streamparm = ffi::zeroed();
+        p.type_ = BUF_TYPE;
+        // `capture` is the member the kernel reads for a VIDEO_CAPTURE stream.
+        p.parm.capture.timeperframe.numerator = 1;
+        p.parm.capture.timeperframe.denominator = fps;
+        let _ = ffi::ioctl(fd, ffi::VIDIOC_S_PARM, &mut p);
+    }
+    let mut p: sys::v4l2_streamparm = ffi::zeroed();
+    p.type_ = BUF_TYPE;
+    if ffi::ioctl(fd, ffi::VIDIOC_G_PARM, &mut p).is_ok() {
+        interval = ffi::capture_interval(&p);
+    }
+    interval
 }
 
 impl Stream {
@@ -289,69 +345,9 @@ impl Stream {
 
     fn configure(&mut self, cfg: &CameraConfig, refusals: &mut Refusals) -> Result<(), OpenError> {
         let fd = self.fd.0;
-        let mut cap: sys::v4l2_capability = zeroed();
-        ioctl(fd, vidioc::VIDIOC_QUERYCAP, &mut cap).map_err(|e| OpenError::os(&e, "querycap"))?;
-        self.driver = cap.driver;
-        self.card = cap.card;
-        let caps = if cap.capabilities & sys::V4L2_CAP_DEVICE_CAPS != 0 {
-            cap.device_caps
-        } else {
-            cap.capabilities
-        };
-        if caps & sys::V4L2_CAP_VIDEO_CAPTURE == 0 || caps & sys::V4L2_CAP_STREAMING == 0 {
-            return Err(OpenError::usable("caps", "not a streaming capture device"));
-        }
-
-        // Formats the device offers, then the first of ours in order of preference.
-        let mut offered: heapless::Vec<[u8; 4], 64> = heapless::Vec::new();
-        for index in 0..64 {
-            let mut d: sys::v4l2_fmtdesc = zeroed();
-            d.index = index;
-            d.type_ = BUF_TYPE;
-            if ioctl(fd, vidioc::VIDIOC_ENUM_FMT, &mut d).is_err() {
-                break;
-            }
-            let _ = offered.push(d.pixelformat.to_le_bytes());
-        }
-        // Our formats the device offers, in our order of preference; the first that gives a
-        // usable size wins. A 4:2:x format at an odd width (or NV12 at an odd height) is asked
-        // for again at the even size below; if the driver still gives an unusable one, the next
-        // format is tried. Each refusal is kept for a `format_refused` event.
-        refusals.clear();
-        let candidates = cfg.formats.iter().copied().filter(|f| offered.contains(&f.fourcc()));
-        let mut chosen = None;
-        for want in candidates {
-            let (mut w, mut h) = (cfg.width, cfg.height);
-            let mut tries = 0;
-            loop {
-                tries += 1;
-                let (pix, format) = match set_format(fd, want, w, h)? {
-                    Ok(v) => v,
-                    Err(reason) => {
-                        let _ = refusals.push(Refusal { format: want, width: w, height: h, reason });
-                        break;
-                    }
-                };
-                match usable_size(format, &pix) {
-                    Ok((stride, frame_bytes)) => {
-                        chosen = Some((pix, format, stride, frame_bytes));
-                        break;
-                    }
-                    Err(reason) => {
-                        let _ = refusals.push(Refusal { format, width: pix.width, height: pix.height, reason });
-                        let even_w = pix.width & !1;
-                        let even_h = if format == PixelFormat::Nv12 { pix.height & !1 } else { pix.height };
-                        if tries >= 2 || even_w == 0 || even_h == 0 || (even_w, even_h) == (pix.width, pix.height) {
-                            break;
-                        }
-                        (w, h) = (even_w, even_h);
-                    }
-                }
-            }
-            if chosen.is_some() {
-                break;
-            }
-        }
+        self.query_caps()?;
+        let offered = offered_formats(fd);
+        let chosen = negotiate(fd, cfg, &offered, refusals)?;
         let Some((pix, format, stride, frame_bytes)) = chosen else {
             return Err(OpenError::usable(
                 "format",
@@ -362,68 +358,9 @@ impl Stream {
                 },
             ));
         };
-        // SAFETY: both members of this union are plain `u32`s, valid for any bit pattern.
-        let ycbcr_enc = unsafe { pix.__bindgen_anon_1.ycbcr_enc };
-
-        // Frame interval: best effort (not every driver can set one).
-        let mut interval = [0, 0];
-        if cfg.fps > 0 {
-            let mut p: sys::v4l2_streamparm = zeroed();
-            p.type_ = BUF_TYPE;
-            // `capture` is the member the kernel reads for a VIDEO_CAPTURE stream.
-            p.parm.capture.timeperframe.numerator = 1;
-            p.parm.capture.timeperframe.denominator = cfg.fps;
-            let _ = ioctl(fd, vidioc::VIDIOC_S_PARM, &mut p);
-        }
-        let mut p: sys::v4l2_streamparm = zeroed();
-        p.type_ = BUF_TYPE;
-        if ioctl(fd, vidioc::VIDIOC_G_PARM, &mut p).is_ok() {
-            // SAFETY: the kernel filled the `capture` member; plain integers.
-            let t = unsafe { p.parm.capture.timeperframe };
-            interval = [t.numerator, t.denominator];
-        }
-
-        // Buffers.
-        let mut rb: sys::v4l2_requestbuffers = zeroed();
-        rb.count = cfg.buffers.max(2);
-        rb.type_ = BUF_TYPE;
-        rb.memory = MEMORY;
-        ioctl(fd, vidioc::VIDIOC_REQBUFS, &mut rb).map_err(|e| OpenError::os(&e, "reqbufs"))?;
-        if rb.count < 2 {
-            return Err(OpenError::usable(
-                "buffers",
-                "driver gave fewer than 2 buffers",
-            ));
-        }
-        for index in 0..rb.count {
-            let mut b: sys::v4l2_buffer = zeroed();
-            b.index = index;
-            b.type_ = BUF_TYPE;
-            b.memory = MEMORY;
-            ioctl(fd, vidioc::VIDIOC_QUERYBUF, &mut b)
-                .map_err(|e| OpenError::os(&e, "querybuf"))?;
-            // SAFETY: `offset` is the member the kernel fills for MMAP buffers.
-            let offset = unsafe { b.m.offset };
-            // SAFETY: maps `length` bytes of the driver buffer at the offset the driver gave
-            // for this fd; the result is checked and only used through `Mapping`, whose
-            // length is the mapped length.
-            let ptr = unsafe {
-                v4l2::mmap(
-                    std::ptr::null_mut(),
-                    b.length as usize,
-                    libc::PROT_READ | libc::PROT_WRITE,
-                    libc::MAP_SHARED,
-                    fd,
-                    offset as libc::off_t,
-                )
-            }
-            .map_err(|e| OpenError::os(&e, "mmap"))?;
-            self.maps.push(Mapping {
-                ptr,
-                len: b.length as usize,
-            });
-            self.queued.push(false);
-        }
+        let ycbcr_enc = ffi::pix_ycbcr_enc(&pix);
+        let interval = frame_interval(fd, cfg.fps);
+        let buffers = self.map_buffers(cfg.buffers)?;
         self.fmt = Negotiated {
             format,
             width: pix.width,
@@ -431,7 +368,7 @@ impl Stream {
             stride,
             frame_bytes,
             interval,
-            buffers: rb.count,
+            buffers,
             color: super::color::resolve(
                 format,
                 pix.colorspace,
@@ -445,6 +382,54 @@ impl Stream {
         Ok(())
     }
 
+    /// The driver's and card's names, and whether it is a streaming capture device.
+    fn query_caps(&mut self) -> Result<(), OpenError> {
+        let fd = self.fd.0;
+        let mut cap: sys::v4l2_capability = ffi::zeroed();
+        ffi::ioctl(fd, ffi::VIDIOC_QUERYCAP, &mut cap).map_err(|e| OpenError::os(&e, "querycap"))?;
+        self.driver = cap.driver;
+        self.card = cap.card;
+        let caps = if cap.capabilities & sys::V4L2_CAP_DEVICE_CAPS != 0 {
+            cap.device_caps
+        } else {
+            cap.capabilities
+        };
+        if caps & sys::V4L2_CAP_VIDEO_CAPTURE == 0 || caps & sys::V4L2_CAP_STREAMING == 0 {
+            return Err(OpenError::usable("caps", "not a streaming capture device"));
+        }
+        Ok(())
+    }
+
+    /// Requests `count` (at least 2) mmap buffers and maps each; returns how many there are.
+    fn map_buffers(&mut self, count: u32) -> Result<u32, OpenError> {
+        let fd = self.fd.0;
+        let mut rb: sys::v4l2_requestbuffers = ffi::zeroed();
+        rb.count = count.max(2);
+        rb.type_ = BUF_TYPE;
+        rb.memory = MEMORY;
+        ffi::ioctl(fd, ffi::VIDIOC_REQBUFS, &mut rb).map_err(|e| OpenError::os(&e, "reqbufs"))?;
+        if rb.count < 2 {
+            return Err(OpenError::usable(
+                "buffers",
+                "driver gave fewer than 2 buffers",
+            ));
+        }
+        for index in 0..rb.count {
+            let mut b: sys::v4l2_buffer = ffi::zeroed();
+            b.index = index;
+            b.type_ = BUF_TYPE;
+            b.memory = MEMORY;
+            ffi::ioctl(fd, ffi::VIDIOC_QUERYBUF, &mut b)
+                .map_err(|e| OpenError::os(&e, "querybuf"))?;
+            let offset = ffi::buffer_offset(&b);
+            let map = ffi::Mmap::map(fd, b.length as usize, offset as libc::off_t)
+                .map_err(|e| OpenError::os(&e, "mmap"))?;
+            self.maps.push(map);
+            self.queued.push(false);
+        }
+        Ok(rb.count)
+    }
+
     /// Queues every buffer the board owns, then streams on.
     fn start(&mut self) -> io::Result<()> {
         for i in 0..self.maps.len() {
@@ -453,7 +438,7 @@ impl Stream {
             }
         }
         let mut t = BUF_TYPE as c_int;
-        ioctl(self.fd.0, vidioc::VIDIOC_STREAMON, &mut t)?;
+        ffi::ioctl(self.fd.0, ffi::VIDIOC_STREAMON, &mut t)?;
         self.streaming = true;
         Ok(())
     }
@@ -462,7 +447,7 @@ impl Stream {
     /// call fails on a device that is gone (its queue is torn down either way).
     fn stop(&mut self) -> io::Result<()> {
         let mut t = BUF_TYPE as c_int;
-        let r = ioctl(self.fd.0, vidioc::VIDIOC_STREAMOFF, &mut t);
+        let r = ffi::ioctl(self.fd.0, ffi::VIDIOC_STREAMOFF, &mut t);
         self.streaming = false;
         self.queued.iter_mut().for_each(|q| *q = false);
         r
@@ -474,21 +459,21 @@ impl Stream {
             // Never queue a buffer the driver already holds.
             return Ok(());
         }
-        let mut b: sys::v4l2_buffer = zeroed();
+        let mut b: sys::v4l2_buffer = ffi::zeroed();
         b.index = index;
         b.type_ = BUF_TYPE;
         b.memory = MEMORY;
-        ioctl(self.fd.0, vidioc::VIDIOC_QBUF, &mut b)?;
+        ffi::ioctl(self.fd.0, ffi::VIDIOC_QBUF, &mut b)?;
         self.queued[i] = true;
         Ok(())
     }
 
     /// Dequeues a filled buffer. On error no buffer changes owner.
     fn dequeue(&mut self) -> io::Result<sys::v4l2_buffer> {
-        let mut b: sys::v4l2_buffer = zeroed();
+        let mut b: sys::v4l2_buffer = ffi::zeroed();
         b.type_ = BUF_TYPE;
         b.memory = MEMORY;
-        ioctl(self.fd.0, vidioc::VIDIOC_DQBUF, &mut b)?;
+        ffi::ioctl(self.fd.0, ffi::VIDIOC_DQBUF, &mut b)?;
         let i = b.index as usize;
         if i >= self.maps.len() {
             return Err(io::Error::from_raw_os_error(libc::EINVAL));
@@ -499,26 +484,15 @@ impl Stream {
 
     /// Waits up to `timeout` for the fd; returns `revents` (0 on timeout).
     fn poll(&self, timeout: Duration) -> io::Result<i16> {
-        let mut p = [libc::pollfd {
-            fd: self.fd.0,
-            events: libc::POLLIN | libc::POLLPRI,
-            revents: 0,
-        }];
         let ms = timeout.as_millis().min(i32::MAX as u128) as c_int;
-        // SAFETY: `p` is a valid array of one pollfd for the duration of the call.
-        let r = unsafe { libc::poll(p.as_mut_ptr(), 1, ms) };
-        if r < 0 {
-            return Err(io::Error::last_os_error());
-        }
-        Ok(if r == 0 { 0 } else { p[0].revents })
+        ffi::poll(self.fd.0, libc::POLLIN | libc::POLLPRI, ms)
     }
 
+    /// The first `bytes` bytes of buffer `index`. The board owns the buffer (it was just
+    /// dequeued and is not queued again until the borrow ends), so the driver does not write it
+    /// meanwhile.
     fn buffer(&self, index: usize, bytes: usize) -> &[u8] {
-        let m = &self.maps[index];
-        // SAFETY: `m.ptr` is a live mapping of `m.len` bytes (unmapped only in teardown,
-        // which takes `&mut self`); the board owns this buffer (it was just dequeued and is
-        // not queued again until the borrow ends), so the driver does not write it meanwhile.
-        unsafe { std::slice::from_raw_parts(m.ptr as *const u8, bytes.min(m.len)) }
+        self.maps[index].bytes(bytes)
     }
 
     /// Stream off, unmap, free the buffers; every error is collected, none is fatal.
@@ -529,18 +503,15 @@ impl Stream {
             }
         }
         for m in self.maps.drain(..) {
-            // SAFETY: `m` was returned by a successful mmap of `m.len` bytes and is unmapped
-            // exactly once here (it is removed from `maps`); no borrow of it outlives this
-            // `&mut self` call.
-            if let Err(e) = unsafe { v4l2::munmap(m.ptr, m.len) } {
+            if let Err(e) = m.unmap() {
                 log("munmap", &e);
             }
         }
         self.queued.clear();
-        let mut rb: sys::v4l2_requestbuffers = zeroed();
+        let mut rb: sys::v4l2_requestbuffers = ffi::zeroed();
         rb.type_ = BUF_TYPE;
         rb.memory = MEMORY;
-        if let Err(e) = ioctl(self.fd.0, vidioc::VIDIOC_REQBUFS, &mut rb) {
+        if let Err(e) = ffi::ioctl(self.fd.0, ffi::VIDIOC_REQBUFS, &mut rb) {
             log("reqbufs0", &e);
         }
     }
@@ -647,7 +618,7 @@ impl V4l2Source {
         if refusals != self.last_refusals {
             for r in &refusals {
                 self.telemetry.emit(&Event::FormatRefused {
-                    format: r.format.name(),
+                    format: name(r.format),
                     width: r.width,
                     height: r.height,
                     reason: r.reason,
@@ -662,7 +633,7 @@ impl V4l2Source {
                     device: &self.device_text,
                     driver: c_text(&s.driver),
                     card: c_text(&s.card),
-                    format: f.format.name(),
+                    format: name(f.format),
                     width: f.width,
                     height: f.height,
                     stride: f.stride,
@@ -922,7 +893,7 @@ mod tests {
     use super::*;
 
     fn pix(w: u32, h: u32, bpl: u32) -> sys::v4l2_pix_format {
-        let mut p: sys::v4l2_pix_format = zeroed();
+        let mut p: sys::v4l2_pix_format = ffi::zeroed();
         p.width = w;
         p.height = h;
         p.bytesperline = bpl;
@@ -940,6 +911,9 @@ mod tests {
         assert_eq!(usable_size(PixelFormat::Rgb24, &pix(333, 251, 999)), Ok((999, 999 * 251)));
         assert_eq!(usable_size(PixelFormat::Grey, &pix(333, 251, 0)), Ok((333, 333 * 251)));
         assert_eq!(usable_size(PixelFormat::Rgb24, &pix(333, 251, 998)), Err("bad size or stride"));
+        // A padded stride: the last row may stop at its last pixel (the runtime's rule).
+        assert_eq!(usable_size(PixelFormat::Grey, &pix(333, 251, 384)), Ok((384, 384 * 250 + 333)));
+        assert_eq!(usable_size(PixelFormat::Nv12, &pix(332, 250, 384)), Ok((384, 384 * 250 + 384 * 124 + 332)));
     }
 
     #[test]
