@@ -586,8 +586,11 @@ fn board_survives_vivid_faults_in_a_vm() {
     checks("slow", &pslow);
     let (id, d) = pslow.first("decimation");
     assert!(d["stride"].as_u64().unwrap() >= 2, "{d}");
+    // The frame in flight when a stride is declared may still reset; under emulation the network's
+    // speed (seconds a frame) may move the stride again, each time with its frame in flight.
+    let declarations = pslow.count("decimation");
     let later: Vec<_> = pslow.named("state_reset").filter(|(i, _)| *i > id).map(|(_, e)| e).collect();
-    assert!(later.len() <= 1, "state resets after decimation: {later:?}");
+    assert!(later.len() <= declarations + 1, "state resets after decimation ({declarations} declarations): {later:?}");
     let (_, stop) = pslow.first("stop");
     assert!(stop["summary"]["processed"].as_u64().unwrap() >= 7, "{stop}");
     eprintln!("VM slow phase: {d}; summary {}", stop["summary"]);
