@@ -43,6 +43,9 @@ impl Parallel for Sequential {
     }
 }
 
+/// One band's work for [`for_bands`]: `(y0, the band's parts of the buffers, its scratch slot)`.
+pub(crate) type BandFn<'f, T, const N: usize, R> = dyn Fn(usize, [&mut [T]; N], &mut [u8]) -> R + Sync + 'f;
+
 /// Splits `rows` rows of `width` pixels (row `k` of buffer `i` is `row_lens[i]` elements of
 /// `bufs[i]`) into at most `par.parts()` bands of at least `min_pixels` pixels each (one band
 /// when the layer has fewer), and into no more bands than `scratch` holds slots of `slot` bytes,
@@ -60,7 +63,7 @@ pub(crate) fn for_bands<'b, T: Send, const N: usize, R: Send + Copy>(
     bufs: [&'b mut [T]; N],
     scratch: &'b mut [u8],
     slot: usize,
-    f: &(dyn Fn(usize, [&mut [T]; N], &mut [u8]) -> R + Sync),
+    f: &BandFn<'_, T, N, R>,
     init: R,
     merge: impl Fn(R, R) -> R,
 ) -> R {

@@ -167,8 +167,8 @@ fn run_conv_case(rng: &mut Rng, c: &ConvCase, tiers: &[Int8Kernels], label: &str
     for t in std::iter::once(&Int8Kernels::SCALAR).chain(tiers) {
         let mut got = vec![0x55u8 as i8; n];
         let (a, b) = got.split_at_mut(r * row);
-        calls::conv2d_rows(&t, src, &g, c.transposed, &wt, Some(&packed), &params, zp_y, 0, a).unwrap();
-        calls::conv2d_rows(&t, src, &g, c.transposed, &wt, Some(&packed), &params, zp_y, r, b).unwrap();
+        calls::conv2d_rows(t, src, &g, c.transposed, &wt, Some(&packed), &params, zp_y, 0, a).unwrap();
+        calls::conv2d_rows(t, src, &g, c.transposed, &wt, Some(&packed), &params, zp_y, r, b).unwrap();
         if got != want {
             let i = got.iter().zip(&want).position(|(a, b)| a != b).unwrap();
             panic!("{label}: tier {} with packed weights (bands 0..{r}, {r}.., bad length {bad_len}) differs from scalar at element {i}; {}x{}x{} -> {:?}x{} k{} s{} p{} transposed {}", t.tier(), c.h, c.w, c.cin, c.out_hw, c.cout, c.k, c.s, c.p, c.transposed);
@@ -176,7 +176,7 @@ fn run_conv_case(rng: &mut Rng, c: &ConvCase, tiers: &[Int8Kernels], label: &str
     }
     for t in tiers {
         let mut got = vec![0x55u8 as i8; n];
-        calls::conv2d(&t, src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
+        calls::conv2d(t, src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
         if got != want {
             let i = got.iter().zip(&want).position(|(a, b)| a != b).unwrap();
             panic!(
@@ -274,7 +274,7 @@ fn lstm_tiers_match_scalar() {
         let src = QSource { data: &x, channels: cx, zero_point: zp_x };
         let run = |kern: &Int8Kernels| {
             let (mut hh, mut cc, mut gg) = (h0.clone(), c0.clone(), vec![0x5555i16; 4 * h * w * ch]);
-            let stats = calls::conv_lstm(&kern, src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
+            let stats = calls::conv_lstm(kern, src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
             (hh, cc, gg, stats)
         };
         let want = run(&Int8Kernels::SCALAR);
@@ -293,8 +293,8 @@ fn lstm_tiers_match_scalar() {
         for t in std::iter::once(&Int8Kernels::SCALAR).chain(&tiers) {
             let mut got = vec![0x5555i16; 4 * h * w * ch];
             let (a, b) = got.split_at_mut(r * w * 4 * ch);
-            calls::gate_rows(&t, src, hsrc, (h, w), k, &wt, Some(&packed), &params, 0, a).unwrap();
-            calls::gate_rows(&t, src, hsrc, (h, w), k, &wt, Some(&packed), &params, r, b).unwrap();
+            calls::gate_rows(t, src, hsrc, (h, w), k, &wt, Some(&packed), &params, 0, a).unwrap();
+            calls::gate_rows(t, src, hsrc, (h, w), k, &wt, Some(&packed), &params, r, b).unwrap();
             assert!(got == want_g, "case {case}: tier {} with packed weights differs from scalar: {h}x{w} x {cx} + h {ch}, k {k}, bands at {r}", t.tier());
         }
     }
@@ -317,7 +317,7 @@ fn disparity_tiers_match_scalar() {
         calls::disparity_head(&Int8Kernels::SCALAR, src, (h, w), k, &wt, &params, &mut want).unwrap();
         for t in &tiers {
             let mut got = vec![0x5555i16; h * w];
-            calls::disparity_head(&t, src, (h, w), k, &wt, &params, &mut got).unwrap();
+            calls::disparity_head(t, src, (h, w), k, &wt, &params, &mut got).unwrap();
             assert_eq!(got, want, "case {case}: tier {} {h}x{w}x{cin} k{k}", t.tier());
         }
     }
@@ -331,24 +331,24 @@ fn tiers_check_shapes_like_scalar() {
     let src = |d| QSource { data: d, channels: 1, zero_point: 0 };
     for t in tiers.iter().chain([&Int8Kernels::SCALAR]) {
         let mut out = [0i8; 4];
-        assert!(calls::conv2d(&t, src(&x[..3]), &g, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
-        assert!(calls::conv2d(&t, src(&x), &g, false, &[0; 9], &[0; 4], 0, &mut out).is_err());
-        assert!(calls::conv2d(&t, src(&x), &g, false, &[0; 8], &[0; 5], 0, &mut out).is_err());
-        assert!(calls::conv2d(&t, src(&x), &g, false, &[0; 9], &[0; 5], 0, &mut out[..3]).is_err());
+        assert!(calls::conv2d(t, src(&x[..3]), &g, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
+        assert!(calls::conv2d(t, src(&x), &g, false, &[0; 9], &[0; 4], 0, &mut out).is_err());
+        assert!(calls::conv2d(t, src(&x), &g, false, &[0; 8], &[0; 5], 0, &mut out).is_err());
+        assert!(calls::conv2d(t, src(&x), &g, false, &[0; 9], &[0; 5], 0, &mut out[..3]).is_err());
         let sig = ConvGeometry { act: Activation::Sigmoid, ..g };
-        assert!(calls::conv2d(&t, src(&x), &sig, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
+        assert!(calls::conv2d(t, src(&x), &sig, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
         let zero_stride = ConvGeometry { stride: 0, ..g };
-        assert!(calls::conv2d(&t, src(&x), &zero_stride, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
+        assert!(calls::conv2d(t, src(&x), &zero_stride, false, &[0; 9], &[0; 5], 0, &mut out).is_err());
         // A zero point outside int8 is not in the contract, but must give the reference's bits.
         let mut want = [0i8; 4];
         let wild = QSource { data: &x, channels: 1, zero_point: 300 };
         calls::conv2d(&Int8Kernels::SCALAR, wild, &g, false, &[1; 9], &[0, 1 << 30, -10, 0, 0], 0, &mut want).unwrap();
-        calls::conv2d(&t, wild, &g, false, &[1; 9], &[0, 1 << 30, -10, 0, 0], 0, &mut out).unwrap();
+        calls::conv2d(t, wild, &g, false, &[1; 9], &[0, 1 << 30, -10, 0, 0], 0, &mut out).unwrap();
         assert_eq!(out, want);
         let (mut hh, mut cc, mut gg) = ([0i8; 4], [0i16; 4], [0i16; 16]);
-        assert!(calls::conv_lstm(&t, src(&x), &mut hh, 0, &mut cc, 1, (2, 2), 3, &[0; 18 * 4], &[0; 30], &mut gg).is_err());
-        assert!(calls::disparity_head(&t, src(&x), (2, 2), 3, &[0; 9], &[0; 2], &mut [0; 4]).is_err());
-        assert!(calls::disparity_head(&t, src(&x), (2, 2), 3, &[0; 9], &[0; 3], &mut [0; 3]).is_err());
+        assert!(calls::conv_lstm(t, src(&x), &mut hh, 0, &mut cc, 1, (2, 2), 3, &[0; 18 * 4], &[0; 30], &mut gg).is_err());
+        assert!(calls::disparity_head(t, src(&x), (2, 2), 3, &[0; 9], &[0; 2], &mut [0; 4]).is_err());
+        assert!(calls::disparity_head(t, src(&x), (2, 2), 3, &[0; 9], &[0; 3], &mut [0; 3]).is_err());
     }
 }
 
@@ -380,7 +380,7 @@ fn output_steps_outside_the_fast_path() {
         calls::conv2d(&Int8Kernels::SCALAR, src, &g, c.transposed, &wt, &params, zp_y, &mut want).unwrap();
         for t in &tiers {
             let mut got = vec![0i8; n];
-            calls::conv2d(&t, src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
+            calls::conv2d(t, src, &g, c.transposed, &wt, &params, zp_y, &mut got).unwrap();
             assert!(got == want, "case {case}: tier {} differs from scalar", t.tier());
         }
     }
@@ -404,7 +404,7 @@ fn output_steps_outside_the_fast_path() {
         let zp_h = rng.zero_point();
         let run = |kern: &Int8Kernels| {
             let (mut hh, mut cc, mut gg) = (h0.clone(), c0.clone(), vec![0i16; 4 * h * w * ch]);
-            let stats = calls::conv_lstm(&kern, src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
+            let stats = calls::conv_lstm(kern, src, &mut hh, zp_h, &mut cc, ch, (h, w), k, &wt, &params, &mut gg).unwrap();
             (hh, cc, gg, stats)
         };
         let want = run(&Int8Kernels::SCALAR);

@@ -45,7 +45,7 @@ fn high_water(f: &mut (dyn FnMut() + Send)) -> usize {
         // SAFETY: `arg` is the `&mut &mut dyn FnMut` passed to `pthread_create` below, which stays
         // alive until `pthread_join` returns.
         let f = unsafe { &mut *(arg as *mut &mut (dyn FnMut() + Send)) };
-        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f())).is_ok();
+        let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).is_ok();
         ok as usize as *mut c_void
     }
 
