@@ -6,8 +6,6 @@
 //! are started by [`app::run`]. Every `unsafe` block (ioctls, mappings, `poll`, signal
 //! dispositions) is in [`sys`]; the rest of the crate denies unsafe code.
 
-#![warn(missing_docs)]
-#![deny(unsafe_code)]
 
 pub mod app;
 pub mod capture;

@@ -18,8 +18,6 @@
 //!
 //! Layouts are `[H, W, C]`; units: disparity in 1/mm, rotations in radians, translations in mm.
 #![no_std]
-#![deny(unsafe_code)]
-#![warn(missing_docs)]
 #[cfg(feature = "std")]
 extern crate std;
 

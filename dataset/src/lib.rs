@@ -24,7 +24,6 @@
 //! is a [`DatasetError`] that names the file (and the line) at fault.
 
 #![forbid(unsafe_code)]
-#![warn(missing_docs)]
 
 pub mod dsn_sim;
 mod error;

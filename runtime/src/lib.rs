@@ -42,8 +42,6 @@
 //! - Errors are [`RuntimeError`]; no call panics on any input, and a refused frame leaves every
 //!   piece of state as it was.
 #![no_std]
-#![deny(unsafe_code)]
-#![deny(missing_docs)]
 #[cfg(feature = "std")]
 extern crate std;
 

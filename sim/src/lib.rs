@@ -13,7 +13,6 @@
 //! output path uses IEEE arithmetic and the pure-Rust `libm` crate only.
 
 #![forbid(unsafe_code)]
-#![warn(missing_docs)]
 
 mod config;
 mod contact;

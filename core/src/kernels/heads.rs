@@ -24,22 +24,6 @@ pub fn disparity_head<T: FloatElem>(
     conv2d_with(&[Source { data: x, channels: cin }], &g, weights, bias, n, |i, v| out[i] = T::narrow(T::sigmoid(v) * a + b))
 }
 
-/// [`disparity_head`] on f32 tensors (the float reference).
-#[allow(clippy::too_many_arguments)]
-pub fn disparity_head_f32(
-    x: &[f32],
-    cin: usize,
-    hw: (usize, usize),
-    kernel: usize,
-    weights: &[f32],
-    bias: &[f32],
-    a: f32,
-    b: f32,
-    out: &mut [f32],
-) -> Result<(), ShapeError> {
-    disparity_head(x, cin, hw, kernel, weights, bias, a, b, out)
-}
-
 /// Pose head: a 1x1 conv to 6 channels (`[1, 1, Cin, 6]` weights, `[6]` bias), the mean over all
 /// pixels (summed in raster order), times `scale`. Output: rx, ry, rz (rad), tx, ty, tz (mm).
 /// Everything in f32: per pixel `acc = bias + sum_ci x * w`, `sum += acc` in raster order, then
@@ -64,9 +48,4 @@ pub fn pose_head<T: FloatElem>(x: &[T], cin: usize, pixels: usize, weights: &[T]
         out[k] = T::narrow(sum[k] / pixels as f32 * scale[k]);
     }
     Ok(())
-}
-
-/// [`pose_head`] on f32 tensors (the float reference).
-pub fn pose_head_f32(x: &[f32], cin: usize, pixels: usize, weights: &[f32], bias: &[f32], scale: &[f32; 6], out: &mut [f32]) -> Result<(), ShapeError> {
-    pose_head(x, cin, pixels, weights, bias, scale, out)
 }

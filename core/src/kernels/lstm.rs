@@ -56,23 +56,6 @@ pub fn conv_lstm_with<T: FloatElem>(
     lstm_update(gates, h, c, channels)
 }
 
-/// [`conv_lstm`] on f32 tensors (the float reference).
-#[allow(clippy::too_many_arguments)]
-pub fn conv_lstm_f32(
-    x: &[f32],
-    cx: usize,
-    h: &mut [f32],
-    c: &mut [f32],
-    channels: usize,
-    hw: (usize, usize),
-    kernel: usize,
-    weights: &[f32],
-    bias: &[f32],
-    gates: &mut [f32],
-) -> Result<(), ShapeError> {
-    conv_lstm(x, cx, h, c, channels, hw, kernel, weights, bias, gates)
-}
-
 /// The elementwise half of the cell: reads `gates` `[P, 4C]`, updates `h` and `c` `[P, C]` in place.
 /// In f32 with the transcendentals of `T`: `cn = c * sigmoid(f) + sigmoid(i) * tanh(j)` (two products,
 /// then their sum), `h = tanh(cn) * sigmoid(o)` from the unrounded `cn`; `c` and `h` are then stored
@@ -93,11 +76,6 @@ pub fn lstm_update<T: FloatElem>(gates: &[T], h: &mut [T], c: &mut [T], channels
     Ok(())
 }
 
-/// [`lstm_update`] on f32 tensors (the float reference).
-pub fn lstm_update_f32(gates: &[f32], h: &mut [f32], c: &mut [f32], channels: usize) -> Result<(), ShapeError> {
-    lstm_update(gates, h, c, channels)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -108,7 +86,7 @@ mod tests {
         let gates = [0.0, 0.5, 2.0, -1.0];
         let mut h = [0.9];
         let mut c = [0.3];
-        lstm_update_f32(&gates, &mut h, &mut c, 1).unwrap();
+        lstm_update(&gates, &mut h, &mut c, 1).unwrap();
         let s = |v: f64| 1.0 / (1.0 + (-v).exp());
         let cn = 0.3 * s(2.0) + s(0.0) * 0.5f64.tanh();
         assert!((c[0] as f64 - cn).abs() < 1e-6);

@@ -2,6 +2,7 @@
 //! `board/tests/no_alloc.rs`): it forwards every call to the system allocator and counts the
 //! allocations and reallocations of every thread. Included with `#[path]` only by those test
 //! binaries, so no other test runs under it.
+#![allow(unsafe_code)] // a global allocator is an `unsafe` trait; every block below says why it holds
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering::SeqCst};

@@ -12,6 +12,8 @@
 
 pub mod float;
 pub mod int8;
+/// Throughput probes for the benchmarks (feature `probes`; not part of the inference core).
+#[cfg(feature = "probes")]
 pub mod peak;
 
 use core::sync::atomic::{AtomicU8, Ordering};

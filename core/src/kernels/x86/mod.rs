@@ -14,6 +14,8 @@
 pub mod amx;
 pub mod float;
 pub mod int8;
+/// Throughput probes for the benchmarks (feature `probes`; not part of the inference core).
+#[cfg(feature = "probes")]
 pub mod peak;
 
 use core::arch::x86_64::{CpuidResult, __cpuid, __cpuid_count};
