@@ -67,8 +67,9 @@ pub struct IrLayer {
     pub weights: Option<IrWeights>,
 }
 
-/// A whole model in IR form.
-#[derive(Clone, Debug)]
+/// A whole model in IR form. `Default` is the empty graph (no tensors, every index 0, zero
+/// affines and intrinsics, timing not stated), to be filled by a builder.
+#[derive(Clone, Debug, Default)]
 pub struct Graph {
     /// Activation and state tensors.
     pub tensors: Vec<IrTensor>,

@@ -22,19 +22,7 @@ fn weights(seed: &mut u32, kernel: usize, cin: usize, cout: usize) -> IrWeights 
 /// conv -> disparity head, and a pose head on the cell's h.
 pub fn micro_graph() -> Graph {
     let mut s = 0x1234_5678u32;
-    let mut g = Graph {
-        tensors: vec![],
-        layers: vec![],
-        input: 0,
-        disparity: 0,
-        pose: 0,
-        states: vec![],
-        disp_ab: (0.3, 0.005),
-        pose_scale: [0.01, 0.01, 0.01, 1.0, 1.0, 1.0],
-        intrinsics: [8.0, 8.0, 3.5, 3.5],
-        frame_interval_us: 0,
-        max_stride: 0,
-    };
+    let mut g = Graph { disp_ab: (0.3, 0.005), pose_scale: [0.01, 0.01, 0.01, 1.0, 1.0, 1.0], intrinsics: [8.0, 8.0, 3.5, 3.5], ..Graph::default() };
     let h0 = g.add_tensor("lstm0_h", [4, 4, 4], TensorRole::State);
     let c0 = g.add_tensor("lstm0_c", [4, 4, 4], TensorRole::State);
     g.states = vec![h0, c0];

@@ -275,7 +275,7 @@ impl RuntimeProcessor {
         let mut cfg = Config::new(camera, w, h);
         cfg.policy = self.policy;
         // One kernel scratch in the arena per band the pool runs at once.
-        cfg.parts = self.pool.as_ref().map_or(1, |p| p.parts());
+        cfg.parts = self.threads();
         if let Some(f) = self.fov {
             cfg.fov = f;
         }

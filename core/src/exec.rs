@@ -370,6 +370,7 @@ impl<'m, 'a> Executor<'m, 'a> {
             cast(model.weight_bytes(&d).ok_or(ExecError::Internal("weights"))?)
         };
         let packed = if l.packed != NO_TENSOR { Some(weights(l.packed)?) } else { None };
+        let min_band = if packed.is_some() { MIN_BAND_PIXELS_PACKED } else { MIN_BAND_PIXELS };
         let slot = MAX_SCRATCH_BYTES;
         let kbase = model.kernel_scratch_base().min(self.arena.len());
         match l.op {
@@ -389,9 +390,8 @@ impl<'m, 'a> Executor<'m, 'a> {
                             return Err(ExecError::Internal("conv output size"));
                         }
                         let layer = ConvLayer { src, geometry: g, transposed: l.op == Op::ConvTranspose, weights: wt, packed, params, zp_out: y.zero_point };
-                        let min = if packed.is_some() { MIN_BAND_PIXELS_PACKED } else { MIN_BAND_PIXELS };
                         let f = |y0: usize, [band]: [&mut [i8]; 1], s: &mut [u8]| (kern.conv_rows)(&layer, y0, band, s);
-                        for_bands(par, ho, wo, min, [wo * cout], [out], scratch, slot, &f, Ok(()), Result::and)?
+                        for_bands(par, ho, wo, min_band, [wo * cout], [out], scratch, slot, &f, Ok(()), Result::and)?
                     }
                     Op::DisparityHead => {
                         let out = cast_mut::<i16>(yb)?;
@@ -437,9 +437,8 @@ impl<'m, 'a> Executor<'m, 'a> {
                     return Err(ExecError::Internal("ConvLSTM sizes"));
                 }
                 let layer = GateLayer { x: xsrc, h: QSource { data: &*hm, channels: ch, zero_point: hs.zero_point }, hw: (h, w), kernel, weights: wt, packed, params };
-                let min = if packed.is_some() { MIN_BAND_PIXELS_PACKED } else { MIN_BAND_PIXELS };
                 let f = |y0: usize, [band]: [&mut [i16]; 1], s: &mut [u8]| (kern.gate_rows)(&layer, y0, band, s);
-                for_bands(par, h, w, min, [w * 4 * ch], [&mut *gm], scratch, slot, &f, Ok(()), Result::and)?;
+                for_bands(par, h, w, min_band, [w * 4 * ch], [&mut *gm], scratch, slot, &f, Ok(()), Result::and)?;
                 let stats = int8::lstm_finish(gm, hm, hs.zero_point, cm, ch, params)?;
                 self.cell_saturations += stats.cell_saturations as u64;
             }

@@ -71,9 +71,8 @@ pub(crate) fn for_bands<'b, T: Send, const N: usize, R: Send + Copy>(
     let slots = scratch.len().checked_div(slot).unwrap_or(MAX_PARTS).max(1);
     let parts = par.parts().clamp(1, MAX_PARTS).min(rows.max(1)).min(by_size).min(slots);
     if parts <= 1 {
-        let n = if slot == 0 { 0 } else { slot.min(scratch.len()) };
-        let one = if scratch.len() < slot { scratch } else { &mut scratch[..n] };
-        return f(0, bufs, one);
+        let n = slot.min(scratch.len());
+        return f(0, bufs, &mut scratch[..n]);
     }
     let per = rows.div_ceil(parts);
     let mut rest: [&'b mut [T]; N] = bufs;

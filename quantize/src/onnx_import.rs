@@ -532,19 +532,8 @@ pub fn import(path: &Path, intrinsics: Option<[f32; 4]>) -> Result<Graph, Import
     let Some([1, 3, h, w]) = nchw(image) else {
         return Err(ImportError::Interface(format!("input '{}' must be [1, 3, H, W] with fixed sizes", image.name)));
     };
-    let mut g = Graph {
-        tensors: vec![],
-        layers: vec![],
-        input: 0,
-        disparity: usize::MAX,
-        pose: usize::MAX,
-        states: vec![],
-        disp_ab: (0.0, 0.0),
-        pose_scale: [0.0; 6],
-        intrinsics: [0.0; 4],
-        frame_interval_us: 0,
-        max_stride: 0,
-    };
+    // usize::MAX: not found yet (checked once the graph is read).
+    let mut g = Graph { disparity: usize::MAX, pose: usize::MAX, ..Graph::default() };
     let mut values = HashMap::new();
     g.input = g.add_tensor(&image.name, [h, w, 3], TensorRole::Input);
     values.insert(image.name.clone(), g.input);

@@ -28,6 +28,9 @@ pub enum PixelFormat {
 }
 
 impl PixelFormat {
+    /// Every format, in declaration order.
+    pub const ALL: [PixelFormat; 6] = [PixelFormat::Yuyv, PixelFormat::Uyvy, PixelFormat::Nv12, PixelFormat::Rgb24, PixelFormat::Bgr24, PixelFormat::Grey];
+
     /// Bytes per pixel in the first (or only) plane's rows: 2 for YUYV/UYVY, 1 for NV12's Y plane
     /// and GREY, 3 for RGB24/BGR24.
     pub const fn bytes_per_pixel(self) -> usize {

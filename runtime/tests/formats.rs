@@ -113,14 +113,7 @@ fn plain(format: PixelFormat, data: &[u8], stride: usize, x: usize, y: usize) ->
     }
 }
 
-const ALL: [PixelFormat; 6] = [
-    PixelFormat::Yuyv,
-    PixelFormat::Uyvy,
-    PixelFormat::Nv12,
-    PixelFormat::Rgb24,
-    PixelFormat::Bgr24,
-    PixelFormat::Grey,
-];
+const ALL: [PixelFormat; 6] = PixelFormat::ALL;
 
 #[test]
 fn every_format_matches_the_plain_conversion() {

@@ -7,14 +7,7 @@ use dsn_blob::Rng;
 use dsn_core::{as_bytes_mut, Model};
 use dsn_runtime::{Config, FovConfig, Frame, Intrinsics, Pipeline, PixelFormat, RuntimeError};
 
-const FORMATS: [PixelFormat; 6] = [
-    PixelFormat::Yuyv,
-    PixelFormat::Uyvy,
-    PixelFormat::Nv12,
-    PixelFormat::Rgb24,
-    PixelFormat::Bgr24,
-    PixelFormat::Grey,
-];
+const FORMATS: [PixelFormat; 6] = PixelFormat::ALL;
 
 #[test]
 fn random_frames_never_panic_and_never_change_state_when_refused() {

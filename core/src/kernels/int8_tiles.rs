@@ -15,6 +15,7 @@
 
 use crate::kernels::conv::ConvGeometry;
 use crate::kernels::int8::{self, ConvLayer, DisparityLayer, GateLayer, QSource, CONV_PARAMS, LSTM_PARAMS};
+use crate::kernels::packed::PackShape;
 use crate::kernels::{ensure, ShapeError};
 use crate::layer::Activation;
 
@@ -602,6 +603,15 @@ pub(crate) struct LayerShape<'a> {
     pub(crate) transposed: bool,
     /// Elements of the band's output.
     pub(crate) out_len: usize,
+}
+
+impl LayerShape<'_> {
+    /// The shape the blob's packed weights of this layer have ([`PackShape::new`] of its kernel,
+    /// output channels and sources), or `None` for a layer no packing describes.
+    pub(crate) fn pack_shape(&self) -> Option<PackShape> {
+        let channels: [usize; 2] = core::array::from_fn(|i| self.srcs.get(i).map_or(0, |x| x.channels));
+        PackShape::new(self.kernel, self.cout, &channels[..self.srcs.len().min(2)])
+    }
 }
 
 /// A band of one layer that the driver computes, pass by pass, with any micro-kernel.

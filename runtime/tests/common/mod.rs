@@ -82,19 +82,7 @@ impl TinyNet {
     pub fn graph(&self) -> Graph {
         let (h, w, c) = (self.height as usize, self.width as usize, self.channels as usize);
         let i = &self.intrinsics;
-        let mut g = Graph {
-            tensors: vec![],
-            layers: vec![],
-            input: 0,
-            disparity: 0,
-            pose: 0,
-            states: vec![],
-            disp_ab: (self.disp_a, self.disp_bias),
-            pose_scale: self.pose_scale,
-            intrinsics: [i.fx, i.fy, i.cx, i.cy],
-            frame_interval_us: 0,
-            max_stride: 0,
-        };
+        let mut g = Graph { disp_ab: (self.disp_a, self.disp_bias), pose_scale: self.pose_scale, intrinsics: [i.fx, i.fy, i.cx, i.cy], ..Graph::default() };
         g.input = g.add_tensor("image", [h, w, 3], TensorRole::Input);
         let state_h = g.add_tensor("lstm0_h", [h, w, c], TensorRole::State);
         let state_c = g.add_tensor("lstm0_c", [h, w, c], TensorRole::State);

@@ -160,10 +160,9 @@ struct Packed<'a> {
 }
 
 impl<'a> Packed<'a> {
-    /// `data` as the packed weights of a layer with `kernel`, `cout` and sources of `channels`;
-    /// `None` when the length does not match (the plain weights are used).
-    fn new(kernel: usize, cout: usize, channels: &[usize], data: &'a [i8]) -> Option<Packed<'a>> {
-        let shape = PackShape::new(kernel, cout, channels)?;
+    /// `data` as the packed weights of a layer of `shape`; `None` when the length does not match
+    /// (the plain weights are used).
+    fn new(shape: PackShape, data: &'a [i8]) -> Option<Packed<'a>> {
         (shape.bytes() == Some(data.len())).then_some(Packed { shape, data })
     }
 
@@ -255,8 +254,7 @@ impl Engine for Dot {
     }
     /// One pass of [`Sdot`], on the blob's packed weights when they match the layer.
     fn run(self, layer: &LayerShape<'_>, _weights: &[i8], packed: Option<&[i8]>, scratch: &mut [u8], band: &mut impl Band) -> Result<bool, ShapeError> {
-        let channels: [usize; 2] = core::array::from_fn(|i| layer.srcs.get(i).map_or(0, |x| x.channels));
-        let packed = packed.and_then(|p| Packed::new(layer.kernel, layer.cout, &channels[..layer.srcs.len().min(2)], p));
+        let packed = packed.zip(layer.pack_shape()).and_then(|(p, shape)| Packed::new(shape, p));
         band.pass(Sdot { _d: self, packed }, scratch)
     }
 }

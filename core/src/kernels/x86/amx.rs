@@ -443,18 +443,15 @@ impl Micro for Amx<'_> {
 #[allow(clippy::too_many_arguments)]
 fn passes(
     cpu: AmxCpu,
-    kernel: usize,
-    cout: usize,
-    srcs: &[QSource<'_>],
+    layer: &LayerShape<'_>,
     rows: bool,
     weights: &[i8],
     packed: Option<&[i8]>,
     cache: &mut [u8],
     mut pass: impl FnMut(Amx<'_>) -> Result<bool, ShapeError>,
 ) -> Result<bool, ShapeError> {
-    let channels: [usize; 2] = core::array::from_fn(|i| srcs.get(i).map_or(0, |x| x.channels));
-    let shape = packed.and_then(|_| PackShape::new(kernel, cout, &channels[..srcs.len().min(2)]));
-    if let (Some(p), Some(shape)) = (packed, shape) {
+    let (kernel, cout, srcs) = (layer.kernel, layer.cout, layer.srcs);
+    if let (Some(p), Some(shape)) = (packed, packed.and_then(|_| layer.pack_shape())) {
         let mut pack = Pack::new(kernel, cout, srcs, false);
         let per_pass = shape.pass_channels();
         let bytes: &[u8] = bytemuck::cast_slice(p);
@@ -475,9 +472,6 @@ fn passes(
     let mut pack = Pack::new(kernel, cout, srcs, rows);
     let per_pass = 16 * pack.blocks_per_pass();
     if per_pass == 0 || cout == 0 {
-        return Ok(false);
-    }
-    if cache.len() < CACHE_BYTES {
         return Ok(false);
     }
     cache.fill(0);
@@ -522,7 +516,7 @@ impl Engine for AmxCpu {
         let small_transposed = layer.transposed && class_pixels < MIN_CLASS_PIXELS;
         if wide && !small_transposed && scratch.len() >= SCRATCH_BYTES {
             let (cache, rest) = scratch.split_at_mut(CACHE_BYTES);
-            if passes(self, layer.kernel, layer.cout, layer.srcs, rows, weights, packed, cache, |m| band.pass(m, rest))? {
+            if passes(self, layer, rows, weights, packed, cache, |m| band.pass(m, rest))? {
                 return Ok(true);
             }
         }

@@ -551,8 +551,7 @@ impl Engine for Vnni {
     /// channels; otherwise (or when a packed pass finds the layer outside the driver's limits) one
     /// pass over the plain weights.
     fn run(self, layer: &LayerShape<'_>, _weights: &[i8], packed: Option<&[i8]>, scratch: &mut [u8], band: &mut impl Band) -> Result<bool, ShapeError> {
-        let channels: [usize; 2] = core::array::from_fn(|i| layer.srcs.get(i).map_or(0, |x| x.channels));
-        if let (Some(p), Some(shape)) = (packed, PackShape::new(layer.kernel, layer.cout, &channels[..layer.srcs.len().min(2)])) {
+        if let (Some(p), Some(shape)) = (packed, layer.pack_shape()) {
             if packed_passes(self, &shape, p, |m| band.pass(m, scratch))? {
                 return Ok(true);
             }
