@@ -285,72 +285,93 @@ pub(crate) fn tap_index(transposed: bool, o: usize, kk: usize, s: usize, p: usiz
     }
 }
 
-/// Computes the per-source sums of an int8 conv (`transposed` false) or gathered transposed conv
-/// over `srcs` (at most 2) for the band of output rows `y0 .. y0 + out_len / (Wo * Cout)` and calls
-/// `emit(obase, co0, nco, sums_0, sums_1)` for every output pixel of the band and block of channels,
-/// `obase = ((oy - y0) * Wo + ox) * Cout`, `sums_s[c]` the exact sum of source `s`
-/// for channel `co0 + c` (as the reference defines it, without bias). Returns `Ok(false)`, having
-/// emitted nothing, when the layer is outside this engine's limits (the caller then runs the
-/// reference).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn conv_sums<M: Micro>(
-    m: M,
-    srcs: &[QSource<'_>],
-    g: &ConvGeometry,
+/// The quantities of one [`conv_sums`] call that do not change from row to row.
+struct Plan {
+    /// Channels of all sources together (the weight tensor's `Cin`).
+    cin_total: usize,
+    /// Output rows of the band.
+    rows: usize,
+    /// Input height and width, output width.
+    h: usize,
+    w: usize,
+    wo: usize,
+    /// Kernel size, stride, padding and output channels.
+    k: usize,
+    s: usize,
+    p: usize,
+    cout: usize,
     transposed: bool,
-    weights: &[i8],
-    y0: usize,
-    out_len: usize,
-    work: &mut Work<'_>,
-    mut emit: impl FnMut(usize, usize, usize, &[i32; CO_BLOCK], &[i32; CO_BLOCK]),
-) -> Result<bool, ShapeError> {
-    let (cin_total, rows) = int8::check_rows(srcs, g, weights, y0, out_len)?;
-    let (h, w) = g.in_hw;
-    let wo = g.out_hw.1;
-    let (k, s, p, cout) = (g.kernel, g.stride, g.pad, g.cout);
-    let nsrc = srcs.len();
-    if nsrc == 0 || out_len == 0 || k > 7 || srcs.iter().any(|x| x.channels == 0 || !(-128..=127).contains(&x.zero_point)) {
-        return Ok(false);
-    }
-    // Exact i32 sums: |x'| <= 128 and |w| <= 128 (the contract's weights are within 127; any i8 is
-    // covered), so the reference's sum of a source is below 128 * 128 * K * K * Cin_source.
-    if srcs.iter().any(|x| 128u64 * 128 * (k * k) as u64 * x.channels as u64 >= 1 << 31) {
-        return Ok(false);
-    }
-    let (co_lo, co_hi) = m.co_range(cout);
-    let co_hi = co_hi.min(cout);
-    let co_lo = co_lo.min(co_hi);
-    let ncls = if transposed { s } else { 1 };
-    if nsrc * ncls * ncls * cout > MAX_EXTRA {
-        return Ok(false);
-    }
-    let Work { raw, ext, ts, sums } = work;
-    let Ok(buf) = bytemuck::try_cast_slice_mut::<u8, M::E>(raw) else { return Ok(false) };
-    let cap = buf.len().saturating_sub(M::SLACK);
-    let cpad: [usize; 2] = core::array::from_fn(|i| srcs.get(i).map_or(0, |x| x.channels.div_ceil(M::GROUP) * M::GROUP));
-    let cpad_sum = cpad[0] + cpad[1];
-    // Pixel step in the buffer's columns and the span of columns one pixel's taps read.
-    let cstep = if transposed { 1 } else { s };
-    let span = if transposed { (k - 1) / s + 1 } else { k };
-    let rows_max = if transposed { (k - 1) / s + 1 } else { k };
-    if rows_max * span * cpad_sum > cap {
-        return Ok(false);
+    /// The pass's output channels `co_lo .. co_hi`.
+    co_lo: usize,
+    co_hi: usize,
+    /// Parity classes per axis: the stride for a transposed conv, else 1.
+    ncls: usize,
+    /// Buffer elements a window may fill (the buffer less the micro-kernel's slack).
+    cap: usize,
+    /// Each source's channels padded to a whole group, and their sum.
+    cpad: [usize; 2],
+    cpad_sum: usize,
+    /// Buffer columns from one output pixel of a strip to the next.
+    cstep: usize,
+}
+
+impl Plan {
+    /// The plan of a band, `Ok(None)` when the layer is outside the engine's limits, `Err` when
+    /// the tensors do not fit the geometry.
+    #[allow(clippy::too_many_arguments)]
+    fn new<M: Micro>(m: M, srcs: &[QSource<'_>], g: &ConvGeometry, transposed: bool, weights: &[i8], y0: usize, out_len: usize, buf_len: usize) -> Result<Option<Plan>, ShapeError> {
+        let (cin_total, rows) = int8::check_rows(srcs, g, weights, y0, out_len)?;
+        let (k, s, cout) = (g.kernel, g.stride, g.cout);
+        let nsrc = srcs.len();
+        if nsrc == 0 || out_len == 0 || k > 7 || srcs.iter().any(|x| x.channels == 0 || !(-128..=127).contains(&x.zero_point)) {
+            return Ok(None);
+        }
+        // Exact i32 sums: |x'| <= 128 and |w| <= 128 (the contract's weights are within 127; any
+        // i8 is covered), so the reference's sum of a source is below 128 * 128 * K * K * Cin_source.
+        if srcs.iter().any(|x| 128u64 * 128 * (k * k) as u64 * x.channels as u64 >= 1 << 31) {
+            return Ok(None);
+        }
+        let (co_lo, co_hi) = m.co_range(cout);
+        let co_hi = co_hi.min(cout);
+        let co_lo = co_lo.min(co_hi);
+        let ncls = if transposed { s } else { 1 };
+        if nsrc * ncls * ncls * cout > MAX_EXTRA || cout > MAX_TS {
+            return Ok(None);
+        }
+        let cap = buf_len.saturating_sub(M::SLACK);
+        let cpad: [usize; 2] = core::array::from_fn(|i| srcs.get(i).map_or(0, |x| x.channels.div_ceil(M::GROUP) * M::GROUP));
+        let cpad_sum = cpad[0] + cpad[1];
+        // The most kernel rows and the span of columns one pixel's taps read.
+        let rows_max = if transposed { (k - 1) / s + 1 } else { k };
+        let span = rows_max;
+        if rows_max * span * cpad_sum > cap {
+            return Ok(None);
+        }
+        let cstep = if transposed { 1 } else { s };
+        let (h, w) = g.in_hw;
+        Ok(Some(Plan { cin_total, rows, h, w, wo: g.out_hw.1, k, s, p: g.pad, cout, transposed, co_lo, co_hi, ncls, cap, cpad, cpad_sum, cstep }))
     }
 
-    // Per source, class (cy, cx) and channel: OFFSET * -(sum w over the listed taps) + zp * (sum w
-    // over the others), the part of the reference's sum the tiles do not compute.
-    // Each tap's column sums `ts[co] = sum_ci w[tap, ci, co]` once, then added into every class with
-    // that class's coefficient.
-    if cout > MAX_TS {
-        return Ok(false);
+    /// Index into the constant table of source `si`, class `(cy, cx)`, channel 0.
+    fn ext_index(&self, si: usize, cy: usize, cx: usize) -> usize {
+        ((si * self.ncls + cy) * self.ncls + cx) * self.cout
     }
-    ext[..nsrc * ncls * ncls * cout].fill(0);
+}
+
+/// Writes, per source, class `(cy, cx)` and pass channel, the part of the reference's sum the tiles
+/// do not compute: `OFFSET * -(sum w over the listed taps) + zp * (sum w over the others)`. Each
+/// tap's column sums `ts[co] = sum_ci w[tap, ci, co]` are formed once and added into every class
+/// with that class's coefficient.
+fn class_constants<M: Micro>(m: M, srcs: &[QSource<'_>], pl: &Plan, weights: &[i8], ext: &mut [i32], ts: &mut [i32]) {
+    let (k, s, p, cout, ncls) = (pl.k, pl.s, pl.p, pl.cout, pl.ncls);
+    let (co_lo, co_hi) = (pl.co_lo, pl.co_hi);
+    ext[..srcs.len() * ncls * ncls * cout].fill(0);
     let mut ci_off = 0;
     for (si, x) in srcs.iter().enumerate() {
         for ky in 0..k {
             for kx in 0..k {
                 let coef = |cy: usize, cx: usize| {
-                    let listed = tap_index(transposed, cy, ky, s, p).is_some() && tap_index(transposed, cx, kx, s, p).is_some();
+                    let listed = tap_index(pl.transposed, cy, ky, s, p).is_some() && tap_index(pl.transposed, cx, kx, s, p).is_some();
                     if listed { -(M::OFFSET as i32) } else { x.zero_point }
                 };
                 if (0..ncls).all(|cy| (0..ncls).all(|cx| coef(cy, cx) == 0)) {
@@ -360,7 +381,7 @@ pub(crate) fn conv_sums<M: Micro>(
                 let ts = &mut ts[co_lo..co_hi];
                 if !m.tap_sums(si, ky * k + kx, ts) {
                     ts.fill(0);
-                    let row0 = (ky * k + kx) * cin_total + ci_off;
+                    let row0 = (ky * k + kx) * pl.cin_total + ci_off;
                     for r in weights[row0 * cout..(row0 + x.channels) * cout].chunks_exact(cout) {
                         for (a, &wv) in ts.iter_mut().zip(&r[co_lo..co_hi]) {
                             *a += wv as i32; // |sum| <= 128 * Cin: no overflow
@@ -373,7 +394,7 @@ pub(crate) fn conv_sums<M: Micro>(
                         if coef == 0 {
                             continue;
                         }
-                        let e = &mut ext[((si * ncls + cy) * ncls + cx) * cout + co_lo..][..co_hi - co_lo];
+                        let e = &mut ext[pl.ext_index(si, cy, cx) + co_lo..][..co_hi - co_lo];
                         for (a, &t) in e.iter_mut().zip(ts.iter()) {
                             *a = a.wrapping_add(coef.wrapping_mul(t));
                         }
@@ -383,147 +404,241 @@ pub(crate) fn conv_sums<M: Micro>(
         }
         ci_off += x.channels;
     }
+}
+
+/// The listed kernel rows of output row `oy` and the input row each reads (`None`: outside the
+/// input), and how many there are.
+fn row_taps(pl: &Plan, oy: usize) -> ([(usize, Option<usize>); 7], usize) {
+    let mut kys = [(0usize, None::<usize>); 7];
+    let mut nky = 0;
+    for ky in 0..pl.k {
+        if let Some(iy) = tap_index(pl.transposed, oy, ky, pl.s, pl.p) {
+            kys[nky] = (ky, usize::try_from(iy).ok().filter(|&v| v < pl.h));
+            nky += 1;
+        }
+    }
+    (kys, nky)
+}
+
+/// The listed kernel columns of column class `cx` and the input column each reads for the class's
+/// first pixel (pixel j adds `j * cstep`), and how many there are.
+fn column_taps(pl: &Plan, cx: usize) -> ([(usize, isize); 7], usize) {
+    let mut kxs = [(0usize, 0isize); 7];
+    let mut nkx = 0;
+    for kx in 0..pl.k {
+        if let Some(ix) = tap_index(pl.transposed, cx, kx, pl.s, pl.p) {
+            kxs[nkx] = (kx, ix);
+            nkx += 1;
+        }
+    }
+    (kxs, nkx)
+}
+
+/// One strip of output pixels of one row and class: the taps it reads and where its window lies.
+struct Strip<'t> {
+    /// Listed kernel rows with their input rows.
+    kys: &'t [(usize, Option<usize>)],
+    /// Listed kernel columns with the input column of the class's first pixel.
+    kxs: &'t [(usize, isize)],
+    /// The leftmost input column any tap of the class reads at its first pixel.
+    ix_min: isize,
+    /// Buffer columns of the window and the input column of buffer column 0.
+    ncols: usize,
+    col0: isize,
+}
+
+/// Fills the window of every source for strip `st`, laid out `[source][row][column][cpad]` (the
+/// encoded input inside it, the encoded zero point outside, zeros in the padding channels), and
+/// writes each source's taps: (weight row of its channel 0, buffer offset of the strip's first
+/// pixel). Returns the number of taps per source.
+fn fill_window<M: Micro>(srcs: &[QSource<'_>], pl: &Plan, st: &Strip<'_>, buf: &mut [M::E], taps: &mut [[(usize, usize); MAX_TAPS]; 2]) -> [usize; 2] {
+    let (ncols, col0, w) = (st.ncols, st.col0, pl.w);
+    let (nky, nkx) = (st.kys.len(), st.kxs.len());
+    let mut base = 0;
+    let mut ntaps = [0usize; 2];
+    let mut ci_off = 0;
+    for (si, x) in srcs.iter().enumerate() {
+        let cp = pl.cpad[si];
+        let zp = M::enc(x.zero_point as i8); // in range: checked by the plan
+        let ch = x.channels;
+        for (r, &(ky, iy)) in st.kys.iter().enumerate() {
+            let row = &mut buf[base + r * ncols * cp..][..ncols * cp];
+            // Buffer columns inside the input: [c_lo, c_hi).
+            let c_lo = (-col0).clamp(0, ncols as isize) as usize;
+            let c_hi = (w as isize - col0).clamp(c_lo as isize, ncols as isize) as usize;
+            let (c_lo, c_hi) = if iy.is_some() { (c_lo, c_hi) } else { (0, 0) };
+            if cp != ch {
+                row.fill(M::E::default()); // the padding channels, once per row
+            }
+            for (c, dst) in row.chunks_exact_mut(cp).enumerate() {
+                if c < c_lo || c >= c_hi {
+                    for d in &mut dst[..ch] {
+                        *d = zp;
+                    }
+                }
+            }
+            if let (Some(iy), true) = (iy, c_hi > c_lo) {
+                let ix0 = (col0 + c_lo as isize) as usize;
+                let src = &x.data[(iy * w + ix0) * ch..(iy * w + ix0 + (c_hi - c_lo)) * ch];
+                let dst = &mut row[c_lo * cp..c_hi * cp];
+                if cp == ch {
+                    for (d, &v) in dst.iter_mut().zip(src) {
+                        *d = M::enc(v);
+                    }
+                } else {
+                    for (d, px) in dst.chunks_exact_mut(cp).zip(src.chunks_exact(ch)) {
+                        for (d, &v) in d.iter_mut().zip(px) {
+                            *d = M::enc(v);
+                        }
+                    }
+                }
+            }
+            for (t, &(kx, ix0)) in st.kxs.iter().enumerate() {
+                let col = (ix0 - st.ix_min) as usize;
+                taps[si][r * nkx + t] = ((ky * pl.k + kx) * pl.cin_total + ci_off, base + (r * ncols + col) * cp);
+            }
+        }
+        ntaps[si] = nky * nkx;
+        base += nky * ncols * cp;
+        ci_off += x.channels;
+    }
+    ntaps
+}
+
+/// Where a strip's tiles go: output row `oy` (band row `oy - y0`), class `(cy, cx)` and the strip's
+/// first pixel `j0` within the class, with `nj` pixels.
+struct StripOut {
+    oy: usize,
+    y0: usize,
+    cy: usize,
+    cx: usize,
+    j0: usize,
+    nj: usize,
+    /// Output columns from one pixel of the class to the next.
+    dox: usize,
+}
+
+/// Runs the micro-kernel over every tile (pixels by channel block) of a filled strip, adds the
+/// class constants and emits each pixel's sums.
+#[allow(clippy::too_many_arguments)]
+fn strip_tiles<M: Micro>(
+    m: M,
+    srcs: &[QSource<'_>],
+    pl: &Plan,
+    weights: &[i8],
+    buf: &[M::E],
+    taps: &[[(usize, usize); MAX_TAPS]; 2],
+    ntaps: [usize; 2],
+    ext: &[i32],
+    sums: &mut [Sums; 2],
+    at: &StripOut,
+    emit: &mut impl FnMut(usize, usize, usize, &[i32; CO_BLOCK], &[i32; CO_BLOCK]),
+) -> Result<(), ShapeError> {
+    let zeros = [0i32; CO_BLOCK];
+    let mut co0 = pl.co_lo;
+    while co0 < pl.co_hi {
+        let (width, np) = M::shape(pl.co_hi - co0);
+        let nco = width.min(pl.co_hi - co0);
+        let mut jt = 0;
+        while jt < at.nj {
+            let npt = np.min(at.nj - jt);
+            for (si, x) in srcs.iter().enumerate() {
+                let e = &ext[pl.ext_index(si, at.cy, at.cx) + co0..][..nco];
+                let sm = &mut sums[si];
+                if ntaps[si] > 0 {
+                    let t = Tile {
+                        buf,
+                        taps: &taps[si][..ntaps[si]],
+                        pix0: jt * pl.cstep * pl.cpad[si],
+                        pstep: pl.cstep * pl.cpad[si],
+                        groups: pl.cpad[si] / M::GROUP,
+                        cin: x.channels,
+                        w: weights,
+                        cout: pl.cout,
+                        co0,
+                        nco,
+                        np: npt,
+                    };
+                    m.tile(&t, sm)?;
+                } else {
+                    for row in sm.iter_mut().take(npt) {
+                        row[..nco].fill(0);
+                    }
+                }
+                for row in sm.iter_mut().take(npt) {
+                    for (a, &b) in row[..nco].iter_mut().zip(e) {
+                        *a = a.wrapping_add(b);
+                    }
+                }
+            }
+            let [s0, s1] = &*sums;
+            for (jj, (r0, r1)) in s0.iter().zip(s1).take(npt).enumerate() {
+                let ox = at.cx + (at.j0 + jt + jj) * at.dox;
+                emit(((at.oy - at.y0) * pl.wo + ox) * pl.cout, co0, nco, r0, if srcs.len() > 1 { r1 } else { &zeros });
+            }
+            jt += npt;
+        }
+        co0 += nco;
+    }
+    Ok(())
+}
+
+/// Computes the per-source sums of an int8 conv (`transposed` false) or gathered transposed conv
+/// over `srcs` (at most 2) for the band of output rows `y0 .. y0 + out_len / (Wo * Cout)` and calls
+/// `emit(obase, co0, nco, sums_0, sums_1)` for every output pixel of the band and block of channels,
+/// `obase = ((oy - y0) * Wo + ox) * Cout`, `sums_s[c]` the exact sum of source `s`
+/// for channel `co0 + c` (as the reference defines it, without bias). Returns `Ok(false)`, having
+/// emitted nothing, when the layer is outside this engine's limits (the caller then runs the
+/// reference).
+///
+/// Its steps, each its own function: the [`Plan`] (limits), the [`class_constants`], and per
+/// output row, column class and strip of pixels, [`fill_window`] then [`strip_tiles`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn conv_sums<M: Micro>(
+    m: M,
+    srcs: &[QSource<'_>],
+    g: &ConvGeometry,
+    transposed: bool,
+    weights: &[i8],
+    y0: usize,
+    out_len: usize,
+    work: &mut Work<'_>,
+    mut emit: impl FnMut(usize, usize, usize, &[i32; CO_BLOCK], &[i32; CO_BLOCK]),
+) -> Result<bool, ShapeError> {
+    let Work { raw, ext, ts, sums } = work;
+    let buf_len = raw.len() / core::mem::size_of::<M::E>();
+    let Some(pl) = Plan::new(m, srcs, g, transposed, weights, y0, out_len, buf_len)? else { return Ok(false) };
+    let Ok(buf) = bytemuck::try_cast_slice_mut::<u8, M::E>(raw) else { return Ok(false) };
+    class_constants(m, srcs, &pl, weights, ext, ts);
 
     for s in sums.iter_mut() {
         *s = [[0; CO_BLOCK]; MAX_NP];
     }
     let mut taps = [[(0usize, 0usize); MAX_TAPS]; 2];
-    let zeros = [0i32; CO_BLOCK];
-    for oy in y0..y0 + rows {
-        let cy = if transposed { oy % s } else { 0 };
-        // Listed kernel rows and the input row each reads (None: outside the input).
-        let mut kys = [(0usize, None::<usize>); 7];
-        let mut nky = 0;
-        for ky in 0..k {
-            if let Some(iy) = tap_index(transposed, oy, ky, s, p) {
-                kys[nky] = (ky, usize::try_from(iy).ok().filter(|&v| v < h));
-                nky += 1;
-            }
-        }
-        for cx in 0..ncls {
-            if cx >= wo {
-                break;
-            }
+    let (wo, cstep) = (pl.wo, pl.cstep);
+    for oy in y0..y0 + pl.rows {
+        let cy = if transposed { oy % pl.s } else { 0 };
+        let (kys, nky) = row_taps(&pl, oy);
+        for cx in 0..pl.ncls.min(wo) {
             // Output columns of this class: ox = cx + dox * j.
-            let dox = if transposed { s } else { 1 };
+            let dox = if transposed { pl.s } else { 1 };
             let npx = (wo - cx).div_ceil(dox);
-            // Listed kernel columns and the input column of pixel j = 0 (pixel j adds j * cstep).
-            let mut kxs = [(0usize, 0isize); 7];
-            let mut nkx = 0;
-            for kx in 0..k {
-                if let Some(ix) = tap_index(transposed, cx, kx, s, p) {
-                    kxs[nkx] = (kx, ix);
-                    nkx += 1;
-                }
-            }
+            let (kxs, nkx) = column_taps(&pl, cx);
             let (ix_min, ix_max) = if nkx == 0 { (0, 0) } else { kxs[..nkx].iter().fold((isize::MAX, isize::MIN), |(a, b), &(_, ix)| (a.min(ix), b.max(ix))) };
             let kspan = (ix_max - ix_min) as usize + 1;
             // Pixels per strip: nky * (kspan + (nj - 1) * cstep) * cpad_sum <= cap.
-            let per_col = nky.max(1) * cpad_sum;
-            let cols = cap / per_col;
+            let cols = pl.cap / (nky.max(1) * pl.cpad_sum);
             if cols < kspan {
-                return Err(ShapeError); // excluded by the size check above
+                return Err(ShapeError); // excluded by the plan's size check
             }
             let nj_max = ((cols - kspan) / cstep + 1).min(npx);
             let mut j0 = 0;
             while j0 < npx {
                 let nj = nj_max.min(npx - j0);
-                let ncols = kspan + (nj - 1) * cstep;
-                let col0 = ix_min + (j0 * cstep) as isize; // input column of buffer column 0
-                // Fill the window of every source: [source][row][column][cpad].
-                let mut base = 0;
-                let mut ntaps = [0usize; 2];
-                let mut ci_off = 0;
-                for (si, x) in srcs.iter().enumerate() {
-                    let cp = cpad[si];
-                    let zp = M::enc(x.zero_point as i8); // in range: checked above
-                    let ch = x.channels;
-                    for (r, &(ky, iy)) in kys[..nky].iter().enumerate() {
-                        let row = &mut buf[base + r * ncols * cp..][..ncols * cp];
-                        // Buffer columns inside the input: [c_lo, c_hi).
-                        let c_lo = (-col0).clamp(0, ncols as isize) as usize;
-                        let c_hi = (w as isize - col0).clamp(c_lo as isize, ncols as isize) as usize;
-                        let (c_lo, c_hi) = if iy.is_some() { (c_lo, c_hi) } else { (0, 0) };
-                        if cp != ch {
-                            row.fill(M::E::default()); // the padding channels, once per row
-                        }
-                        for (c, dst) in row.chunks_exact_mut(cp).enumerate() {
-                            if c < c_lo || c >= c_hi {
-                                for d in &mut dst[..ch] {
-                                    *d = zp;
-                                }
-                            }
-                        }
-                        if let (Some(iy), true) = (iy, c_hi > c_lo) {
-                            let ix0 = (col0 + c_lo as isize) as usize;
-                            let src = &x.data[(iy * w + ix0) * ch..(iy * w + ix0 + (c_hi - c_lo)) * ch];
-                            let dst = &mut row[c_lo * cp..c_hi * cp];
-                            if cp == ch {
-                                for (d, &v) in dst.iter_mut().zip(src) {
-                                    *d = M::enc(v);
-                                }
-                            } else {
-                                for (d, px) in dst.chunks_exact_mut(cp).zip(src.chunks_exact(ch)) {
-                                    for (d, &v) in d.iter_mut().zip(px) {
-                                        *d = M::enc(v);
-                                    }
-                                }
-                            }
-                        }
-                        for (t, &(kx, ix0)) in kxs[..nkx].iter().enumerate() {
-                            let col = (ix0 - ix_min) as usize;
-                            taps[si][r * nkx + t] = ((ky * k + kx) * cin_total + ci_off, base + (r * ncols + col) * cp);
-                        }
-                    }
-                    ntaps[si] = nky * nkx;
-                    base += nky * ncols * cp;
-                    ci_off += x.channels;
-                }
-                let mut co0 = co_lo;
-                while co0 < co_hi {
-                    let (width, np) = M::shape(co_hi - co0);
-                    let nco = width.min(co_hi - co0);
-                    let mut jt = 0;
-                    while jt < nj {
-                        let npt = np.min(nj - jt);
-                        for (si, x) in srcs.iter().enumerate() {
-                            let e = &ext[((si * ncls + cy) * ncls + cx) * cout + co0..][..nco];
-                            let sm = &mut sums[si];
-                            if ntaps[si] > 0 {
-                                let t = Tile {
-                                    buf,
-                                    taps: &taps[si][..ntaps[si]],
-                                    pix0: jt * cstep * cpad[si],
-                                    pstep: cstep * cpad[si],
-                                    groups: cpad[si] / M::GROUP,
-                                    cin: x.channels,
-                                    w: weights,
-                                    cout,
-                                    co0,
-                                    nco,
-                                    np: npt,
-                                };
-                                m.tile(&t, sm)?;
-                            } else {
-                                for row in sm.iter_mut().take(npt) {
-                                    row[..nco].fill(0);
-                                }
-                            }
-                            for row in sm.iter_mut().take(npt) {
-                                for (a, &b) in row[..nco].iter_mut().zip(e) {
-                                    *a = a.wrapping_add(b);
-                                }
-                            }
-                        }
-                        let [s0, s1] = &**sums;
-                        for (jj, (r0, r1)) in s0.iter().zip(s1).take(npt).enumerate() {
-                            let ox = cx + (j0 + jt + jj) * dox;
-                            emit(((oy - y0) * wo + ox) * cout, co0, nco, r0, if nsrc > 1 { r1 } else { &zeros });
-                        }
-                        jt += npt;
-                    }
-                    co0 += nco;
-                }
+                let st = Strip { kys: &kys[..nky], kxs: &kxs[..nkx], ix_min, ncols: kspan + (nj - 1) * cstep, col0: ix_min + (j0 * cstep) as isize };
+                let ntaps = fill_window::<M>(srcs, &pl, &st, buf, &mut taps);
+                let at = StripOut { oy, y0, cy, cx, j0, nj, dox };
+                strip_tiles(m, srcs, &pl, weights, buf, &taps, ntaps, ext, sums, &at, &mut emit)?;
                 j0 += nj;
             }
         }
