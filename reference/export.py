@@ -1,6 +1,6 @@
 """Export one time step of DenseSLAMNet to ONNX.
 
-Inputs: ``image`` [1, 3, 192, 256] (RGB in [0, 1]) and, for every ConvLSTM cell k, ``lstm{k}_h`` and
+Inputs: ``image`` [1, 3, 192, 256] (RGB in [0, 1]; 96 x 128 for the micro preset, model.INPUT_SIZES) and, for every ConvLSTM cell k, ``lstm{k}_h`` and
 ``lstm{k}_c``. Outputs: ``disparity`` [1, 1, 192, 256] (1/mm), ``pose`` [1, 6] (rad, mm) and
 ``lstm{k}_h_out`` / ``lstm{k}_c_out``, each pairing with the input of the same stem.
 
@@ -28,7 +28,7 @@ OPSET = 17
 
 def export(net: M.DenseSLAMNet, out: Path, meta: dict[str, str]) -> None:
     net.eval()
-    h, w = M.INPUT_SIZE
+    h, w = M.input_geometry(net.preset)[0]
     image = torch.rand(1, 3, h, w, generator=torch.Generator().manual_seed(0))
     state = net.zero_state(1, h, w)
     n_cells = len(state) // 2
@@ -79,7 +79,8 @@ def main() -> None:
         net.load_state_dict(weights)
     else:
         M.init_weights(net, args.seed)
-    params, macs = M.count(net)
+    (h, w), intrinsics = M.input_geometry(args.preset)
+    params, macs = M.count(net, h, w)
     meta = {
         "dsn.preset": args.preset,
         "dsn.seed": str(args.seed),
@@ -88,7 +89,7 @@ def main() -> None:
         "dsn.disp_a": repr(M.DISP_A),
         "dsn.disp_b": repr(M.DISP_B),
         "dsn.pose_scale": ",".join(repr(v) for v in M.POSE_SCALE),
-        "dsn.intrinsics": ",".join(repr(v) for v in M.INTRINSICS),
+        "dsn.intrinsics": ",".join(repr(v) for v in intrinsics),
         "dsn.pose_from": pose_from,
         "dsn.lstm_levels": ",".join(str(v) for v in levels),
         "dsn.frame_interval_us": str(round(1e6 / args.fps)),

@@ -39,6 +39,9 @@ PRESETS: dict[str, list[int]] = {
     "paper": [32, 64, 128, 256, 512, 512],
     "edge": [16, 32, 64, 128, 128, 128],
     "tiny": [8, 16, 32, 64, 64, 64],
+    # For microcontrollers (the firmware example, firmware/): a quarter of tiny's parameters, run at
+    # half its input size (INPUT_SIZES).
+    "micro": [4, 8, 16, 32, 32, 32],
 }
 #: Kernel sizes of the first two convs (level 1's stride-2 and stride-1 convs); every other is 3x3.
 FIRST_KERNELS = (7, 5)
@@ -59,6 +62,22 @@ INPUT_SIZE = (192, 256)
 #: (pixel centres at integer coordinates, so the centre of a 256 x 192 image is (127.5, 95.5)).
 #: fx = 128 gives a 90 degree horizontal field of view.
 INTRINSICS = (128.0, 128.0, 127.5, 95.5)
+#: Presets whose input differs from INPUT_SIZE / INTRINSICS: (rows, columns) and fx, fy, cx, cy. micro
+#: sees the training camera's whole 90 degree view at half the size (data.halve's 2 x 2 means, so
+#: f / 2 and (c + 0.5) / 2 - 0.5).
+INPUT_SIZES: dict[str, tuple[tuple[int, int], tuple[float, float, float, float]]] = {
+    "micro": ((96, 128), (64.0, 64.0, 63.5, 47.5)),
+}
+
+
+def input_geometry(preset: str) -> tuple[tuple[int, int], tuple[float, float, float, float]]:
+    """The input size (rows, columns) and pinhole intrinsics (fx, fy, cx, cy, pixels) of a preset."""
+    return INPUT_SIZES.get(preset, (INPUT_SIZE, INTRINSICS))
+
+
+def is_half(preset: str) -> bool:
+    """Whether a preset runs on data.halve's half-size frames instead of the full 192 x 256."""
+    return input_geometry(preset)[0] != INPUT_SIZE
 
 
 def conv(cin: int, cout: int, k: int, stride: int) -> nn.Conv2d:

@@ -285,14 +285,15 @@ def main():
     bf16 = not args.no_bf16
     args.out.mkdir(parents=True, exist_ok=True)
     t_load = time.time()
-    train_seqs = D.load_split(args.data, "train")
-    val_seqs = D.load_split(args.data, "val")
+    (in_size, in_k), half = M.input_geometry(args.preset), M.is_half(args.preset)
+    train_seqs = D.load_split(args.data, "train", half)
+    val_seqs = D.load_split(args.data, "val", half)
     print(f"data: {len(train_seqs)} training sequences ({sum(len(s.rgb) for s in train_seqs)} frames), "
           f"{len(val_seqs)} validation, {train_seqs[0].rgb.shape[1]}x{train_seqs[0].rgb.shape[2]}, "
           f"loaded in {time.time() - t_load:.1f} s", flush=True)
     for sq in train_seqs + val_seqs:
-        assert sq.rgb.shape[1:3] == M.INPUT_SIZE, f"{sq.name}: {sq.rgb.shape[1:3]} frames, the model's size is {M.INPUT_SIZE}"
-        assert np.allclose(sq.intrinsics, M.INTRINSICS, atol=1e-3), f"{sq.name}: intrinsics {sq.intrinsics} differ from model.INTRINSICS"
+        assert sq.rgb.shape[1:3] == in_size, f"{sq.name}: {sq.rgb.shape[1:3]} frames, the model's size is {in_size}"
+        assert np.allclose(sq.intrinsics, in_k, atol=1e-3), f"{sq.name}: intrinsics {sq.intrinsics} differ from the model's {in_k}"
     jumps = sum(len(sq.jumps) for sq in train_seqs)
     print(f"{jumps} jumps in the training sequences (state reset, no pose target there)", flush=True)
 
