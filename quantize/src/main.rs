@@ -47,6 +47,11 @@ enum Command {
         /// it would only cost flash. Results are the same bits either way.
         #[arg(long)]
         no_pack: bool,
+        /// Also write a Rust module of `const` sizes of the blob (its length, CRC-32, the arena's
+        /// persistent and scratch regions and their planned total) here, for firmware that declares
+        /// its arena as a `static` of exactly that size.
+        #[arg(long, value_name = "PATH.rs")]
+        rust_consts: Option<PathBuf>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -96,7 +101,7 @@ enum Command {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Convert { model, out, precision, intrinsics, calib, estimator, report, report_frames, no_pack, quiet } => {
+        Command::Convert { model, out, precision, intrinsics, calib, estimator, report, report_frames, no_pack, rust_consts, quiet } => {
             let intrinsics = intrinsics.map(|s| onnx_import::parse_intrinsics(&s)).transpose().map_err(anyhow::Error::msg)?;
             let bytes = match (precision, calib) {
                 (TargetPrecision::Int8, Some(dir)) => {
@@ -131,6 +136,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 m.persistent_len(),
                 m.scratch_len()
             );
+            if let Some(path) = rust_consts {
+                let name = out.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+                let text = inspect::rust_consts(&m, blob.bytes(), &name);
+                write_atomically(&path, text.as_bytes()).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+            }
         }
         Command::Verify { blobs, onnx, data, intrinsics, window, float, paper_only, per_frame, json, quiet } => {
             let intrinsics = intrinsics.as_deref().map(parse_intrinsics).transpose()?;

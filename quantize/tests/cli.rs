@@ -80,3 +80,36 @@ fn failures_write_nothing() {
     assert!(!st.status.success());
     assert!(String::from_utf8_lossy(&st.stderr).contains("truncated") || String::from_utf8_lossy(&st.stderr).contains("magic"));
 }
+
+#[test]
+fn rust_consts_state_the_blob_sizes() {
+    let out = tmp("tiny-consts.dsn");
+    let rs = tmp("tiny-consts.rs");
+    let st = exe()
+        .args(["convert", data("tiny.onnx").to_str().unwrap(), "-o", out.to_str().unwrap(), "--precision", "f32", "--rust-consts", rs.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let blob = std::fs::read(&out).unwrap();
+    let text = std::fs::read_to_string(&rs).unwrap();
+    let konst = |name: &str| -> String {
+        let line = text.lines().find(|l| l.contains(&format!("const {name}:"))).unwrap_or_else(|| panic!("no {name} in:\n{text}"));
+        line.rsplit("= ").next().unwrap().trim_end_matches(';').to_string()
+    };
+    assert_eq!(konst("BLOB_BYTES"), blob.len().to_string());
+    assert_eq!(konst("BLOB_CRC32"), format!("0x{:08x}", dsn_core::crc32::crc32(&blob)));
+    assert_eq!(konst("PERSISTENT_BYTES"), "319488");
+    let (p, s, t): (usize, usize, usize) = (konst("PERSISTENT_BYTES").parse().unwrap(), konst("SCRATCH_BYTES").parse().unwrap(), konst("TENSOR_ARENA_BYTES").parse().unwrap());
+    assert!(t >= p + s && t < p + s + 64, "tensors {t} against persistent {p} + scratch {s}");
+}
+
+/// The firmware includes data/micro-int8.rs for data/micro-int8.dsn: the two must not drift apart.
+#[test]
+fn firmware_consts_match_its_blob() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../firmware/data");
+    let bytes = std::fs::read(dir.join("micro-int8.dsn")).unwrap();
+    let blob = dsn_quantize::AlignedBlob::from_bytes(&bytes);
+    let m = dsn_core::Model::parse(blob.bytes()).unwrap();
+    let want = dsn_quantize::inspect::rust_consts(&m, blob.bytes(), "micro-int8.dsn");
+    assert_eq!(std::fs::read_to_string(dir.join("micro-int8.rs")).unwrap(), want, "firmware/data/micro-int8.rs is stale: rerun firmware/make-data.sh");
+}
