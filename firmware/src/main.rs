@@ -22,7 +22,7 @@ use core::fmt::Write;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hio};
 use dsn_core::kernels::tier::MAX_SCRATCH_BYTES;
-use dsn_core::{blocks_for, Block64, Executor, Model};
+use dsn_core::{blocks_for, Block64, Executor, Model, Sequential};
 
 /// The sizes the quantizer wrote for the committed blob.
 mod sizes {
@@ -145,16 +145,25 @@ fn run(out: &mut impl Write) -> Result<bool, Stop> {
         return Ok(false);
     }
     let (mut lo, mut hi, mut sum) = (u64::MAX, 0u64, 0u64);
+    // Tick count at the end of each layer of the last step.
+    let mut ends = [0u64; MAX_LAYERS];
+    let mut last_t0 = 0;
     for i in 0..frames {
         report::load_frame(&mut exec, &FRAMES, i)?;
         let t0 = ticks.now();
-        exec.run()?;
+        exec.run_observed(&Sequential, &mut |l| {
+            if let Some(e) = ends.get_mut(l) {
+                *e = ticks.now();
+            }
+        })?;
         let n = (ticks.now() - t0) * cycles::INSTRUCTIONS_PER_TICK;
+        last_t0 = t0;
         report::write_digests(out, &exec, i)?;
         writeln!(out, "step {i}: {n} instructions")?;
         (lo, hi, sum) = (lo.min(n), hi.max(n), sum + n);
     }
     let used = stack::high_water();
+    per_layer(out, &model, last_t0, &ends)?;
     writeln!(out, "steps: {frames}, instructions per step min {lo} max {hi} mean {}", sum / frames.max(1) as u64)?;
     writeln!(out, "stack: high-water mark {used} bytes of {} (bound {STACK_BOUND})", stack::size())?;
     if used > STACK_BOUND {
@@ -163,6 +172,25 @@ fn run(out: &mut impl Write) -> Result<bool, Stop> {
     }
     writeln!(out, "done")?;
     Ok(true)
+}
+
+/// Layers whose per-layer count is printed (the micro network has 38).
+const MAX_LAYERS: usize = 64;
+
+/// Prints the instructions of each layer of the last step (from the tick counts at each layer's
+/// end) with its MACs and the ratio of the two.
+fn per_layer(out: &mut impl Write, model: &Model<'_>, t0: u64, ends: &[u64; MAX_LAYERS]) -> Result<(), Stop> {
+    let n = model.layer_count().min(MAX_LAYERS);
+    writeln!(out, "per layer (last step): instructions, MACs, instructions per MAC")?;
+    let mut start = t0;
+    for (i, &end) in ends.iter().enumerate().take(n) {
+        let ins = end.saturating_sub(start) * cycles::INSTRUCTIONS_PER_TICK;
+        let macs = model.layer_macs(i);
+        let per = if macs > 0 { ins as f32 / macs as f32 } else { 0.0 };
+        writeln!(out, "  {:>2} {:<24} {:>10} {:>9} {:>6.1}", i, model.layer_name(i), ins, macs, per)?;
+        start = end;
+    }
+    Ok(())
 }
 
 /// The arena, borrowed once.
