@@ -37,22 +37,26 @@ if [ "$status" != 0 ]; then
     echo "FAIL: the firmware run ended with status $status" >&2
     exit 1
 fi
-grep '^frame ' "$work/fw.txt" > "$work/fw-frames.txt" || true
-frames=$(wc -l < "$work/fw-frames.txt")
-if [ "$frames" -lt 5 ]; then
-    echo "FAIL: the firmware printed $frames frames of digests, want at least 5" >&2
-    exit 1
-fi
+# The image runs the frames once per tier of its target ("run TIER: ..." starts each run).
+awk -v dir="$work" '/^run /{t=$2; sub(":", "", t)} /^frame /{print > (dir "/fw-" t ".txt")}' "$work/fw.txt"
 
 echo "== host digests (same blob, same frames)"
 cd "$repo"
-for tier in scalar best; do
-    cargo run -q -p dsn-core --example firmware_digests -- --tier "$tier" > "$work/host-$tier.txt"
-    if ! diff -u "$work/host-$tier.txt" "$work/fw-frames.txt"; then
-        echo "FAIL: the firmware's digests differ from the host's ($tier tier)" >&2
+cargo run -q -p dsn-core --example firmware_digests -- --tier scalar > "$work/host-scalar.txt"
+cargo run -q -p dsn-core --example firmware_digests -- --tier best > "$work/host-best.txt"
+cmp -s "$work/host-scalar.txt" "$work/host-best.txt" || { echo "FAIL: the host's tiers disagree" >&2; exit 1; }
+for tier in portable scalar; do
+    f="$work/fw-$tier.txt"
+    frames=$(cat "$f" 2>/dev/null | wc -l)
+    if [ "$frames" -lt 5 ]; then
+        echo "FAIL: the firmware's $tier run printed $frames frames of digests, want at least 5" >&2
         exit 1
     fi
-    echo "host ($tier tier) and firmware agree on $frames frames"
+    if ! diff -u "$work/host-scalar.txt" "$f"; then
+        echo "FAIL: the firmware's digests ($tier tier) differ from the host's" >&2
+        exit 1
+    fi
+    echo "firmware ($tier tier) and host (scalar and best tier) agree on $frames frames"
 done
 cd "$here"
 

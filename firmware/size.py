@@ -10,7 +10,7 @@ import struct
 import sys
 
 RAM_BASE = 0x2000_0000
-FLASH_BUDGET, RAM_BUDGET, STACK = 1024 * 1024, 256 * 1024, 16 * 1024
+FLASH_BUDGET, RAM_BUDGET, STACK = 1024 * 1024, 384 * 1024, 16 * 1024
 
 
 def sections(elf: bytes):

@@ -76,7 +76,7 @@ fn main() {
         None | Some("all") => Tier::ALL.into_iter().filter(|t| t.available()).collect(),
         Some("best") => vec![Tier::best()],
         Some(name) => {
-            let t = Tier::from_name(name).unwrap_or_else(|| panic!("unknown tier {name:?} (scalar, neondot, avx2, avx512vnni, amx, best, all)"));
+            let t = Tier::from_name(name).unwrap_or_else(|| panic!("unknown tier {name:?} (scalar, portable, neondot, avx2, avx512vnni, amx, best, all)"));
             assert!(t.available(), "tier {t} is not available on this CPU");
             vec![t]
         }

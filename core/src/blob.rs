@@ -414,8 +414,7 @@ impl<'a> Model<'a> {
 
     /// Arena bytes an [`crate::Executor`] needs to run a step on any kernel tier of this target
     /// with one part at a time ([`crate::Sequential`]): the tensors, then one kernel scratch of
-    /// [`crate::kernels::tier::MAX_SCRATCH_BYTES`] (0 on targets with only the scalar tier, so
-    /// there this equals [`Self::tensor_arena_len`] rounded up to 64).
+    /// [`crate::kernels::tier::MAX_SCRATCH_BYTES`] (64 KiB on a Cortex-M, the portable tier's).
     pub fn arena_len(&self) -> usize {
         self.arena_len_for(1)
     }

@@ -22,7 +22,7 @@ use core::fmt::Write;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hio};
 use dsn_core::kernels::tier::MAX_SCRATCH_BYTES;
-use dsn_core::{blocks_for, Block64, Executor, Model, Sequential};
+use dsn_core::{blocks_for, Block64, Executor, Model, Sequential, Tier};
 
 /// The sizes the quantizer wrote for the committed blob.
 mod sizes {
@@ -35,8 +35,8 @@ static BLOB: &[u8] = dsn_core::include_blob!(concat!(env!("OUT_DIR"), "/model.ds
 static FRAMES: [u8; FRAMES_BYTES] = *include_bytes!("../data/frames.rgb");
 const FRAMES_BYTES: usize = include_bytes!("../data/frames.rgb").len();
 
-/// The arena: the planned tensors plus the kernel scratch of this target's tiers (0 bytes on a
-/// Cortex-M, which has only the scalar tier), in 64-byte blocks.
+/// The arena: the planned tensors plus the kernel scratch of this target's tiers (64 KiB on a
+/// Cortex-M: the portable tier's), in 64-byte blocks.
 const ARENA_BLOCKS: usize = blocks_for(sizes::TENSOR_ARENA_BYTES + MAX_SCRATCH_BYTES);
 static mut ARENA: [Block64; ARENA_BLOCKS] = [Block64([0; 64]); ARENA_BLOCKS];
 
@@ -128,9 +128,6 @@ fn run(out: &mut impl Write) -> Result<bool, Stop> {
     let frames = FRAMES.len() / report::frame_bytes(&model);
     let arena = arena();
     let mut exec = Executor::new(&model, dsn_core::as_bytes_mut(arena))?;
-    writeln!(out, "tier {}, {} frames, state carried", exec.tier().name(), frames)?;
-
-    stack::paint();
     let Some(p) = cortex_m::Peripherals::take() else { return Err(Stop::Exec(dsn_core::ExecError::Internal("peripherals taken"))) };
     let ticks = cycles::Ticks::start(p.SYST);
     // The count's yardstick: `asm::delay(n)` (cortex-m 0.7) runs n + 1 iterations of a two-instruction
@@ -144,29 +141,39 @@ fn run(out: &mut impl Write) -> Result<bool, Stop> {
         writeln!(out, "error: the instruction count is off by more than 1 % (is QEMU run with -icount shift=0?)")?;
         return Ok(false);
     }
-    let (mut lo, mut hi, mut sum) = (u64::MAX, 0u64, 0u64);
-    // Tick count at the end of each layer of the last step.
-    let mut ends = [0u64; MAX_LAYERS];
-    let mut last_t0 = 0;
-    for i in 0..frames {
-        report::load_frame(&mut exec, &FRAMES, i)?;
-        let t0 = ticks.now();
-        exec.run_observed(&Sequential, &mut |l| {
-            if let Some(e) = ends.get_mut(l) {
-                *e = ticks.now();
-            }
-        })?;
-        let n = (ticks.now() - t0) * cycles::INSTRUCTIONS_PER_TICK;
-        last_t0 = t0;
-        report::write_digests(out, &exec, i)?;
-        writeln!(out, "step {i}: {n} instructions")?;
-        (lo, hi, sum) = (lo.min(n), hi.max(n), sum + n);
+    // Both tiers of this target, the fast one first: the same frames from a reset state, the same
+    // digests (run.sh compares each run with the host).
+    let mut worst = 0;
+    for tier in [Tier::Portable, Tier::Scalar] {
+        exec.set_tier(tier).map_err(|_| Stop::Exec(dsn_core::ExecError::Internal("tier unavailable")))?;
+        exec.reset_state();
+        writeln!(out, "run {}: {frames} frames, state carried", tier.name())?;
+        stack::paint();
+        let (mut lo, mut hi, mut sum) = (u64::MAX, 0u64, 0u64);
+        // Tick count at the end of each layer of the last step.
+        let mut ends = [0u64; MAX_LAYERS];
+        let mut last_t0 = 0;
+        for i in 0..frames {
+            report::load_frame(&mut exec, &FRAMES, i)?;
+            let t0 = ticks.now();
+            exec.run_observed(&Sequential, &mut |l| {
+                if let Some(e) = ends.get_mut(l) {
+                    *e = ticks.now();
+                }
+            })?;
+            let n = (ticks.now() - t0) * cycles::INSTRUCTIONS_PER_TICK;
+            last_t0 = t0;
+            report::write_digests(out, &exec, i)?;
+            writeln!(out, "step {i}: {n} instructions")?;
+            (lo, hi, sum) = (lo.min(n), hi.max(n), sum + n);
+        }
+        let used = stack::high_water();
+        worst = worst.max(used);
+        per_layer(out, &model, last_t0, &ends)?;
+        writeln!(out, "{}: {frames} steps, instructions per step min {lo} max {hi} mean {}", tier.name(), sum / frames.max(1) as u64)?;
+        writeln!(out, "{}: stack high-water mark {used} bytes of {} (bound {STACK_BOUND})", tier.name(), stack::size())?;
     }
-    let used = stack::high_water();
-    per_layer(out, &model, last_t0, &ends)?;
-    writeln!(out, "steps: {frames}, instructions per step min {lo} max {hi} mean {}", sum / frames.max(1) as u64)?;
-    writeln!(out, "stack: high-water mark {used} bytes of {} (bound {STACK_BOUND})", stack::size())?;
-    if used > STACK_BOUND {
+    if worst > STACK_BOUND {
         writeln!(out, "error: the stack went past its bound")?;
         return Ok(false);
     }

@@ -89,7 +89,7 @@ fn truncate(s: &str, n: usize) -> String {
 /// A Rust module of `const` sizes for the blob `bytes` (file name `name`), parsed as `m`: what a
 /// firmware needs to declare its arena as a `static` of exactly the planned size (DESIGN section 4).
 /// `TENSOR_ARENA_BYTES` is [`Model::tensor_arena_len`]: the same on every target; a kernel tier's
-/// scratch (`dsn_core::kernels::tier::MAX_SCRATCH_BYTES`, 0 where only the scalar tier exists) comes
+/// scratch (`dsn_core::kernels::tier::MAX_SCRATCH_BYTES`, 64 KiB on a Cortex-M) comes
 /// on top.
 pub fn rust_consts(m: &Model<'_>, bytes: &[u8], name: &str) -> String {
     let mut s = String::new();

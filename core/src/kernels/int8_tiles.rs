@@ -723,6 +723,7 @@ pub(crate) struct LayerShape<'a> {
 impl LayerShape<'_> {
     /// The shape the blob's packed weights of this layer have ([`PackShape::new`] of its kernel,
     /// output channels and sources), or `None` for a layer no packing describes.
+    #[cfg_attr(not(any(target_arch = "x86_64", target_arch = "aarch64")), allow(dead_code))]
     pub(crate) fn pack_shape(&self) -> Option<PackShape> {
         let channels: [usize; 2] = core::array::from_fn(|i| self.srcs.get(i).map_or(0, |x| x.channels));
         PackShape::new(self.kernel, self.cout, &channels[..self.srcs.len().min(2)])

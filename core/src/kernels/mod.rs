@@ -19,12 +19,11 @@ pub mod float_tiles;
 pub mod conv;
 pub mod heads;
 pub mod int8;
-// The shared driver of the SIMD tiers: unused where a target has only the scalar tier.
-#[cfg_attr(not(any(target_arch = "x86_64", target_arch = "aarch64")), allow(dead_code))]
 pub(crate) mod int8_tiles;
 pub mod lstm;
 pub mod math;
 pub mod packed;
+mod portable;
 pub mod tier;
 #[cfg(target_arch = "aarch64")]
 pub mod aarch64;

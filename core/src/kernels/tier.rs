@@ -8,8 +8,8 @@
 //! the CPU supports ([`Int8Kernels::for_tier`], [`crate::Executor::set_tier`]); asking for one it does
 //! not support is a [`TierUnavailable`] error, never undefined behaviour.
 //!
-//! Names (for a `DSN_TIER` environment variable on the std side): `scalar`, `neondot`, `avx2`,
-//! `avx512vnni`, `amx`.
+//! Names (for a `DSN_TIER` environment variable on the std side): `scalar`, `portable`, `neondot`,
+//! `avx2`, `avx512vnni`, `amx`.
 
 use core::fmt;
 
@@ -23,6 +23,9 @@ use super::{f16, int8_tiles, ShapeError};
 pub enum Tier {
     /// The scalar reference kernels (every target).
     Scalar,
+    /// Every target: the shared int8 driver with a plain-integer micro-kernel (no SIMD, safe code),
+    /// the fast tier of targets without a SIMD one (a Cortex-M). Float layers run the references.
+    Portable,
     /// x86-64 AVX2: 16-bit multiply-adds (`vpmaddwd`) on sign-extended int8.
     Avx2,
     /// x86-64 AVX-512 (F, BW, VL, VBMI) with VNNI: `vpdpbusd` on offset activations.
@@ -40,12 +43,13 @@ pub enum Tier {
 
 impl Tier {
     /// Every tier, slowest first within an architecture.
-    pub const ALL: [Tier; 5] = [Tier::Scalar, Tier::NeonDot, Tier::Avx2, Tier::Avx512Vnni, Tier::Amx];
+    pub const ALL: [Tier; 6] = [Tier::Scalar, Tier::Portable, Tier::NeonDot, Tier::Avx2, Tier::Avx512Vnni, Tier::Amx];
 
-    /// The tier's name: `scalar`, `neondot`, `avx2`, `avx512vnni` or `amx`.
+    /// The tier's name: `scalar`, `portable`, `neondot`, `avx2`, `avx512vnni` or `amx`.
     pub const fn name(self) -> &'static str {
         match self {
             Tier::Scalar => "scalar",
+            Tier::Portable => "portable",
             Tier::Avx2 => "avx2",
             Tier::Avx512Vnni => "avx512vnni",
             Tier::Amx => "amx",
@@ -62,10 +66,10 @@ impl Tier {
 
     /// Whether this CPU (and its operating system, for the wider registers' state) runs the tier.
     /// Detected with `cpuid` and `xgetbv` on x86-64 and from `ID_AA64ISAR0_EL1` on aarch64 Linux;
-    /// only [`Tier::Scalar`] elsewhere.
+    /// only [`Tier::Scalar`] and [`Tier::Portable`] elsewhere.
     pub fn available(self) -> bool {
         match self {
-            Tier::Scalar => true,
+            Tier::Scalar | Tier::Portable => true,
             #[cfg(target_arch = "x86_64")]
             Tier::Avx2 => super::x86::cpu().avx2,
             #[cfg(target_arch = "x86_64")]
@@ -147,19 +151,20 @@ impl fmt::Debug for Int8Kernels {
     }
 }
 
-/// Scratch bytes of one call of any entry of [`Tier::Avx2`], [`Tier::Avx512Vnni`] and
-/// [`Tier::NeonDot`]: the shared driver's buffers ([`int8_tiles::DRIVER_SCRATCH`]).
+/// Scratch bytes of one call of any entry of [`Tier::Portable`], [`Tier::Avx2`],
+/// [`Tier::Avx512Vnni`] and [`Tier::NeonDot`]: the shared driver's buffers
+/// ([`int8_tiles::DRIVER_SCRATCH`]).
 pub const SIMD_SCRATCH_BYTES: usize = int8_tiles::DRIVER_SCRATCH;
 
 /// The most scratch bytes one call of any tier compiled for this target needs: what
-/// [`crate::Model::arena_len`] reserves per part. 0 on targets with only the scalar tier.
+/// [`crate::Model::arena_len`] reserves per part: the shared driver's on targets without AMX.
 pub const MAX_SCRATCH_BYTES: usize = {
     #[cfg(target_arch = "x86_64")]
     let n = super::x86::amx::SCRATCH_BYTES;
     #[cfg(target_arch = "aarch64")]
     let n = SIMD_SCRATCH_BYTES;
     #[cfg(not(any(target_arch = "x86_64", target_arch = "aarch64")))]
-    let n = 0;
+    let n = SIMD_SCRATCH_BYTES;
     n
 };
 
@@ -185,10 +190,11 @@ impl Int8Kernels {
         use super::x86::{amx::AmxCpu, int8::{concat_i8_table, Avx2, Vnni}};
         #[cfg(target_arch = "aarch64")]
         use super::aarch64::int8::Dot;
-        #[cfg(any(target_arch = "x86_64", target_arch = "aarch64"))]
+        use super::portable::Portable;
         use int8_tiles::{conv_rows, disparity_rows, gate_rows};
         Ok(match tier {
             Tier::Scalar => Self::SCALAR,
+            Tier::Portable => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Portable>, gate_rows: gate_rows::<Portable>, disparity_rows: disparity_rows::<Portable>, ..Self::SCALAR },
             #[cfg(target_arch = "x86_64")]
             Tier::Avx2 => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Avx2>, gate_rows: gate_rows::<Avx2>, disparity_rows: disparity_rows::<Avx2>, concat: concat_i8_table, ..Self::SCALAR },
             #[cfg(target_arch = "x86_64")]
