@@ -6,8 +6,9 @@
 //! once and multiplied by four consecutive weights of its row. Integer sums do not depend on their
 //! order, so the results are the reference's bits (docs/kernels.md section 2).
 
+use super::int8::{self, QSource};
 use super::int8_tiles::{validate, Band, Engine, LayerShape, Micro, Sums, Tile, CO_BLOCK, MAX_NP};
-use super::ShapeError;
+use super::{ensure, ShapeError};
 
 /// The portable micro-kernel (available on every target).
 #[derive(Clone, Copy, Debug)]
@@ -73,4 +74,30 @@ impl Engine for Portable {
     fn run(self, _layer: &LayerShape<'_>, _weights: &[i8], _packed: Option<&[i8]>, scratch: &mut [u8], band: &mut impl Band) -> Result<bool, ShapeError> {
         band.pass(self, scratch)
     }
+}
+
+/// [`int8::concat_i8`] through two 256-entry tables: an int8 input has only 256 values, so each
+/// input's requantization `sat8(zp_out + requant(x - zp_x, M_x))` is tabulated once per call with
+/// the reference's own functions and then looked up per byte. Same contract, same bits.
+pub(crate) fn concat_i8_table(a: QSource<'_>, b: QSource<'_>, pixels: usize, params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
+    let (ca, cb) = (a.channels, b.channels);
+    ensure(a.data.len() == pixels * ca && b.data.len() == pixels * cb && out.len() == pixels * (ca + cb) && params.len() == 4)?;
+    let table = |src: &QSource<'_>, m: i32, shift: i32| -> [i8; 256] {
+        let mul = int8::Multiplier::from_pair(m, shift);
+        core::array::from_fn(|i| int8::sat8(zp_out as i64 + int8::requant((i as i64 - 128) - src.zero_point as i64, mul)))
+    };
+    if ca == 0 || cb == 0 {
+        return int8::concat_i8(a, b, pixels, params, zp_out, out);
+    }
+    let (ta, tb) = (table(&a, params[0], params[1]), table(&b, params[2], params[3]));
+    for ((row, xa), xb) in out.chunks_exact_mut(ca + cb).zip(a.data.chunks_exact(ca)).zip(b.data.chunks_exact(cb)) {
+        let (ra, rb) = row.split_at_mut(ca);
+        for (o, &x) in ra.iter_mut().zip(xa) {
+            *o = ta[(x as i32 + 128) as usize];
+        }
+        for (o, &x) in rb.iter_mut().zip(xb) {
+            *o = tb[(x as i32 + 128) as usize];
+        }
+    }
+    Ok(())
 }

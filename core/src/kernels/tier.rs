@@ -187,14 +187,14 @@ impl Int8Kernels {
             return Err(TierUnavailable(tier));
         }
         #[cfg(target_arch = "x86_64")]
-        use super::x86::{amx::AmxCpu, int8::{concat_i8_table, Avx2, Vnni}};
+        use super::x86::{amx::AmxCpu, int8::{Avx2, Vnni}};
         #[cfg(target_arch = "aarch64")]
         use super::aarch64::int8::Dot;
-        use super::portable::Portable;
+        use super::portable::{concat_i8_table, Portable};
         use int8_tiles::{conv_rows, disparity_rows, gate_rows};
         Ok(match tier {
             Tier::Scalar => Self::SCALAR,
-            Tier::Portable => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Portable>, gate_rows: gate_rows::<Portable>, disparity_rows: disparity_rows::<Portable>, ..Self::SCALAR },
+            Tier::Portable => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Portable>, gate_rows: gate_rows::<Portable>, disparity_rows: disparity_rows::<Portable>, concat: concat_i8_table, ..Self::SCALAR },
             #[cfg(target_arch = "x86_64")]
             Tier::Avx2 => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Avx2>, gate_rows: gate_rows::<Avx2>, disparity_rows: disparity_rows::<Avx2>, concat: concat_i8_table, ..Self::SCALAR },
             #[cfg(target_arch = "x86_64")]
@@ -202,7 +202,7 @@ impl Int8Kernels {
             #[cfg(target_arch = "x86_64")]
             Tier::Amx => Int8Kernels { tier, scratch: super::x86::amx::SCRATCH_BYTES, conv_rows: conv_rows::<AmxCpu>, gate_rows: gate_rows::<AmxCpu>, disparity_rows: disparity_rows::<Vnni>, concat: concat_i8_table, ..Self::SCALAR },
             #[cfg(target_arch = "aarch64")]
-            Tier::NeonDot => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Dot>, gate_rows: gate_rows::<Dot>, disparity_rows: disparity_rows::<Dot>, ..Self::SCALAR },
+            Tier::NeonDot => Int8Kernels { tier, scratch: SIMD_SCRATCH_BYTES, conv_rows: conv_rows::<Dot>, gate_rows: gate_rows::<Dot>, disparity_rows: disparity_rows::<Dot>, concat: concat_i8_table, ..Self::SCALAR },
             #[cfg(not(target_arch = "aarch64"))]
             Tier::NeonDot => return Err(TierUnavailable(tier)),
             #[cfg(not(target_arch = "x86_64"))]

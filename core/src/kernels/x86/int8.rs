@@ -30,7 +30,6 @@
 use core::arch::x86_64::*;
 
 use super::cpu;
-use crate::kernels::int8::{self, QSource};
 pub(super) use crate::kernels::int8_tiles::{conv_out_scalar, gate_out_scalar, validate, Band, ConvRq, Engine, GateRq, LayerShape, Micro, Sums, Tile, CO_BLOCK, MAX_NP};
 use crate::kernels::int8_tiles::{in_i32, rq64, MAX_TAPS};
 use crate::kernels::packed::{PackShape, TILE_BYTES};
@@ -517,31 +516,6 @@ impl Micro for Avx2 {
 }
 
 
-/// [`int8::concat_i8`] through two 256-entry tables: an int8 input has only 256 values, so each
-/// input's requantization `sat8(zp_out + requant(x - zp_x, M_x))` is tabulated once per call with
-/// the reference's own functions and then looked up per byte. Same contract, same bits.
-pub fn concat_i8_table(a: QSource<'_>, b: QSource<'_>, pixels: usize, params: &[i32], zp_out: i32, out: &mut [i8]) -> Result<(), ShapeError> {
-    let (ca, cb) = (a.channels, b.channels);
-    ensure(a.data.len() == pixels * ca && b.data.len() == pixels * cb && out.len() == pixels * (ca + cb) && params.len() == 4)?;
-    let table = |src: &QSource<'_>, m: i32, shift: i32| -> [i8; 256] {
-        let mul = int8::Multiplier::from_pair(m, shift);
-        core::array::from_fn(|i| int8::sat8(zp_out as i64 + int8::requant((i as i64 - 128) - src.zero_point as i64, mul)))
-    };
-    if ca == 0 || cb == 0 {
-        return int8::concat_i8(a, b, pixels, params, zp_out, out);
-    }
-    let (ta, tb) = (table(&a, params[0], params[1]), table(&b, params[2], params[3]));
-    for ((row, xa), xb) in out.chunks_exact_mut(ca + cb).zip(a.data.chunks_exact(ca)).zip(b.data.chunks_exact(cb)) {
-        let (ra, rb) = row.split_at_mut(ca);
-        for (o, &x) in ra.iter_mut().zip(xa) {
-            *o = ta[(x as i32 + 128) as usize];
-        }
-        for (o, &x) in rb.iter_mut().zip(xb) {
-            *o = tb[(x as i32 + 128) as usize];
-        }
-    }
-    Ok(())
-}
 
 impl Engine for Vnni {
     fn new() -> Option<Vnni> {
