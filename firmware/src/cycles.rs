@@ -21,9 +21,10 @@ fn SysTick() {
     WRAPS.fetch_add(1, Ordering::Relaxed);
 }
 
-/// The free-running SysTick, started once.
+/// The free-running SysTick, started once (holding the peripheral keeps anyone else from
+/// reprogramming it).
 pub struct Ticks {
-    syst: SYST,
+    _syst: SYST,
 }
 
 impl Ticks {
@@ -37,12 +38,11 @@ impl Ticks {
         // The cleared counter reads 0 until its first tick loads RELOAD (not a wrap): wait for it,
         // so that `now` starts from 0.
         while SYST::get_current() == 0 {}
-        Ticks { syst }
+        Ticks { _syst: syst }
     }
 
     /// Ticks since [`Ticks::start`].
     pub fn now(&self) -> u64 {
-        let _ = &self.syst;
         // A wrap between the two reads shows as a smaller current value with the same wrap count:
         // read the wraps again and retry.
         loop {

@@ -341,10 +341,9 @@ impl Plan {
         let cap = buf_len.saturating_sub(M::SLACK);
         let cpad: [usize; 2] = core::array::from_fn(|i| srcs.get(i).map_or(0, |x| x.channels.div_ceil(M::GROUP) * M::GROUP));
         let cpad_sum = cpad[0] + cpad[1];
-        // The most kernel rows and the span of columns one pixel's taps read.
-        let rows_max = if transposed { (k - 1) / s + 1 } else { k };
-        let span = rows_max;
-        if rows_max * span * cpad_sum > cap {
+        // The most kernel rows one output row reads, and as many columns per pixel.
+        let taps_max = if transposed { (k - 1) / s + 1 } else { k };
+        if taps_max * taps_max * cpad_sum > cap {
             return Ok(None);
         }
         let cstep = if transposed { 1 } else { s };
