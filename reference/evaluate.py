@@ -63,12 +63,16 @@ def window_input(seq: D.Sequence, start: int, length: int, variant: str) -> torc
     return torch.from_numpy(x).permute(0, 3, 1, 2).float().unsqueeze(1) / 255.0
 
 
-def load_net(preset: str, variant: str, run: Path):
+def load_net(preset: str, variant: str, run: Path, lstm_levels=None):
+    """A trained model in eval mode. ``lstm_levels`` (the training's ``--lstm-levels``) is read from
+    the weights when they have cells; a CNN-SINGLE or CNN-STACK model has none, and its pose branch
+    sits at the levels it was trained with, so pass them (the default is model.LSTM_LEVELS)."""
     import train as T
 
     path = run / "weights.pt" if run.is_dir() else run
     weights = torch.load(path, map_location="cpu")
-    net = T.make_model(preset, variant, M.pose_from_weights(weights), M.lstm_levels_from_weights(weights) or M.LSTM_LEVELS)
+    levels = M.lstm_levels_from_weights(weights) or lstm_levels or M.LSTM_LEVELS
+    net = T.make_model(preset, variant, M.pose_from_weights(weights), levels)
     net.load_state_dict(weights)
     net.eval()
     return net
@@ -179,7 +183,9 @@ def evaluate(net, variant, seqs, window=10):
         whole += rows_w
         pred_poses.append(p)
         per_seq[s.name] = {"paper_abs_rel": float(np.mean([r["abs_rel"] for r in rows_p])),
-                           "seq_abs_rel": float(np.mean([r["abs_rel"] for r in rows_w])), **pm,
+                           "paper_sc_inv": float(np.mean([r["sc_inv"] for r in rows_p])),
+                           "seq_abs_rel": float(np.mean([r["abs_rel"] for r in rows_w])),
+                           "seq_sc_inv": float(np.mean([r["sc_inv"] for r in rows_w])), **pm,
                            "baselines": MT.pose_baselines(s.poses, no_target(s))}
     mean = lambda rows, keys: {k: float(np.mean([r[k] for r in rows])) for k in keys}  # noqa: E731
     out = {"paper": mean(paper, DEPTH_KEYS), "sequence": mean(whole, DEPTH_KEYS)}
