@@ -23,7 +23,9 @@ pub enum PixelFormat {
     Rgb24,
     /// `V4L2_PIX_FMT_BGR24`: packed `B G R`, 3 bytes per pixel.
     Bgr24,
-    /// `V4L2_PIX_FMT_GREY`: one luma byte per pixel (full range, 0 black, 255 white); R = G = B = Y.
+    /// `V4L2_PIX_FMT_GREY`: one luma byte per pixel; R = G = B = Y. Full range (0 black, 255 white)
+    /// unless the [`ColorEncoding`] says limited ([`ColorEncoding::rgb_limited`]: 16 black, 235
+    /// white, expanded to full range).
     Grey,
 }
 
