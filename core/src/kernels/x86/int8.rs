@@ -482,6 +482,72 @@ unsafe fn avx2_tile<const FULL: bool>(t: &Tile<'_, i16>, out: &mut Sums) {
     }
 }
 
+/// Pixels of one narrow AVX2 tile ([`avx2_narrow_tile`]).
+const NARROW_NP: usize = 12;
+
+/// The narrow AVX2 tile, for the last (or only) at most 8 output channels of a layer: 1 vector of 8
+/// channels by up to [`NARROW_NP`] pixels, so a 4- to 8-channel layer fills a half to all of each
+/// vector, where the 16-channel tile fills a quarter to a half and runs 4 pixels at a time. Weight
+/// rows are read 8 bytes at a time: lanes `nco .. 8` then hold the next channels' (or the next
+/// row's) weights, whose sums land in lanes the driver never reads. A row closer than 8 bytes to the
+/// end of `w` is copied into a zeroed array first.
+///
+/// # Safety
+/// The CPU runs AVX2 and `validate(t, 2, 8, NARROW_NP)` returned `Ok`.
+#[target_feature(enable = "avx2")]
+unsafe fn avx2_narrow_tile(t: &Tile<'_, i16>, out: &mut Sums) {
+    let mut acc = [_mm256_setzero_si256(); NARROW_NP];
+    let (full, rem) = (t.cin / 2, t.cin % 2);
+    let (bp, cout) = (t.buf.as_ptr(), t.cout);
+    let zero = _mm_setzero_si128();
+    // The 8 weight bytes from `off` (`off + nco <= w.len()`, which `validate` checked for every row
+    // a tile reads), zero past the end of `w`.
+    let load = |off: usize| -> __m128i {
+        if let Some(b) = t.w.get(off..off + 8) {
+            // SAFETY: `b` is 8 readable bytes; unaligned 8-byte load.
+            unsafe { _mm_loadl_epi64(b.as_ptr().cast()) }
+        } else {
+            let mut r = [0i8; 8];
+            let tail = &t.w[off.min(t.w.len())..];
+            r[..tail.len().min(8)].copy_from_slice(&tail[..tail.len().min(8)]);
+            // SAFETY: `r` is 8 bytes; unaligned 8-byte load.
+            unsafe { _mm_loadl_epi64(r.as_ptr().cast()) }
+        }
+    };
+    for &(wr, bo) in t.taps {
+        let wrow = wr * cout + t.co0;
+        // SAFETY: `validate` checked that every pixel pointer plus `2 * groups` elements stays inside
+        // `buf` (each read below takes elements `2g, 2g + 1` with `g < groups`).
+        unsafe {
+            let px: [*const i16; NARROW_NP] = core::array::from_fn(|j| bp.add(bo + t.pix0 + if j < t.np { j * t.pstep } else { 0 }));
+            macro_rules! step {
+                ($g:expr, $two:expr) => {{
+                    let g = $g;
+                    let r0 = load(wrow + 2 * g * cout);
+                    let r1 = if $two { load(wrow + (2 * g + 1) * cout) } else { zero };
+                    let wv = _mm256_cvtepi8_epi16(_mm_unpacklo_epi8(r0, r1));
+                    for (j, a) in acc.iter_mut().enumerate() {
+                        let b = _mm256_set1_epi32(px[j].add(2 * g).cast::<i32>().read_unaligned());
+                        *a = _mm256_add_epi32(*a, _mm256_madd_epi16(b, wv));
+                    }
+                }};
+            }
+            for g in 0..full {
+                step!(g, true);
+            }
+            if rem > 0 {
+                step!(full, false);
+            }
+        }
+    }
+    for (row, a) in out.iter_mut().zip(&acc).take(t.np) {
+        let mut tmp = [0i32; 8];
+        // SAFETY: `tmp` holds 8 i32 (32 bytes); unaligned store.
+        unsafe { _mm256_storeu_si256(tmp.as_mut_ptr().cast(), *a) };
+        row[..8].copy_from_slice(&tmp);
+    }
+}
+
 impl Micro for Avx2 {
     type E = i16;
     const GROUP: usize = 2;
@@ -490,13 +556,24 @@ impl Micro for Avx2 {
     fn enc(x: i8) -> i16 {
         x as i16
     }
-    fn shape(_remaining: usize) -> (usize, usize) {
-        (16, 4)
+    fn shape(remaining: usize) -> (usize, usize) {
+        if remaining <= 8 {
+            (8, NARROW_NP)
+        } else {
+            (16, 4)
+        }
     }
     fn tile(self, t: &Tile<'_, i16>, out: &mut Sums) -> Result<(), ShapeError> {
+        if t.nco <= 8 && t.np <= NARROW_NP {
+            validate(t, 2, 8, NARROW_NP)?;
+            // SAFETY: `self` proves AVX2 (made only by `Avx2::new` after detection); `validate`
+            // checked every buffer access and the weight loads check their own bounds.
+            unsafe { avx2_narrow_tile(t, out) };
+            return Ok(());
+        }
         validate(t, 2, 16, 4)?;
-        // SAFETY: `self` proves AVX2 (made only by `Avx2::new` after detection); `validate` checked
-        // every access; `FULL` is chosen only when `co0 + 16 <= cout`.
+        // SAFETY: `self` proves AVX2; `validate` checked every access; `FULL` is chosen only when
+        // `co0 + 16 <= cout`.
         unsafe {
             if t.co0 + 16 <= t.cout {
                 avx2_tile::<true>(t, out)
