@@ -7,7 +7,8 @@
 //! the outputs and the state must be the same bytes.
 //!
 //! A tier with float kernels the CPU should have is not skipped: when `/proc/cpuinfo` lists AVX-512
-//! F, BW, VL, VNNI and F16C, the AVX-512 tiers must carry the fast float kernels.
+//! F, BW, VL, VNNI and F16C, the AVX-512 tiers must carry the fast float kernels; when it lists AVX2
+//! and F16C, the AVX2 tier must carry its own.
 
 use dsn_blob::Rng;
 use dsn_core::kernels::conv::{ConvGeometry, Source};
@@ -78,7 +79,8 @@ impl Draw for Rng {
 }
 
 /// The float tables of every available tier but the reference; fails when the CPU has AVX-512 and
-/// F16C but an AVX-512 tier lacks the fast float kernels.
+/// F16C but an AVX-512 tier lacks the fast float kernels, or AVX2 and F16C but the AVX2 tier lacks
+/// its own.
 fn tiers() -> Vec<FloatKernels> {
     let flags = support::cpuinfo_flags();
     let has = |f: &str| flags.iter().any(|x| x == f);
@@ -86,10 +88,17 @@ fn tiers() -> Vec<FloatKernels> {
     if fast_expected {
         assert!(Tier::Avx512Vnni.available(), "avx512vnni expected (cpuinfo)");
     }
+    let avx2_expected = ["avx2", "f16c"].iter().all(|f| has(f));
+    if avx2_expected {
+        assert!(Tier::Avx2.available(), "avx2 expected (cpuinfo)");
+    }
     let out: Vec<FloatKernels> = Tier::ALL.into_iter().filter(|t| t.available() && *t != Tier::Scalar).map(|t| FloatKernels::for_tier(t).unwrap()).collect();
     for k in &out {
         if fast_expected && matches!(k.tier(), Tier::Avx512Vnni | Tier::Amx) {
             assert!(!k.is_reference(), "tier {} should carry the AVX-512 float kernels", k.tier());
+        }
+        if avx2_expected && k.tier() == Tier::Avx2 {
+            assert!(!k.is_reference(), "tier avx2 should carry the AVX2 float kernels");
         }
         if k.tier() == Tier::NeonDot {
             assert!(!k.is_reference(), "tier neondot should carry the NEON float kernels");

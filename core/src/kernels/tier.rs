@@ -234,7 +234,8 @@ pub type ConvTranspose2dF<T> = fn(Source<'_, T>, &ConvGeometry, &[T], &[f32], &m
 
 /// The float (f32 and f16) convs of one tier. Every entry has the contract and the bits of
 /// [`conv::conv2d`] or [`conv::conv_transpose2d`]. The AVX-512 tiers ([`Tier::Avx512Vnni`],
-/// [`Tier::Amx`]) run the AVX-512 F + F16C kernels of `x86::float` when the CPU has F16C, the
+/// [`Tier::Amx`]) run the AVX-512 F + F16C kernels of `x86::float` when the CPU has F16C,
+/// [`Tier::Avx2`] its AVX2 + F16C kernels when the CPU has F16C, the
 /// [`Tier::NeonDot`] tier the NEON kernels of `aarch64::float`; every other tier runs the
 /// references. The ConvLSTM gate conv goes through `conv2d`; the heads and
 /// the elementwise layers always run the references.
@@ -283,6 +284,15 @@ impl FloatKernels {
                 conv2d_f16: super::x86::float::conv2d_f16_avx512,
                 conv_transpose2d_f32: super::x86::float::conv_transpose2d_f32_avx512,
                 conv_transpose2d_f16: super::x86::float::conv_transpose2d_f16_avx512,
+            },
+            #[cfg(target_arch = "x86_64")]
+            Tier::Avx2 if super::x86::cpu().avx2_f16c => FloatKernels {
+                tier,
+                reference: false,
+                conv2d_f32: super::x86::float::conv2d_f32_avx2,
+                conv2d_f16: super::x86::float::conv2d_f16_avx2,
+                conv_transpose2d_f32: super::x86::float::conv_transpose2d_f32_avx2,
+                conv_transpose2d_f16: super::x86::float::conv_transpose2d_f16_avx2,
             },
             #[cfg(target_arch = "aarch64")]
             Tier::NeonDot => FloatKernels {

@@ -1,10 +1,10 @@
-//! Float convolutions (f32 and f16 storage) for AVX-512 F with F16C, bit-identical to
-//! [`crate::kernels::conv`].
+//! Float convolutions (f32 and f16 storage) for AVX-512 F with F16C, and for AVX2 with F16C,
+//! bit-identical to [`crate::kernels::conv`].
 //!
 //! docs/kernels.md ("Float kernels") describes the method; in short:
 //!
 //! - Lanes are output channels: up to four zmm registers (64 channels) per pixel, and up to [`NP`]
-//!   output pixels share every weight load. Each output element's sum runs in the reference's
+//!   output pixels share every weight load (AVX2: two ymm registers, 16 channels, by [`NP`]). Each output element's sum runs in the reference's
 //!   order: the bias, then the taps `(ky, kx)` that read input (skipped taps are not visited, so no
 //!   `+0.0` is ever added), then the input channels over the sources in order, each step a separate
 //!   `vmulps` and `vaddps` (never a fused multiply-add), so every lane rounds as the scalar code does.
@@ -191,4 +191,161 @@ pub fn conv_transpose2d_f32_avx512(src: Source<'_, f32>, g: &ConvGeometry, weigh
 /// [`conv_transpose2d_avx512`] on f16 (a table entry).
 pub fn conv_transpose2d_f16_avx512(src: Source<'_, f16>, g: &ConvGeometry, weights: &[f16], bias: &[f32], out: &mut [f16]) -> Result<(), ShapeError> {
     conv_transpose2d_avx512(src, g, weights, bias, out)
+}
+
+// ---------------------------------------------------------------------------------------------
+// AVX2 + F16C: the same method on 8-lane ymm registers, 16 output channels by NP pixels.
+
+/// Output channels of one AVX2 tile (two ymm registers).
+const CO_BLOCK_AVX2: usize = 16;
+
+/// Whether this CPU runs the AVX2 kernels here.
+fn usable_avx2() -> bool {
+    cpu().avx2_f16c
+}
+
+/// Elements `off .. off + 8` of `v` widened to f32: one load where all 8 exist, else the ones that
+/// do and zeros. Lanes past a tile's channels hold the next channels' values; their sums land in
+/// lanes the driver never reads.
+///
+/// # Safety
+/// AVX2 and F16C are present.
+#[inline]
+#[target_feature(enable = "avx2,f16c")]
+unsafe fn load8<T: Elem>(v: &[T], off: usize) -> __m256 {
+    if let Some(b) = v.get(off..off + 8) {
+        // SAFETY: `b` holds 8 elements of `T` (f16: 16 bytes, f32: 32 bytes); unaligned loads.
+        unsafe {
+            if T::HALF {
+                _mm256_cvtph_ps(_mm_loadu_si128(b.as_ptr().cast()))
+            } else {
+                _mm256_loadu_ps(b.as_ptr().cast())
+            }
+        }
+    } else {
+        let mut r = [0f32; 8];
+        for (o, x) in r.iter_mut().zip(v.get(off..).unwrap_or(&[])) {
+            *o = x.widen();
+        }
+        // SAFETY: `r` holds 8 f32; unaligned load.
+        unsafe { _mm256_loadu_ps(r.as_ptr()) }
+    }
+}
+
+/// One activation, widened to f32 and broadcast to 8 lanes.
+///
+/// # Safety
+/// AVX2 and F16C are present; `p` points at one readable element.
+#[inline]
+#[target_feature(enable = "avx2,f16c")]
+unsafe fn bcast8<T: Elem>(p: *const T) -> __m256 {
+    // SAFETY: the caller guarantees the features and that `p` is readable; `T` is f16 (two bytes)
+    // or f32 (four bytes), the type read.
+    unsafe {
+        if T::HALF {
+            let bits = core::ptr::read_unaligned(p as *const u16);
+            _mm256_set1_ps(_mm_cvtss_f32(_mm_cvtph_ps(_mm_cvtsi32_si128(bits as i32))))
+        } else {
+            _mm256_set1_ps(core::ptr::read_unaligned(p as *const f32))
+        }
+    }
+}
+
+/// [`micro`] on AVX2: the sums of one tile into `acc[p][0..n]`, `bias + sum_{taps, ci} x * w` in
+/// the reference's order, `vmulps` then `vaddps`.
+///
+/// # Safety
+/// AVX2 and F16C are present; `t.valid()`, `t.np == NP_`, `8 * (NV - 1) < t.n <= 8 * NV`, `NV <= 2`.
+#[target_feature(enable = "avx2,f16c")]
+unsafe fn micro_avx2<T: Elem, const NV: usize, const NP_: usize>(t: &Tile<'_, T>, acc: &mut Acc) {
+    // SAFETY: the features are present (the caller's guarantee).
+    let mut a: [[__m256; NV]; NP_] = unsafe {
+        let mut b = [_mm256_setzero_ps(); NV];
+        for (v, bv) in b.iter_mut().enumerate() {
+            *bv = load8(t.bias, t.co0 + 8 * v);
+        }
+        [b; NP_]
+    };
+    for &(wt, pix0) in t.taps {
+        let mut ci = 0;
+        for s in t.srcs {
+            let ch = s.channels;
+            for c in 0..ch {
+                // SAFETY: the features are present; `t.valid()`: the input pixels `pix0 + p * istep`
+                // for `p < NP_` are below `pixels` and the source holds `pixels * ch` elements,
+                // `c < ch`; the weight loads check their own bounds.
+                unsafe {
+                    let wo = wt + (ci + c) * t.cout + t.co0;
+                    let mut wv = [_mm256_setzero_ps(); NV];
+                    for (v, w) in wv.iter_mut().enumerate() {
+                        *w = load8(t.w, wo + 8 * v);
+                    }
+                    for (p, ap) in a.iter_mut().enumerate() {
+                        let x = bcast8(s.data.as_ptr().add((pix0 + p * t.istep) * ch + c));
+                        for v in 0..NV {
+                            ap[v] = _mm256_add_ps(ap[v], _mm256_mul_ps(x, wv[v]));
+                        }
+                    }
+                }
+            }
+            ci += ch;
+        }
+    }
+    for (p, ap) in a.iter().enumerate() {
+        for (v, &av) in ap.iter().enumerate() {
+            // SAFETY: `8 * v + 8 <= 8 * NV <= CO_BLOCK_AVX2 <= MAX_CO` floats of `acc[p]` are written.
+            unsafe { _mm256_storeu_ps(acc[p].as_mut_ptr().add(8 * v), av) };
+        }
+    }
+}
+
+/// Runs [`micro_avx2`] for `t` (validated here), choosing the instance by `t.n` and `t.np`.
+fn run_tile_avx2<T: Elem>(t: &Tile<'_, T>, acc: &mut Acc) -> Result<(), ShapeError> {
+    ensure(usable_avx2() && t.valid() && t.n <= CO_BLOCK_AVX2 && (t.np == 1 || t.np == NP))?;
+    // SAFETY: the features are present (`usable_avx2`), `t.valid()`, `np` is the instance's and
+    // `8 * (nv - 1) < n <= 8 * nv` with `nv = n.div_ceil(8)` in 1..=2.
+    unsafe {
+        match (t.n.div_ceil(8), t.np) {
+            (1, 1) => micro_avx2::<T, 1, 1>(t, acc),
+            (_, 1) => micro_avx2::<T, 2, 1>(t, acc),
+            (1, _) => micro_avx2::<T, 1, NP>(t, acc),
+            _ => micro_avx2::<T, 2, NP>(t, acc),
+        }
+    }
+    Ok(())
+}
+
+/// The AVX2 + F16C micro-kernel (16 output channels by [`NP`] pixels).
+pub struct Avx2Float;
+
+impl FloatMicro for Avx2Float {
+    const CO: usize = CO_BLOCK_AVX2;
+    const NP: usize = NP;
+    fn usable() -> bool {
+        usable_avx2()
+    }
+    fn run_tile<T: Elem>(t: &Tile<'_, T>, acc: &mut Acc) -> Result<(), ShapeError> {
+        run_tile_avx2(t, acc)
+    }
+}
+
+/// [`crate::kernels::conv::conv2d`] on f32 (same contract and bits) on AVX2 with F16C; the
+/// reference where the fast path does not apply (a table entry).
+pub fn conv2d_f32_avx2(srcs: &[Source<'_, f32>], g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
+    ft::conv2d_with::<Avx2Float, f32>(srcs, g, weights, bias, out)
+}
+
+/// [`crate::kernels::conv::conv2d`] on f16 storage on AVX2 with F16C (a table entry).
+pub fn conv2d_f16_avx2(srcs: &[Source<'_, f16>], g: &ConvGeometry, weights: &[f16], bias: &[f32], out: &mut [f16]) -> Result<(), ShapeError> {
+    ft::conv2d_with::<Avx2Float, f16>(srcs, g, weights, bias, out)
+}
+
+/// [`crate::kernels::conv::conv_transpose2d`] on f32 on AVX2 with F16C (a table entry).
+pub fn conv_transpose2d_f32_avx2(src: Source<'_, f32>, g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
+    ft::conv_transpose2d_with::<Avx2Float, f32>(src, g, weights, bias, out)
+}
+
+/// [`crate::kernels::conv::conv_transpose2d`] on f16 storage on AVX2 with F16C (a table entry).
+pub fn conv_transpose2d_f16_avx2(src: Source<'_, f16>, g: &ConvGeometry, weights: &[f16], bias: &[f32], out: &mut [f16]) -> Result<(), ShapeError> {
+    ft::conv_transpose2d_with::<Avx2Float, f16>(src, g, weights, bias, out)
 }

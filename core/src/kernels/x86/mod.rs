@@ -32,8 +32,10 @@ pub struct CpuFeatures {
     /// and everything `avx512vnni` needs.
     pub amx: bool,
     /// AVX-512 F, BW and VL with the OS saving the zmm and mask state, and F16C (`vcvtph2ps`): the
-    /// float kernels of [`float`].
+    /// AVX-512 float kernels of [`float`].
     pub avx512_f16c: bool,
+    /// AVX2 with the OS saving the ymm state, and F16C: the AVX2 float kernels of [`float`].
+    pub avx2_f16c: bool,
 }
 
 const KNOWN: u8 = 0x80;
@@ -41,6 +43,7 @@ const AVX2: u8 = 1;
 const VNNI: u8 = 2;
 const AMX: u8 = 4;
 const F16C: u8 = 8;
+const F16C_AVX2: u8 = 16;
 static CACHE: AtomicU8 = AtomicU8::new(0);
 
 /// XCR0, the state components the OS saves.
@@ -84,11 +87,13 @@ fn detect() -> u8 {
         && bit(l7.ebx, 16) // avx512f
         && bit(l7.ebx, 30) // avx512bw
         && bit(l7.ebx, 31); // avx512vl
+    let f16c_avx2 = avx2 && bit(l1.ecx, 29);
     let amx_cpu = bit(l7.edx, 24) // amx-tile
         && bit(l7.edx, 25) // amx-int8
         && xcr0 & (0b11 << 17) == 0b11 << 17; // XTILECFG, XTILEDATA
     let amx = vnni && amx_cpu && request_tile_permission();
     (if avx2 { AVX2 } else { 0 }) | (if vnni { VNNI } else { 0 }) | (if amx { AMX } else { 0 }) | (if f16c { F16C } else { 0 })
+        | (if f16c_avx2 { F16C_AVX2 } else { 0 })
 }
 
 /// Asks Linux for the process's permission to use the AMX tile data state:
@@ -130,5 +135,5 @@ pub fn cpu() -> CpuFeatures {
         v = detect() | KNOWN;
         CACHE.store(v, Ordering::Relaxed);
     }
-    CpuFeatures { avx2: v & AVX2 != 0, avx512vnni: v & VNNI != 0, amx: v & AMX != 0, avx512_f16c: v & F16C != 0 }
+    CpuFeatures { avx2: v & AVX2 != 0, avx512vnni: v & VNNI != 0, amx: v & AMX != 0, avx512_f16c: v & F16C != 0, avx2_f16c: v & F16C_AVX2 != 0 }
 }
