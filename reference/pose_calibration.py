@@ -1,0 +1,70 @@
+"""Per-axis calibration of a model's pose: the least-squares fit ``true = a * pred + b`` of the true
+relative motion on the predicted one, per axis, over every frame with a pose target (the sequence
+protocol of evaluate.py: the whole sequence, the state carried, reset at cuts).
+
+For each axis (rx, ry, rz in rad; tx, ty, tz in mm) it prints the spread of the truth and of the
+prediction, their correlation, the fit's a and b, and three RMS errors: the prediction's, zero
+motion's and the refitted prediction's. A model with the right direction of motion and the wrong
+size has a correlation near 1 and a far from 1; the refitted RMS is what a per-axis rescaling could
+buy on these frames (fitted on the same frames: an upper bound, not a result).
+
+    python reference/pose_calibration.py --data ../dsn-data --weights runs/c6/tiny-c4ft-s1/weights.pt [--split test]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import data as D  # noqa: E402
+import evaluate as E  # noqa: E402
+
+AXES = ("rx rad", "ry rad", "rz rad", "tx mm", "ty mm", "tz mm")
+
+
+def frames(net, seqs) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted and true relative motion [N, 6] over the frames with a pose target."""
+    preds, truth = [], []
+    for s in seqs:
+        _, p = E.predict(net, "dsn", s, 0, len(s.rgb))
+        true = np.stack([np.zeros(6)] + [D.relative_motion(s.poses[i], s.poses[i + 1]) for i in range(len(s.rgb) - 1)])
+        keep = ~E.no_target(s)
+        preds.append(p[keep])
+        truth.append(true[keep])
+    return np.concatenate(preds), np.concatenate(truth)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=Path, required=True)
+    ap.add_argument("--weights", type=Path, required=True, help="a weights.pt or best.pt (or a run folder)")
+    ap.add_argument("--preset", default="tiny")
+    ap.add_argument("--split", default="test")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    net = E.load_net(args.preset, "dsn", args.weights)
+    seqs = D.load_split(args.data, args.split, False)
+    pred, true = frames(net, seqs)
+    print(f"{len(pred)} frames with a pose target, {args.split} split")
+    print(f"{'axis':<7} {'sd true':>9} {'sd pred':>9} {'corr':>6} {'a':>7} {'b':>9} {'rms pred':>9} {'rms zero':>9} {'rms fit':>9}")
+    fit_sq, pred_sq, zero_sq = [], [], []
+    for ax, name in enumerate(AXES):
+        p, t = pred[:, ax], true[:, ax]
+        a, b = np.polyfit(p, t, 1)
+        rp, rz, rf = (float(np.sqrt(np.mean(v**2))) for v in (p - t, t, a * p + b - t))
+        print(f"{name:<7} {t.std():9.5f} {p.std():9.5f} {np.corrcoef(p, t)[0, 1]:6.3f} {a:7.3f} {b:9.5f} {rp:9.5f} {rz:9.5f} {rf:9.5f}")
+        if ax < 3:
+            pred_sq.append(rp**2)
+            zero_sq.append(rz**2)
+            fit_sq.append(rf**2)
+    print(f"rotation, three axes pooled: RMS pred {np.sqrt(sum(pred_sq)):.5f}, zero motion {np.sqrt(sum(zero_sq)):.5f}, "
+          f"refitted {np.sqrt(sum(fit_sq)):.5f} rad")
+
+
+if __name__ == "__main__":
+    main()
