@@ -9,6 +9,13 @@ size has a correlation near 1 and a far from 1; the refitted RMS is what a per-a
 buy on these frames (fitted on the same frames: an upper bound, not a result).
 
     python reference/pose_calibration.py --data ../dsn-data --weights runs/c6/tiny-c4ft-s1/weights.pt [--split test]
+    python reference/pose_calibration.py --data ../dsn-data --weights ... --fit-split val
+
+With ``--fit-split`` the fit is made on that split instead (held out) and applied to ``--split``,
+and evaluate.py's pose metrics (RPE, ATE, correlations, per sequence then averaged) are printed
+for the prediction, the refitted prediction and the zero-motion and mean-step baselines. The fit is
+affine per axis, so it can be folded into the pose head's last 1x1 conv (weights times a, bias
+times a plus b) without changing the graph.
 """
 
 from __future__ import annotations
@@ -27,16 +34,26 @@ import evaluate as E  # noqa: E402
 AXES = ("rx rad", "ry rad", "rz rad", "tx mm", "ty mm", "tz mm")
 
 
-def frames(net, seqs) -> tuple[np.ndarray, np.ndarray]:
+def sequence_poses(net, seqs) -> list[np.ndarray]:
+    """Per sequence, the predicted relative motion [T, 6] of every frame (sequence protocol)."""
+    return [E.predict(net, "dsn", s, 0, len(s.rgb))[1] for s in seqs]
+
+
+def frames(per_seq: list[np.ndarray], seqs) -> tuple[np.ndarray, np.ndarray]:
     """Predicted and true relative motion [N, 6] over the frames with a pose target."""
     preds, truth = [], []
-    for s in seqs:
-        _, p = E.predict(net, "dsn", s, 0, len(s.rgb))
+    for p, s in zip(per_seq, seqs):
         true = np.stack([np.zeros(6)] + [D.relative_motion(s.poses[i], s.poses[i + 1]) for i in range(len(s.rgb) - 1)])
         keep = ~E.no_target(s)
         preds.append(p[keep])
         truth.append(true[keep])
     return np.concatenate(preds), np.concatenate(truth)
+
+
+def fit(pred: np.ndarray, true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per axis, the least-squares (a, b) of ``true = a * pred + b``."""
+    ab = np.array([np.polyfit(pred[:, ax], true[:, ax], 1) for ax in range(6)])
+    return ab[:, 0], ab[:, 1]
 
 
 def main() -> None:
@@ -45,11 +62,23 @@ def main() -> None:
     ap.add_argument("--weights", type=Path, required=True, help="a weights.pt or best.pt (or a run folder)")
     ap.add_argument("--preset", default="tiny")
     ap.add_argument("--split", default="test")
+    ap.add_argument("--fit-split", help="fit on this split (held out) and apply the fit to --split")
     args = ap.parse_args()
     torch.set_num_threads(1)
     net = E.load_net(args.preset, "dsn", args.weights)
     seqs = D.load_split(args.data, args.split, False)
-    pred, true = frames(net, seqs)
+    per_seq = sequence_poses(net, seqs)
+    pred, true = frames(per_seq, seqs)
+    if args.fit_split:
+        fseqs = D.load_split(args.data, args.fit_split, False)
+        a, b = fit(*frames(sequence_poses(net, fseqs), fseqs))
+        print(f"fit on the {args.fit_split} split: a = {np.round(a, 3).tolist()}, b = {np.round(b, 5).tolist()}")
+        scored = E.score_poses({"model": per_seq, "refitted": [p * a + b for p in per_seq]}, seqs)
+        rows = {**{E.BASELINE_LABELS[k]: v for k, v in E.baselines(seqs).items()}, **scored}
+        print(f"{'':<20} " + " ".join(f"{E.POSE_LABELS[k]:>9}" for k in E.POSE_KEYS))
+        for label, pm in rows.items():
+            print(f"{label:<20} " + " ".join(f"{pm[k]:9.3f}" for k in E.POSE_KEYS))
+        return
     print(f"{len(pred)} frames with a pose target, {args.split} split")
     print(f"{'axis':<7} {'sd true':>9} {'sd pred':>9} {'corr':>6} {'a':>7} {'b':>9} {'rms pred':>9} {'rms zero':>9} {'rms fit':>9}")
     fit_sq, pred_sq, zero_sq = [], [], []
