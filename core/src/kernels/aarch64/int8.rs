@@ -6,7 +6,8 @@
 //!
 //! - `sdot` multiplies i8 by i8, so the activations are stored as they are (no offset, no
 //!   correction; `Micro::OFFSET` is 0), channels padded with zeros to a multiple of 4.
-//! - A tile is 16 output channels by 4 output pixels (16 `int32x4` accumulators). Per tap and group
+//! - A tile is 16 output channels by 4 output pixels (16 `int32x4` accumulators; for the last 8 or
+//!   fewer channels 8 by 8, [`sdot_narrow_tile`]). Per tap and group
 //!   of 4 input channels it loads the 4 weight rows (16 output channels each) of the blob's
 //!   `[K, K, Cin, Cout]` and interleaves them with `zip1`/`zip2` into 4 vectors holding, per
 //!   output-channel lane, its 4 input channels; or, for a layer with packed weights
@@ -152,6 +153,71 @@ unsafe fn sdot_tile<const FULL: bool>(t: &Tile<'_, i8>, out: &mut Sums) {
     store_sums(&acc, t.np, out);
 }
 
+/// Output pixels of one narrow tile ([`sdot_narrow_tile`]).
+const NARROW_NP: usize = 8;
+
+/// The narrow tile, for the last (or only) at most 8 output channels of a layer: 2 vectors of 4
+/// channels by up to [`NARROW_NP`] pixels, where the 16-channel tile would fill a quarter to a half
+/// of its 4 vectors and run 4 pixels at a time. Weight rows are read 8 bytes at a time: lanes past
+/// `nco` then hold the next channels' (or the next row's) weights, whose sums land in lanes the
+/// driver never reads; a row nearer than 8 bytes to the end of `w` is copied into a zeroed array.
+///
+/// # Safety
+/// The CPU runs the dot-product extension and `validate(t, 4, 8, NARROW_NP)` returned `Ok`.
+#[target_feature(enable = "neon,dotprod")]
+unsafe fn sdot_narrow_tile(t: &Tile<'_, i8>, out: &mut Sums) {
+    let mut acc = [[vdupq_n_s32(0); 2]; NARROW_NP];
+    let (bp, cout) = (t.buf.as_ptr(), t.cout);
+    // The 8 weight bytes from `off` (`off + nco <= w.len()`, which `validate` checked for every row
+    // a tile reads), zero past the end of `w`.
+    let load = |off: usize| -> int8x8_t {
+        if let Some(b) = t.w.get(off..off + 8) {
+            // SAFETY: `b` is 8 readable bytes.
+            unsafe { vld1_s8(b.as_ptr()) }
+        } else {
+            let mut r = [0i8; 8];
+            let tail = &t.w[off.min(t.w.len())..];
+            let n = tail.len().min(8);
+            r[..n].copy_from_slice(&tail[..n]);
+            // SAFETY: `r` is 8 bytes.
+            unsafe { vld1_s8(r.as_ptr()) }
+        }
+    };
+    for &(wr, bo) in t.taps {
+        let wrow = wr * cout + t.co0;
+        // SAFETY: `validate` checked `bo + pix0 + (np - 1) * pstep + 4 * groups <= buf.len()`, so
+        // every pixel pointer (pixels past `np` repeat pixel 0) and each 4-byte read at group
+        // `g < groups` stays inside `buf`; the weight loads check their own bounds. The CPU runs
+        // the dot-product extension (this function's contract).
+        unsafe {
+            let px: [*const i8; NARROW_NP] = core::array::from_fn(|j| bp.add(bo + t.pix0 + if j < t.np { j * t.pstep } else { 0 }));
+            for g in 0..t.groups {
+                let nrows = (t.cin - GROUP * g).min(GROUP);
+                let mut r = [vdup_n_s8(0); 4];
+                for (q, v) in r.iter_mut().enumerate().take(nrows) {
+                    *v = load(wrow + (GROUP * g + q) * cout);
+                }
+                // Rows r0..r3 (input channels 4g .. 4g + 3, 8 output channels each) into lanes of
+                // (r0[c], r1[c], r2[c], r3[c]) for output channel c: vector v holds c = 4v .. 4v + 3.
+                let t0 = vreinterpretq_s16_s8(vcombine_s8(vzip1_s8(r[0], r[1]), vzip2_s8(r[0], r[1])));
+                let t2 = vreinterpretq_s16_s8(vcombine_s8(vzip1_s8(r[2], r[3]), vzip2_s8(r[2], r[3])));
+                let wv = [vreinterpretq_s8_s16(vzip1q_s16(t0, t2)), vreinterpretq_s8_s16(vzip2q_s16(t0, t2))];
+                for (a, &p) in acc.iter_mut().zip(&px) {
+                    let b = vreinterpretq_s8_s32(vdupq_n_s32(p.add(GROUP * g).cast::<i32>().read_unaligned()));
+                    a[0] = sdot(a[0], wv[0], b);
+                    a[1] = sdot(a[1], wv[1], b);
+                }
+            }
+        }
+    }
+    for (row, a) in out.iter_mut().zip(&acc).take(t.np) {
+        for (v, &x) in a.iter().enumerate() {
+            // SAFETY: `row` holds 64 i32; lanes `4v .. 4v + 4` with v < 2 are inside it.
+            unsafe { vst1q_s32(row.as_mut_ptr().add(4 * v), x) };
+        }
+    }
+}
+
 /// A layer's packed weights (`crate::kernels::packed`) with their shape.
 #[derive(Clone, Copy)]
 struct Packed<'a> {
@@ -223,10 +289,22 @@ impl Micro for Sdot<'_> {
     fn enc(x: i8) -> i8 {
         x
     }
-    fn shape(_remaining: usize) -> (usize, usize) {
-        (CO_BLOCK, NP)
+    fn shape(remaining: usize) -> (usize, usize) {
+        if remaining <= 8 {
+            (8, NARROW_NP)
+        } else {
+            (CO_BLOCK, NP)
+        }
     }
     fn tile(self, t: &Tile<'_, i8>, out: &mut Sums) -> Result<(), ShapeError> {
+        if t.nco <= 8 && t.np <= NARROW_NP {
+            // The plain weights, also in a layer with packed ones (the same integers).
+            validate(t, GROUP, 8, NARROW_NP)?;
+            // SAFETY: `_d` proves the dot-product extension; `validate` just checked every buffer
+            // access and the weight loads check their own bounds.
+            unsafe { sdot_narrow_tile(t, out) };
+            return Ok(());
+        }
         if let Some(p) = &self.packed {
             let mut first = [0usize; MAX_TAPS];
             p.check(t, &mut first)?;
