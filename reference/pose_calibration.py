@@ -43,7 +43,7 @@ def frames(per_seq: list[np.ndarray], seqs) -> tuple[np.ndarray, np.ndarray]:
     """Predicted and true relative motion [N, 6] over the frames with a pose target."""
     preds, truth = [], []
     for p, s in zip(per_seq, seqs):
-        true = np.stack([np.zeros(6)] + [D.relative_motion(s.poses[i], s.poses[i + 1]) for i in range(len(s.rgb) - 1)])
+        true = D.window_motions(s.poses, 0, len(s.rgb))
         keep = ~E.no_target(s)
         preds.append(p[keep])
         truth.append(true[keep])
