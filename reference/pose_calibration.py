@@ -10,12 +10,15 @@ buy on these frames (fitted on the same frames: an upper bound, not a result).
 
     python reference/pose_calibration.py --data ../dsn-data --weights runs/c6/tiny-c4ft-s1/weights.pt [--split test]
     python reference/pose_calibration.py --data ../dsn-data --weights ... --fit-split val
+    python reference/pose_calibration.py --data ../dsn-data --weights ... --fit-split val --fold OUT.pt
 
 With ``--fit-split`` the fit is made on that split instead (held out) and applied to ``--split``,
 and evaluate.py's pose metrics (RPE, ATE, correlations, per sequence then averaged) are printed
 for the prediction, the refitted prediction and the zero-motion and mean-step baselines. The fit is
 affine per axis, so it can be folded into the pose head's last 1x1 conv (weights times a, bias
-times a plus b) without changing the graph.
+times a plus b) without changing the graph. ``--fold OUT.pt`` does that and writes the calibrated
+weights (a state_dict like weights.pt, for evaluate.py and export.py), after checking that the folded
+network predicts ``a * pred + b`` on ``--split``.
 """
 
 from __future__ import annotations
@@ -56,6 +59,21 @@ def fit(pred: np.ndarray, true: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ab[:, 0], ab[:, 1]
 
 
+def fold(state_dict: dict, a: np.ndarray, b: np.ndarray) -> dict:
+    """The weights with ``true = a * pred + b`` folded into the pose head's last 1x1 conv. The head is
+    ``pose = mean(W f + c) * s`` (``s`` the model's fixed ``pose_scale``), so ``a * pose + b`` is the same
+    head with ``W' = a W`` and ``c' = a c + b / s``, per output channel. Nothing else changes (the pose
+    output is not fed back into the state)."""
+    out = {k: v.clone() for k, v in state_dict.items()}
+    s = out["pose_scale"].view(6).double()
+    at, bt = torch.from_numpy(a).double(), torch.from_numpy(b).double()
+    w = out["pose.weight"]
+    out["pose.weight"] = (w.double() * at.view(6, 1, 1, 1)).to(w.dtype)
+    c = out["pose.bias"]
+    out["pose.bias"] = (c.double() * at + bt / s).to(c.dtype)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, required=True)
@@ -63,6 +81,7 @@ def main() -> None:
     ap.add_argument("--preset", default="tiny")
     ap.add_argument("--split", default="test")
     ap.add_argument("--fit-split", help="fit on this split (held out) and apply the fit to --split")
+    ap.add_argument("--fold", type=Path, help="with --fit-split: write the weights with the fit folded into the pose head")
     args = ap.parse_args()
     torch.set_num_threads(1)
     net = E.load_net(args.preset, "dsn", args.weights)
@@ -73,6 +92,17 @@ def main() -> None:
         fseqs = D.load_split(args.data, args.fit_split, False)
         a, b = fit(*frames(sequence_poses(net, fseqs), fseqs))
         print(f"fit on the {args.fit_split} split: a = {np.round(a, 3).tolist()}, b = {np.round(b, 5).tolist()}")
+        if args.fold:
+            path = args.weights / "weights.pt" if args.weights.is_dir() else args.weights
+            folded = fold(torch.load(path, map_location="cpu"), a, b)
+            net.load_state_dict(folded)
+            got = sequence_poses(net, seqs)
+            err = max(float(np.max(np.abs(g - (p * a + b)))) for g, p in zip(got, per_seq))
+            scale = max(float(np.max(np.abs(p * a + b))) for p in per_seq)
+            if err > 1e-4 * scale:
+                raise SystemExit(f"the folded head differs from the fit by {err:.3g} (outputs up to {scale:.3g})")
+            torch.save(folded, args.fold)
+            print(f"folded weights in {args.fold} (largest difference to a * pred + b on {args.split}: {err:.2g})")
         scored = E.score_poses({"model": per_seq, "refitted": [p * a + b for p in per_seq]}, seqs)
         rows = {**{E.BASELINE_LABELS[k]: v for k, v in E.baselines(seqs).items()}, **scored}
         print(f"{'':<20} " + " ".join(f"{E.POSE_LABELS[k]:>9}" for k in E.POSE_KEYS))

@@ -40,7 +40,8 @@ nine before it). ``--pose-from`` picks the pose head (model.POSE_FROM).
 ``--res full``. SIGTERM stops a run cleanly after the current step, with a checkpoint; a checkpoint is
 also written every ``--ckpt-every-s`` seconds. Runs are resumable: ``--out RUN`` holds ckpt.pt (model,
 optimiser, step, RNG), weights.pt (the model's state_dict, what export.py --checkpoint reads), best.pt
-(the weights of the best validation abs-rel so far) and log.csv; starting again with the same
+(the weights of the best validation abs-rel so far), best_joint.pt (the best by depth and pose
+together, ``joint_score``) and log.csv; starting again with the same
 ``--out`` (or ``--resume``, which insists that a checkpoint exists) continues from the checkpoint.
 
     python reference/train.py --preset tiny --variant dsn --data ../dsn-data --out runs/tiny-dsn \
@@ -242,6 +243,14 @@ def validate(net, variant, seqs, window, bf16):
     return out
 
 
+def joint_score(val: dict) -> float:
+    """The validation figure ``best_joint.pt`` is chosen by: the product of depth abs-rel and the two
+    pose RPEs (translation and rotation), so that a relative gain in any of the three counts the same
+    (a checkpoint 10 % better in rotation and 10 % worse in depth ties). ``best.pt`` stays chosen by
+    abs-rel alone."""
+    return float(val["abs_rel"] * val["rpe_t_mm"] * val["rpe_r_rad"])
+
+
 def save_atomic(obj, path: Path):
     tmp = path.with_suffix(path.suffix + ".tmp")
     torch.save(obj, tmp)
@@ -315,6 +324,7 @@ def main():
     elapsed = 0.0
     ckpt_path = args.out / "ckpt.pt"
     best = {"abs_rel": float("inf")}
+    best_joint = {}
     if args.resume and not ckpt_path.exists():
         raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
     if ckpt_path.exists():
@@ -325,6 +335,7 @@ def main():
         rng.bit_generator.state = ck["rng"]
         torch.set_rng_state(ck["torch_rng"])
         best = ck.get("best", best)
+        best_joint = ck.get("best_joint", best_joint)
         print(f"resumed from {ckpt_path} at step {step} ({elapsed / 60:.1f} min trained)", flush=True)
     windows = Windows(train_seqs, args.window, args.variant, rng, CROP if args.res == "crop" else None,
                       [int(v) for v in args.stride.split(",")])
@@ -341,7 +352,7 @@ def main():
     def checkpoint():
         save_atomic({"model": net.state_dict(), "opt": opt.state_dict(), "step": step, "elapsed": elapsed,
                      "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "args": vars(args),
-                     "best": best}, ckpt_path)
+                     "best": best, "best_joint": best_joint}, ckpt_path)
         save_atomic(net.state_dict(), args.out / "weights.pt")
 
     stop = []
@@ -378,6 +389,10 @@ def main():
             if val["abs_rel"] < best["abs_rel"]:
                 best = {"abs_rel": val["abs_rel"], "step": step, **val}
                 save_atomic(net.state_dict(), args.out / "best.pt")
+            score = joint_score(val)
+            if score < best_joint.get("score", float("inf")):
+                best_joint = {"score": score, "step": step, **val}
+                save_atomic(net.state_dict(), args.out / "best_joint.pt")
         # Wall time of the run, validation included (what --minutes limits and a resume adds to).
         elapsed += time.time() - t0
         if step % args.print_every == 0 or val:
