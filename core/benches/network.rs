@@ -5,8 +5,8 @@
 //! runs); the bench also checks that every tier leaves the same output and state bytes. f32 blobs
 //! run on the float reference (row `-`) and on the best of those tiers with float kernels (the
 //! AVX-512 convs of `x86/float.rs`), when one is asked for; their bytes are compared too.
-//! `--threads N` splits the int8 convolutions into N bands on a pool of N threads (the calling thread
-//! and N - 1 workers started once: `dsn_core::pool::WorkerPool`; `Executor::run_with`).
+//! `--threads N` splits the convolutions (int8 and float) into N bands on a pool of N threads (the
+//! calling thread and N - 1 workers started once: `dsn_core::pool::WorkerPool`; `Executor::run_with`).
 //!
 //!     cargo bench -p dsn-core --bench network [-- FRAMES] [--tier NAME|best|all] [--int8-dir DIR] [--int8-only] [--threads N]
 

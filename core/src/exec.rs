@@ -13,7 +13,7 @@ use crate::kernels::int8::{self, ConvLayer, DisparityLayer, GateLayer, QSource};
 use crate::kernels::tier::{FloatKernels, Int8Kernels, Tier, TierUnavailable, MAX_SCRATCH_BYTES};
 use crate::kernels::{activation, concat, conv, f16, heads, lstm, FloatElem, ShapeError};
 use crate::layer::{LayerDesc, Op, Precision, NO_TENSOR};
-use crate::parallel::{for_bands, Parallel, Sequential, MAX_PARTS, MIN_BAND_PIXELS, MIN_BAND_PIXELS_PACKED};
+use crate::parallel::{for_bands, BandFn, Parallel, Sequential, MAX_PARTS, MIN_BAND_PIXELS, MIN_BAND_PIXELS_FLOAT, MIN_BAND_PIXELS_PACKED};
 use crate::tensor::{DType, Region, TensorDesc, TensorView};
 
 /// Runs a model. Holds the model (a cheap copy) and borrows the arena for its lifetime.
@@ -260,9 +260,10 @@ impl<'m, 'a> Executor<'m, 'a> {
         self.run_with(&Sequential)
     }
 
-    /// [`Self::run`] with the int8 convolutions split into bands of output rows that `par` runs
+    /// [`Self::run`] with the convolutions (int8 and float: convs, transposed convs, the ConvLSTM
+    /// gate convs and updates, the disparity head) split into bands of output rows that `par` runs
     /// (possibly on several threads). The outputs and the state are the same bits for any
-    /// [`Parallel`]; float layers run on the calling thread.
+    /// [`Parallel`]; concats, standalone activations and the pose head run on the calling thread.
     pub fn run_with(&mut self, par: &dyn Parallel) -> Result<(), ExecError> {
         self.run_observed(par, &mut |_| {})
     }
@@ -274,8 +275,8 @@ impl<'m, 'a> Executor<'m, 'a> {
         for i in 0..self.model.layer_count() {
             let l = self.model.layer(i).map_err(|_| ExecError::Internal("layer record"))?;
             match l.precision {
-                Precision::F32 => self.run_float::<f32>(&l)?,
-                Precision::F16 => self.run_float::<f16>(&l)?,
+                Precision::F32 => self.run_float::<f32>(&l, par)?,
+                Precision::F16 => self.run_float::<f16>(&l, par)?,
                 Precision::I8 => self.run_int8(i, &l, par)?,
             }
             after_layer(i);
@@ -294,7 +295,10 @@ impl<'m, 'a> Executor<'m, 'a> {
 
     /// Runs one layer of a float precision whose arena tensors are all stored as `T` (the validator
     /// guarantees it).
-    fn run_float<T: FloatElem>(&mut self, l: &LayerDesc) -> Result<(), ExecError> {
+    /// The convs, the ConvLSTM (gate conv, then its elementwise update) and the disparity head are
+    /// split into bands of output rows run through `par`, as the int8 layers; each band writes only
+    /// its own rows, so the bits do not depend on the split.
+    fn run_float<T: FloatElem>(&mut self, l: &LayerDesc, par: &dyn Parallel) -> Result<(), ExecError> {
         let fk = self.float;
         let x = self.desc(l.inputs[0])?;
         let (h, w, cin) = x.hwc();
@@ -309,10 +313,21 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let (xs, ys) = (cast::<T>(xb)?, cast_mut::<T>(yb)?);
                 let g = layer_geometry(l, (h, w), (ho, wo), cout);
                 let src = conv::Source { data: xs, channels: cin };
+                if ys.len() != ho * wo * cout {
+                    return Err(ExecError::Internal("float output size"));
+                }
+                let (conv2d, conv_t) = (T::conv2d_of(&fk), T::conv_transpose2d_of(&fk));
+                let srcs = [src];
+                let band = |f: &BandFn<'_, T, 1, Result<(), ShapeError>>, ys: &mut [T]| {
+                    for_bands(par, ho, wo, MIN_BAND_PIXELS_FLOAT, [wo * cout], [ys], &mut [], 0, f, Ok(()), Result::and)
+                };
                 match l.op {
-                    Op::Conv => T::conv2d_of(&fk)(&[src], &g, wt, bias, ys)?,
-                    Op::ConvTranspose => T::conv_transpose2d_of(&fk)(src, &g, wt, bias, ys)?,
-                    Op::DisparityHead => heads::disparity_head(xs, cin, (h, w), g.kernel, wt, bias, meta.disp_a, meta.disp_b, ys)?,
+                    Op::Conv => band(&|y0, [b], _| conv2d(&srcs, &g, wt, bias, y0, b), ys)?,
+                    Op::ConvTranspose => band(&|y0, [b], _| conv_t(src, &g, wt, bias, y0, b), ys)?,
+                    Op::DisparityHead => {
+                        let (k, a, b0) = (g.kernel, meta.disp_a, meta.disp_b);
+                        band(&|y0, [b], _| heads::disparity_head_rows(xs, cin, (h, w), k, wt, bias, a, b0, y0, b), ys)?
+                    }
                     _ => heads::pose_head(xs, cin, h * w, wt, bias, &meta.pose_scale, ys)?,
                 }
             }
@@ -336,19 +351,20 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let (wt, bias) = self.weights::<T>(l)?;
                 let ranges = [self.range(&x)?, self.range(&hs)?, self.range(&cs)?, self.range(&gates)?];
                 let [xb, hb, cb, gb] = split_many(self.arena, ranges)?;
-                lstm::conv_lstm_with(
-                    T::conv2d_of(&fk),
-                    cast::<T>(xb)?,
-                    cin,
-                    cast_mut::<T>(hb)?,
-                    cast_mut::<T>(cb)?,
-                    hs.dims[2] as usize,
-                    (h, w),
-                    l.kernel as usize,
-                    wt,
-                    bias,
-                    cast_mut::<T>(gb)?,
-                )?;
+                let (xs, hm, cm, gm) = (cast::<T>(xb)?, cast_mut::<T>(hb)?, cast_mut::<T>(cb)?, cast_mut::<T>(gb)?);
+                let ch = hs.dims[2] as usize;
+                let px = h * w;
+                if ch == 0 || hm.len() != px * ch || cm.len() != hm.len() || gm.len() != 4 * hm.len() {
+                    return Err(ExecError::Internal("ConvLSTM sizes"));
+                }
+                // The gate conv in bands (every band reads all of h), then the update in bands.
+                let g = lstm::gate_geometry((h, w), l.kernel as usize, ch);
+                let conv2d = T::conv2d_of(&fk);
+                let srcs = [conv::Source { data: xs, channels: cin }, conv::Source { data: &*hm, channels: ch }];
+                let f = |y0: usize, [b]: [&mut [T]; 1], _: &mut [u8]| conv2d(&srcs, &g, wt, bias, y0, b);
+                for_bands(par, h, w, MIN_BAND_PIXELS_FLOAT, [w * 4 * ch], [&mut *gm], &mut [], 0, &f, Ok(()), Result::and)?;
+                let u = |_: usize, [gb, hb, cb]: [&mut [T]; 3], _: &mut [u8]| lstm::lstm_update(gb, hb, cb, ch);
+                for_bands(par, h, w, MIN_BAND_PIXELS_FLOAT, [w * 4 * ch, w * ch, w * ch], [gm, hm, cm], &mut [], 0, &u, Ok(()), Result::and)?;
             }
         }
         Ok(())

@@ -1,8 +1,8 @@
 //! Work splitting without threads: the core cuts a layer into parts and hands them to a caller's
 //! [`Parallel`], which may run them on its own threads. The core never starts a thread.
 //!
-//! The int8 convolutions (conv, transposed conv, the ConvLSTM gate conv and its elementwise update,
-//! the disparity head) are split into bands of output rows; each band is a task that writes only its
+//! The convolutions of both precisions (conv, transposed conv, the ConvLSTM gate conv and its
+//! elementwise update, the disparity head) are split into bands of output rows; each band is a task that writes only its
 //! own rows, so the outputs are the same bits for any number of parts and any order of execution.
 
 /// Most parts one layer is split into.
@@ -18,6 +18,10 @@ pub const MIN_BAND_PIXELS: usize = 256;
 /// 8): no part repacks them, so the small, deep layers (a 6 x 8 or 12 x 16 output) split too. One
 /// AMX tile row of pixels.
 pub const MIN_BAND_PIXELS_PACKED: usize = 16;
+
+/// [`MIN_BAND_PIXELS`] for a float layer. A float conv spends several times the int8 work per
+/// weight byte, so smaller bands still pay; the deep 6 x 8 and 12 x 16 layers split too.
+pub const MIN_BAND_PIXELS_FLOAT: usize = 32;
 
 /// Runs the parts of a layer. Implementations decide where (the calling thread, worker threads);
 /// they must run every task exactly once and return only when all have finished.

@@ -3,8 +3,10 @@
 //! kernels 1, 3, 5, 7, stride 1 and 2, every padding, transposed convs with crops, two sources (the
 //! ConvLSTM gate conv), every activation, and values that include -0.0, +-0.0 biases (a skipped tap
 //! must not turn -0.0 into +0.0), subnormals, infinities and values near the f16 limits. Then the
-//! committed tiny f32 and f16 networks run 5 frames on the scalar tier and on every other tier, and
-//! the outputs and the state must be the same bytes.
+//! committed tiny f32 and f16 networks run 5 frames on the scalar tier and on every other tier, on
+//! the calling thread and (a tier with float kernels of its own) split into bands on 3 worker threads, and the outputs and the state must
+//! be the same bytes. Every conv case also runs in bands of random height (`y0` and a part of the
+//! output), as the executor's split does.
 //!
 //! A tier with float kernels the CPU should have is not skipped: when `/proc/cpuinfo` lists AVX-512
 //! F, BW, VL, VNNI and F16C, the AVX-512 tiers must carry the fast float kernels; when it lists AVX2
@@ -16,7 +18,8 @@ use dsn_core::kernels::f16;
 use dsn_core::kernels::lstm;
 use dsn_core::kernels::tier::{Conv2dF, ConvTranspose2dF};
 use dsn_core::kernels::FloatElem;
-use dsn_core::{Activation, FloatKernels, Tier};
+use dsn_core::pool::WorkerPool;
+use dsn_core::{Activation, FloatKernels, Parallel, Sequential, Tier};
 
 mod support;
 
@@ -172,28 +175,36 @@ fn case<T: Pick>(rng: &mut Rng, tiers: &[FloatKernels], n: usize) {
     let wt: Vec<T> = rng.vec(k * k * cin * cout, kinds[1]);
     let bias: Vec<f32> = (0..cout).map(|_| if kinds[2] == 1 { rng.pick(&[-0.0f32, 0.0, -0.0]) } else { T::narrow(rng.value(kinds[2])).widen() }).collect();
     let len = out_hw.0 * out_hw.1 * cout;
-    let run = |kern: &FloatKernels| -> Vec<T> {
+    let row = out_hw.1 * cout;
+    // Each tier runs the whole output and, as the executor's bands do, `band` rows at a time.
+    let band = 1 + rng.below(out_hw.0);
+    let run = |kern: &FloatKernels, band: usize| -> Vec<T> {
         let mut out = vec![T::narrow(12345.0); len];
-        if transposed {
-            T::convt(kern)(Source { data: &xa, channels: c0 }, &g, &wt, &bias, &mut out).unwrap();
-        } else if two {
-            T::conv(kern)(&[Source { data: &xa, channels: c0 }, Source { data: &xb, channels: c1 }], &g, &wt, &bias, &mut out).unwrap();
-        } else {
-            T::conv(kern)(&[Source { data: &xa, channels: c0 }], &g, &wt, &bias, &mut out).unwrap();
+        for (b, part) in out.chunks_mut(band * row).enumerate() {
+            let y0 = b * band;
+            if transposed {
+                T::convt(kern)(Source { data: &xa, channels: c0 }, &g, &wt, &bias, y0, part).unwrap();
+            } else if two {
+                T::conv(kern)(&[Source { data: &xa, channels: c0 }, Source { data: &xb, channels: c1 }], &g, &wt, &bias, y0, part).unwrap();
+            } else {
+                T::conv(kern)(&[Source { data: &xa, channels: c0 }], &g, &wt, &bias, y0, part).unwrap();
+            }
         }
         out
     };
-    let want = run(&FloatKernels::SCALAR);
-    for kern in tiers {
-        let got = run(kern);
-        if let Some(i) = same(&got, &want) {
-            panic!(
-                "case {n} ({}): tier {} differs at {i}: {} vs {} (h{h} w{w} cin {c0}+{c1} cout {cout} k{k} s{s} p{p} out {out_hw:?} transposed {transposed} act {act:?} kinds {kinds:?})",
-                core::any::type_name::<T>(),
-                kern.tier(),
-                got[i].widen(),
-                want[i].widen()
-            );
+    let want = run(&FloatKernels::SCALAR, out_hw.0);
+    for kern in tiers.iter().chain([&FloatKernels::SCALAR]) {
+        for rows in [out_hw.0, band] {
+            let got = run(kern, rows);
+            if let Some(i) = same(&got, &want) {
+                panic!(
+                    "case {n} ({}): tier {} in bands of {rows} rows differs at {i}: {} vs {} (h{h} w{w} cin {c0}+{c1} cout {cout} k{k} s{s} p{p} out {out_hw:?} transposed {transposed} act {act:?} kinds {kinds:?})",
+                    core::any::type_name::<T>(),
+                    kern.tier(),
+                    got[i].widen(),
+                    want[i].widen()
+                );
+            }
         }
     }
 }
@@ -227,11 +238,11 @@ fn negative_zero_survives_skipped_taps() {
     let wt = vec![f16::from_f32(0.0); 9 * cin * cout];
     let bias = vec![-0.0f32; cout];
     let mut want = vec![f16::ZERO; h * w * cout];
-    (FloatKernels::SCALAR.conv2d_f16)(&[Source { data: &x, channels: cin }], &g, &wt, &bias, &mut want).unwrap();
+    (FloatKernels::SCALAR.conv2d_f16)(&[Source { data: &x, channels: cin }], &g, &wt, &bias, 0, &mut want).unwrap();
     assert!(want.iter().all(|v| v.to_bits() == 0x8000), "the reference keeps -0.0");
     for k in &tiers {
         let mut got = vec![f16::ZERO; h * w * cout];
-        (k.conv2d_f16)(&[Source { data: &x, channels: cin }], &g, &wt, &bias, &mut got).unwrap();
+        (k.conv2d_f16)(&[Source { data: &x, channels: cin }], &g, &wt, &bias, 0, &mut got).unwrap();
         assert_eq!(same(&got, &want), None, "tier {}", k.tier());
     }
 }
@@ -246,15 +257,23 @@ fn shapes_are_checked_like_scalar() {
     let b = [0f32; 17];
     for k in tiers.iter().chain([&FloatKernels::SCALAR]) {
         let mut out = vec![0f32; 4 * 17];
-        assert!((k.conv2d_f32)(&[Source { data: &x[..3], channels: 1 }], &g, &wt, &b, &mut out).is_err());
-        assert!((k.conv2d_f32)(&[Source { data: &x, channels: 1 }], &g, &wt[1..], &b, &mut out).is_err());
-        assert!((k.conv2d_f32)(&[Source { data: &x, channels: 1 }], &g, &wt, &b[1..], &mut out).is_err());
-        assert!((k.conv2d_f32)(&[Source { data: &x, channels: 1 }], &g, &wt, &b, &mut out[1..]).is_err());
-        assert!((k.conv_transpose2d_f32)(Source { data: &x, channels: 1 }, &g, &wt, &b, &mut out[1..]).is_err());
-        assert!((k.conv2d_f32)(&[Source { data: &x, channels: 1 }], &g, &wt, &b, &mut out).is_ok());
+        let src = [Source { data: &x[..], channels: 1 }];
+        assert!((k.conv2d_f32)(&[Source { data: &x[..3], channels: 1 }], &g, &wt, &b, 0, &mut out).is_err());
+        assert!((k.conv2d_f32)(&src, &g, &wt[1..], &b, 0, &mut out).is_err());
+        assert!((k.conv2d_f32)(&src, &g, &wt, &b[1..], 0, &mut out).is_err());
+        assert!((k.conv2d_f32)(&src, &g, &wt, &b, 0, &mut out[1..]).is_err());
+        assert!((k.conv_transpose2d_f32)(src[0], &g, &wt, &b, 0, &mut out[1..]).is_err());
+        assert!((k.conv2d_f32)(&src, &g, &wt, &b, 0, &mut out).is_ok());
+        // Bands: whole rows inside the output only.
+        assert!((k.conv2d_f32)(&src, &g, &wt, &b, 1, &mut out[..2 * 17]).is_ok());
+        assert!((k.conv_transpose2d_f32)(src[0], &g, &wt, &b, 1, &mut out[..2 * 17]).is_ok());
+        assert!((k.conv2d_f32)(&src, &g, &wt, &b, 1, &mut out).is_err());
+        assert!((k.conv2d_f32)(&src, &g, &wt, &b, 2, &mut out[..2 * 17 + 1]).is_err());
+        assert!((k.conv_transpose2d_f32)(src[0], &g, &wt, &b, usize::MAX, &mut out[..17]).is_err());
+        assert!((k.conv2d_f32)(&src, &g, &wt, &b, usize::MAX, &mut out[..17]).is_err());
         let g0 = ConvGeometry { stride: 0, ..g };
-        assert!((k.conv2d_f32)(&[Source { data: &x, channels: 1 }], &g0, &wt, &b, &mut out).is_err());
-        assert!((k.conv_transpose2d_f32)(Source { data: &x, channels: 1 }, &g0, &wt, &b, &mut out).is_err());
+        assert!((k.conv2d_f32)(&src, &g0, &wt, &b, 0, &mut out).is_err());
+        assert!((k.conv_transpose2d_f32)(src[0], &g0, &wt, &b, 0, &mut out).is_err());
     }
 }
 
@@ -283,15 +302,26 @@ fn conv_lstm_with_tier_gate_conv_matches() {
     }
 }
 
+/// Each tier with float kernels of its own on the calling thread and split into bands on 3
+/// workers, the other tiers on the calling thread (they run the references, whose bands the conv
+/// cases above check at every band height).
 #[test]
-fn tiny_f32_and_f16_networks_match_scalar_on_every_tier() {
+fn tiny_f32_and_f16_networks_match_scalar_on_every_tier_and_part_count() {
     let _ = tiers();
+    let pool = WorkerPool::new(3);
     for blob in ["tiny.dsn", "tiny-f16.dsn"] {
         let want = support::run_frames(blob, 5, Tier::Scalar);
         for t in Tier::ALL.into_iter().filter(|t| t.available() && *t != Tier::Scalar) {
-            let got = support::run_frames(blob, 5, t);
-            for (f, (a, b)) in got.iter().zip(&want).enumerate() {
-                assert!(a == b, "{blob}: tier {t} differs from scalar at frame {f}");
+            let own = FloatKernels::for_tier(t).is_ok_and(|k| !k.is_reference());
+            let pars: [&dyn Parallel; 2] = [&Sequential, &pool];
+            for par in pars {
+                if !own && par.parts() > 1 {
+                    continue;
+                }
+                let got = support::run_frames_with(blob, 5, t, par);
+                for (f, (a, b)) in got.iter().zip(&want).enumerate() {
+                    assert!(a == b, "{blob}: tier {t} in {} parts differs from scalar at frame {f}", par.parts());
+                }
             }
         }
     }

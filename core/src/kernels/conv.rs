@@ -43,16 +43,35 @@ pub struct ConvGeometry {
 }
 
 pub(crate) fn check<T>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], out_len: usize) -> Result<usize, ShapeError> {
+    let (ho, wo) = g.out_hw;
+    ensure(ho.checked_mul(wo).and_then(|v| v.checked_mul(g.cout)) == Some(out_len))?;
+    check_rows(srcs, g, weights, bias, 0, out_len).map(|(cin, _)| cin)
+}
+
+/// The checks of [`check`] for a band of output rows: `out_len` is a whole number of output rows
+/// (`Wo * Cout` elements each) starting at row `y0`, all inside the output. Returns the input
+/// channels and the number of rows.
+pub(crate) fn check_rows<T>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], y0: usize, out_len: usize) -> Result<(usize, usize), ShapeError> {
     let (h, w) = g.in_hw;
     let (ho, wo) = g.out_hw;
-    let cin: usize = srcs.iter().map(|s| s.channels).sum();
+    let cin = srcs.iter().try_fold(0usize, |a, s| a.checked_add(s.channels)).ok_or(ShapeError)?;
+    let pixels = h.checked_mul(w).ok_or(ShapeError)?;
     for s in srcs {
-        ensure(s.data.len() == h * w * s.channels)?;
+        ensure(pixels.checked_mul(s.channels) == Some(s.data.len()))?;
     }
     ensure(g.stride > 0 && g.kernel > 0)?;
-    ensure(weights.len() == g.kernel * g.kernel * cin * g.cout && bias.len() == g.cout)?;
-    ensure(out_len == ho * wo * g.cout)?;
-    Ok(cin)
+    let wlen = g.kernel.checked_mul(g.kernel).and_then(|v| v.checked_mul(cin)).and_then(|v| v.checked_mul(g.cout));
+    ensure(wlen == Some(weights.len()) && bias.len() == g.cout)?;
+    let row = wo.checked_mul(g.cout).ok_or(ShapeError)?;
+    let rows = if row == 0 {
+        ensure(out_len == 0)?;
+        0
+    } else {
+        ensure(out_len.is_multiple_of(row))?;
+        out_len / row
+    };
+    ensure(y0.checked_add(rows).is_some_and(|e| e <= ho))?;
+    Ok((cin, rows))
 }
 
 /// Accumulates one input pixel (all sources) into `acc` for output channels `co0 .. co0 + acc.len()`.
@@ -82,16 +101,31 @@ pub fn conv2d_with<T: FloatElem>(
     weights: &[T],
     bias: &[f32],
     out_len: usize,
+    emit: impl FnMut(usize, f32),
+) -> Result<(), ShapeError> {
+    check(srcs, g, weights, bias, out_len)?;
+    conv2d_rows_with(srcs, g, weights, bias, 0, out_len, emit)
+}
+
+/// [`conv2d_with`] for output rows `y0 ..` only: `out_len` is a whole number of output rows
+/// (`Wo * Cout` elements each), and `index` counts from the band's first element (row `y0`).
+pub fn conv2d_rows_with<T: FloatElem>(
+    srcs: &[Source<'_, T>],
+    g: &ConvGeometry,
+    weights: &[T],
+    bias: &[f32],
+    y0: usize,
+    out_len: usize,
     mut emit: impl FnMut(usize, f32),
 ) -> Result<(), ShapeError> {
-    let cin = check(srcs, g, weights, bias, out_len)?;
+    let (cin, rows) = check_rows(srcs, g, weights, bias, y0, out_len)?;
     let (h, w) = g.in_hw;
-    let (ho, wo) = g.out_hw;
+    let wo = g.out_hw.1;
     let (k, s, p, cout) = (g.kernel, g.stride, g.pad, g.cout);
     let mut acc = [0f32; COUT_BLOCK];
-    for oy in 0..ho {
+    for oy in y0..y0 + rows {
         for ox in 0..wo {
-            let obase = (oy * wo + ox) * cout;
+            let obase = ((oy - y0) * wo + ox) * cout;
             let mut co0 = 0;
             while co0 < cout {
                 let n = COUT_BLOCK.min(cout - co0);
@@ -121,9 +155,17 @@ pub fn conv2d_with<T: FloatElem>(
 /// the sum of the sources' channels; the sum and the activation are f32, stored as `T` (one rounding
 /// for f16).
 pub fn conv2d<T: FloatElem>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
+    check(srcs, g, weights, bias, out.len())?;
+    conv2d_rows(srcs, g, weights, bias, 0, out)
+}
+
+/// Output rows `y0 ..` of [`conv2d`] (the same bits): `out` holds a whole number of output rows
+/// (`Wo * Cout` elements each), the band's first row being output row `y0`. Bands of one layer can
+/// be computed apart and in any order (the float table entries, `tier::Conv2dF`).
+pub fn conv2d_rows<T: FloatElem>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], y0: usize, out: &mut [T]) -> Result<(), ShapeError> {
     let act = g.act;
     let n = out.len();
-    conv2d_with(srcs, g, weights, bias, n, |i, a| out[i] = T::narrow(apply_f32(act, a)))
+    conv2d_rows_with(srcs, g, weights, bias, y0, n, |i, a| out[i] = T::narrow(apply_f32(act, a)))
 }
 
 /// [`conv2d`] on f32 tensors (the float reference).
@@ -138,19 +180,26 @@ pub fn conv2d_f32(srcs: &[Source<'_>], g: &ConvGeometry, weights: &[f32], bias: 
 /// was stored as `[K, K, Cin, Cout]`, followed by a crop to the top-left `out_hw`. Summation order and
 /// rounding as in [`conv2d`].
 pub fn conv_transpose2d<T: FloatElem>(src: Source<'_, T>, g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
+    check(&[src], g, weights, bias, out.len())?;
+    conv_transpose2d_rows(src, g, weights, bias, 0, out)
+}
+
+/// Output rows `y0 ..` of [`conv_transpose2d`] (the same bits), `out` a whole number of output rows
+/// as for [`conv2d_rows`].
+pub fn conv_transpose2d_rows<T: FloatElem>(src: Source<'_, T>, g: &ConvGeometry, weights: &[T], bias: &[f32], y0: usize, out: &mut [T]) -> Result<(), ShapeError> {
     let srcs = [src];
-    let cin = check(&srcs, g, weights, bias, out.len())?;
+    let (cin, rows) = check_rows(&srcs, g, weights, bias, y0, out.len())?;
     let (h, w) = g.in_hw;
-    let (ho, wo) = g.out_hw;
+    let wo = g.out_hw.1;
     let (k, s, p, cout) = (g.kernel, g.stride, g.pad, g.cout);
     let tap_of = |o: usize, kk: usize, n: usize| -> Option<usize> {
         let t = (o + p).checked_sub(kk)?;
         (t % s == 0 && t / s < n).then_some(t / s)
     };
     let mut acc = [0f32; COUT_BLOCK];
-    for oy in 0..ho {
+    for oy in y0..y0 + rows {
         for ox in 0..wo {
-            let obase = (oy * wo + ox) * cout;
+            let obase = ((oy - y0) * wo + ox) * cout;
             let mut co0 = 0;
             while co0 < cout {
                 let n = COUT_BLOCK.min(cout - co0);

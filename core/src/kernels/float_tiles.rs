@@ -108,6 +108,8 @@ fn drive<M: FloatMicro, T: Elem>(
     cin: usize,
     weights: &[T],
     bias: &[f32],
+    y0: usize,
+    rows: usize,
     out: &mut [T],
     axis: impl Fn(usize, usize, usize) -> Option<usize>,
     ostep: usize,
@@ -119,13 +121,14 @@ fn drive<M: FloatMicro, T: Elem>(
     let pixels = h.checked_mul(w).ok_or(ShapeError)?;
     let cc = cin.checked_mul(cout).ok_or(ShapeError)?;
     // The checked sizes bound every index below (the products cannot wrap).
-    ensure(ho.checked_mul(wo).and_then(|v| v.checked_mul(cout)) == Some(out.len()))?;
+    ensure(rows.checked_mul(wo).and_then(|v| v.checked_mul(cout)) == Some(out.len()))?;
+    ensure(y0.checked_add(rows).is_some_and(|e| e <= ho))?;
     ensure(k.checked_mul(k).and_then(|v| v.checked_mul(cc)) == Some(weights.len()))?;
     ensure(ostep >= 1)?;
     let mut taps = [(0usize, 0usize); MAX_TAPS];
     let mut acc: Acc = [[0f32; MAX_CO]; MAX_NP];
     ensure(M::NP >= 1 && M::NP <= MAX_NP && M::CO >= 1 && M::CO <= MAX_CO)?;
-    for oy in 0..ho {
+    for oy in y0..y0 + rows {
         for r in 0..ostep.min(wo) {
             let mut ox = r;
             while ox < wo {
@@ -152,7 +155,7 @@ fn drive<M: FloatMicro, T: Elem>(
                     let tile = Tile { srcs, pixels, w: weights, bias, cin, cout, co0, n, taps: &taps[..nt], istep, np };
                     M::run_tile(&tile, &mut acc)?;
                     for (p, ap) in acc.iter().take(np).enumerate() {
-                        let o = (oy * wo + ox + p * ostep) * cout + co0;
+                        let o = ((oy - y0) * wo + ox + p * ostep) * cout + co0;
                         let dst = out.get_mut(o..o + n).ok_or(ShapeError)?;
                         for (d, &a) in dst.iter_mut().zip(&ap[..n]) {
                             *d = T::narrow(apply_f32(g.act, a));
@@ -172,30 +175,30 @@ fn fast_ok<M: FloatMicro, T>(srcs: &[Source<'_, T>], g: &ConvGeometry) -> bool {
     M::usable() && srcs.len() <= MAX_SRCS && g.kernel.checked_mul(g.kernel).is_some_and(|t| t <= MAX_TAPS)
 }
 
-/// [`conv::conv2d`] (same contract and bits) on micro-kernel `M`; the reference where the fast path
-/// does not apply.
-pub fn conv2d_with<M: FloatMicro, T: Elem>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
+/// [`conv::conv2d_rows`] (same contract and bits) on micro-kernel `M`; the reference where the fast
+/// path does not apply.
+pub fn conv2d_with<M: FloatMicro, T: Elem>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], y0: usize, out: &mut [T]) -> Result<(), ShapeError> {
     if !fast_ok::<M, T>(srcs, g) {
-        return conv::conv2d(srcs, g, weights, bias, out);
+        return conv::conv2d_rows(srcs, g, weights, bias, y0, out);
     }
-    let cin = conv::check(srcs, g, weights, bias, out.len())?;
+    let (cin, rows) = conv::check_rows(srcs, g, weights, bias, y0, out.len())?;
     let (s, p) = (g.stride, g.pad);
     let axis = move |o: usize, kk: usize, n: usize| o.checked_mul(s)?.checked_add(kk)?.checked_sub(p).filter(|&v| v < n);
-    drive::<M, T>(srcs, g, cin, weights, bias, out, axis, 1, s)
+    drive::<M, T>(srcs, g, cin, weights, bias, y0, rows, out, axis, 1, s)
 }
 
-/// [`conv::conv_transpose2d`] (same contract and bits) on micro-kernel `M`; the reference where the
-/// fast path does not apply.
-pub fn conv_transpose2d_with<M: FloatMicro, T: Elem>(src: Source<'_, T>, g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
+/// [`conv::conv_transpose2d_rows`] (same contract and bits) on micro-kernel `M`; the reference where
+/// the fast path does not apply.
+pub fn conv_transpose2d_with<M: FloatMicro, T: Elem>(src: Source<'_, T>, g: &ConvGeometry, weights: &[T], bias: &[f32], y0: usize, out: &mut [T]) -> Result<(), ShapeError> {
     let srcs = [src];
     if !fast_ok::<M, T>(&srcs, g) {
-        return conv::conv_transpose2d(src, g, weights, bias, out);
+        return conv::conv_transpose2d_rows(src, g, weights, bias, y0, out);
     }
-    let cin = conv::check(&srcs, g, weights, bias, out.len())?;
+    let (cin, rows) = conv::check_rows(&srcs, g, weights, bias, y0, out.len())?;
     let (s, p) = (g.stride, g.pad);
     let axis = move |o: usize, kk: usize, n: usize| {
         let t = o.checked_add(p)?.checked_sub(kk)?;
         (t % s == 0 && t / s < n).then_some(t / s)
     };
-    drive::<M, T>(&srcs, g, cin, weights, bias, out, axis, s, 1)
+    drive::<M, T>(&srcs, g, cin, weights, bias, y0, rows, out, axis, s, 1)
 }

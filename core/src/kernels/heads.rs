@@ -1,6 +1,6 @@
 //! The two output heads, float references (f32, and f16 storage with f32 arithmetic).
 
-use super::conv::{conv2d_with, ConvGeometry, Source};
+use super::conv::{conv2d_rows_with, ConvGeometry, Source};
 use super::{ensure, FloatElem, ShapeError};
 use crate::layer::Activation;
 
@@ -19,9 +19,28 @@ pub fn disparity_head<T: FloatElem>(
     b: f32,
     out: &mut [T],
 ) -> Result<(), ShapeError> {
+    ensure(hw.0.checked_mul(hw.1) == Some(out.len()))?;
+    disparity_head_rows(x, cin, hw, kernel, weights, bias, a, b, 0, out)
+}
+
+/// Rows `y0 ..` of [`disparity_head`] (the same bits): `out` holds a whole number of rows of `W`
+/// pixels, the first being row `y0`.
+#[allow(clippy::too_many_arguments)]
+pub fn disparity_head_rows<T: FloatElem>(
+    x: &[T],
+    cin: usize,
+    hw: (usize, usize),
+    kernel: usize,
+    weights: &[T],
+    bias: &[f32],
+    a: f32,
+    b: f32,
+    y0: usize,
+    out: &mut [T],
+) -> Result<(), ShapeError> {
     let g = ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 1, act: Activation::None };
     let n = out.len();
-    conv2d_with(&[Source { data: x, channels: cin }], &g, weights, bias, n, |i, v| out[i] = T::narrow(T::sigmoid(v) * a + b))
+    conv2d_rows_with(&[Source { data: x, channels: cin }], &g, weights, bias, y0, n, |i, v| out[i] = T::narrow(T::sigmoid(v) * a + b))
 }
 
 /// Pose head: a 1x1 conv to 6 channels (`[1, 1, Cin, 6]` weights, `[6]` bias), the mean over all

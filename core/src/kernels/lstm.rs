@@ -1,7 +1,7 @@
 //! ConvLSTM cell, float references (f32, and f16 storage with f32 arithmetic). Gate order i, j, f, o
 //! (the forget bias is folded into the f bias).
 
-use super::conv::{conv2d, ConvGeometry, Source};
+use super::conv::{conv2d_rows, ConvGeometry, Source};
 use super::tier::Conv2dF;
 use super::{ensure, FloatElem, ShapeError};
 use crate::layer::Activation;
@@ -23,10 +23,15 @@ pub fn conv_lstm<T: FloatElem>(
     bias: &[f32],
     gates: &mut [T],
 ) -> Result<(), ShapeError> {
-    conv_lstm_with(conv2d::<T>, x, cx, h, c, channels, hw, kernel, weights, bias, gates)
+    conv_lstm_with(conv2d_rows::<T>, x, cx, h, c, channels, hw, kernel, weights, bias, gates)
 }
 
-/// [`conv_lstm`] with the gate conv done by `conv` (a tier's [`conv2d`] twin, same bits).
+/// The geometry of a cell's gate conv: stride 1, same padding, `4 * channels` outputs, no activation.
+pub fn gate_geometry(hw: (usize, usize), kernel: usize, channels: usize) -> ConvGeometry {
+    ConvGeometry { in_hw: hw, out_hw: hw, kernel, stride: 1, pad: kernel / 2, cout: 4 * channels, act: Activation::None }
+}
+
+/// [`conv_lstm`] with the gate conv done by `conv` (a tier's [`conv2d_rows`] twin, same bits).
 #[allow(clippy::too_many_arguments)]
 pub fn conv_lstm_with<T: FloatElem>(
     conv: Conv2dF<T>,
@@ -43,16 +48,8 @@ pub fn conv_lstm_with<T: FloatElem>(
 ) -> Result<(), ShapeError> {
     let pixels = hw.0 * hw.1;
     ensure(h.len() == pixels * channels && c.len() == h.len() && gates.len() == 4 * h.len())?;
-    let g = ConvGeometry {
-        in_hw: hw,
-        out_hw: hw,
-        kernel,
-        stride: 1,
-        pad: kernel / 2,
-        cout: 4 * channels,
-        act: Activation::None,
-    };
-    conv(&[Source { data: x, channels: cx }, Source { data: &*h, channels }], &g, weights, bias, gates)?;
+    let g = gate_geometry(hw, kernel, channels);
+    conv(&[Source { data: x, channels: cx }, Source { data: &*h, channels }], &g, weights, bias, 0, gates)?;
     lstm_update(gates, h, c, channels)
 }
 

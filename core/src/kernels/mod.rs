@@ -47,7 +47,7 @@ pub(crate) fn ensure(cond: bool) -> Result<(), ShapeError> {
 
 /// The storage type of a float precision and that precision's transcendentals. Arithmetic is f32
 /// for both: values are widened on load and narrowed once on store.
-pub trait FloatElem: Copy + bytemuck::Pod + Default {
+pub trait FloatElem: Copy + bytemuck::Pod + Default + Send + Sync {
     /// The value as f32 (exact for f32 and f16).
     fn widen(self) -> f32;
     /// An f32 rounded to this type (identity for f32; round to nearest, ties to even, for f16).

@@ -227,13 +227,16 @@ impl Int8Kernels {
     }
 }
 
-/// Float conv with fused activation: the signature of [`conv::conv2d`] for storage type `T`.
-pub type Conv2dF<T> = fn(&[Source<'_, T>], &ConvGeometry, &[T], &[f32], &mut [T]) -> Result<(), ShapeError>;
-/// Float transposed conv: the signature of [`conv::conv_transpose2d`] for storage type `T`.
-pub type ConvTranspose2dF<T> = fn(Source<'_, T>, &ConvGeometry, &[T], &[f32], &mut [T]) -> Result<(), ShapeError>;
+/// Float conv with fused activation, output rows `y0 ..` (the `usize`) into `out`, a whole number
+/// of output rows: the signature of [`conv::conv2d_rows`] for storage type `T`.
+pub type Conv2dF<T> = fn(&[Source<'_, T>], &ConvGeometry, &[T], &[f32], usize, &mut [T]) -> Result<(), ShapeError>;
+/// Float transposed conv, output rows `y0 ..`: the signature of [`conv::conv_transpose2d_rows`] for
+/// storage type `T`.
+pub type ConvTranspose2dF<T> = fn(Source<'_, T>, &ConvGeometry, &[T], &[f32], usize, &mut [T]) -> Result<(), ShapeError>;
 
 /// The float (f32 and f16) convs of one tier. Every entry has the contract and the bits of
-/// [`conv::conv2d`] or [`conv::conv_transpose2d`]. The AVX-512 tiers ([`Tier::Avx512Vnni`],
+/// [`conv::conv2d_rows`] or [`conv::conv_transpose2d_rows`] (a band of output rows, so that a
+/// layer can be split across threads). The AVX-512 tiers ([`Tier::Avx512Vnni`],
 /// [`Tier::Amx`]) run the AVX-512 F + F16C kernels of `x86::float` when the CPU has F16C,
 /// [`Tier::Avx2`] its AVX2 + F16C kernels when the CPU has F16C, the
 /// [`Tier::NeonDot`] tier the NEON kernels of `aarch64::float`; every other tier runs the
@@ -264,10 +267,10 @@ impl FloatKernels {
     pub const SCALAR: FloatKernels = FloatKernels {
         tier: Tier::Scalar,
         reference: true,
-        conv2d_f32: conv::conv2d::<f32>,
-        conv2d_f16: conv::conv2d::<f16>,
-        conv_transpose2d_f32: conv::conv_transpose2d::<f32>,
-        conv_transpose2d_f16: conv::conv_transpose2d::<f16>,
+        conv2d_f32: conv::conv2d_rows::<f32>,
+        conv2d_f16: conv::conv2d_rows::<f16>,
+        conv_transpose2d_f32: conv::conv_transpose2d_rows::<f32>,
+        conv_transpose2d_f16: conv::conv_transpose2d_rows::<f16>,
     };
 
     /// The table of `tier`, or [`TierUnavailable`] when this CPU cannot run it.

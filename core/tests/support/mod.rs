@@ -36,9 +36,15 @@ pub fn outputs(exec: &Executor<'_, '_>) -> Vec<u8> {
 /// RGB8 input: a gradient moving 3 pixels a frame plus noise (structure for the network, different
 /// every frame).
 pub fn run_frames(blob: &str, frames: usize, tier: Tier) -> Vec<Vec<u8>> {
+    run_frames_with(blob, frames, tier, &dsn_core::Sequential)
+}
+
+/// [`run_frames`] with the layers split through `par` (`Executor::run_with`).
+#[allow(dead_code)]
+pub fn run_frames_with(blob: &str, frames: usize, tier: Tier, par: &dyn dsn_core::Parallel) -> Vec<Vec<u8>> {
     let (blocks, len) = load(blob);
     let model = Model::parse(&as_bytes(&blocks)[..len]).expect("valid blob");
-    let mut arena = vec![Block64::default(); blocks_for(model.arena_len())];
+    let mut arena = vec![Block64::default(); blocks_for(model.arena_len_for(par.parts()))];
     let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
     exec.set_tier(tier).unwrap();
     let (h, w) = (model.meta().input_height as usize, model.meta().input_width as usize);
@@ -56,7 +62,7 @@ pub fn run_frames(blob: &str, frames: usize, tier: Tier) -> Vec<Vec<u8>> {
             }
             exec.write_input_row(y, &row).unwrap();
         }
-        exec.run().unwrap();
+        exec.run_with(par).unwrap();
         out.push(outputs(&exec));
     }
     out

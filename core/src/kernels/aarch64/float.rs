@@ -139,22 +139,22 @@ impl FloatMicro for NeonFloat {
     }
 }
 
-/// [`crate::kernels::conv::conv2d`] on NEON, f32 (a table entry).
-pub fn conv2d_f32_neon(srcs: &[Source<'_, f32>], g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
-    ft::conv2d_with::<NeonFloat, f32>(srcs, g, weights, bias, out)
+/// [`crate::kernels::conv::conv2d_rows`] on NEON, f32 (a table entry).
+pub fn conv2d_f32_neon(srcs: &[Source<'_, f32>], g: &ConvGeometry, weights: &[f32], bias: &[f32], y0: usize, out: &mut [f32]) -> Result<(), ShapeError> {
+    ft::conv2d_with::<NeonFloat, f32>(srcs, g, weights, bias, y0, out)
 }
 
-/// [`crate::kernels::conv::conv2d`] on NEON, f16 storage (a table entry).
-pub fn conv2d_f16_neon(srcs: &[Source<'_, f16>], g: &ConvGeometry, weights: &[f16], bias: &[f32], out: &mut [f16]) -> Result<(), ShapeError> {
-    ft::conv2d_with::<NeonFloat, f16>(srcs, g, weights, bias, out)
+/// [`crate::kernels::conv::conv2d_rows`] on NEON, f16 storage (a table entry).
+pub fn conv2d_f16_neon(srcs: &[Source<'_, f16>], g: &ConvGeometry, weights: &[f16], bias: &[f32], y0: usize, out: &mut [f16]) -> Result<(), ShapeError> {
+    ft::conv2d_with::<NeonFloat, f16>(srcs, g, weights, bias, y0, out)
 }
 
-/// [`crate::kernels::conv::conv_transpose2d`] on NEON, f32 (a table entry).
-pub fn conv_transpose2d_f32_neon(src: Source<'_, f32>, g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
-    ft::conv_transpose2d_with::<NeonFloat, f32>(src, g, weights, bias, out)
+/// [`crate::kernels::conv::conv_transpose2d_rows`] on NEON, f32 (a table entry).
+pub fn conv_transpose2d_f32_neon(src: Source<'_, f32>, g: &ConvGeometry, weights: &[f32], bias: &[f32], y0: usize, out: &mut [f32]) -> Result<(), ShapeError> {
+    ft::conv_transpose2d_with::<NeonFloat, f32>(src, g, weights, bias, y0, out)
 }
 
-/// [`crate::kernels::conv::conv_transpose2d`] on NEON, f16 storage (a table entry).
-pub fn conv_transpose2d_f16_neon(src: Source<'_, f16>, g: &ConvGeometry, weights: &[f16], bias: &[f32], out: &mut [f16]) -> Result<(), ShapeError> {
-    ft::conv_transpose2d_with::<NeonFloat, f16>(src, g, weights, bias, out)
+/// [`crate::kernels::conv::conv_transpose2d_rows`] on NEON, f16 storage (a table entry).
+pub fn conv_transpose2d_f16_neon(src: Source<'_, f16>, g: &ConvGeometry, weights: &[f16], bias: &[f32], y0: usize, out: &mut [f16]) -> Result<(), ShapeError> {
+    ft::conv_transpose2d_with::<NeonFloat, f16>(src, g, weights, bias, y0, out)
 }

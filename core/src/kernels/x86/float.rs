@@ -161,36 +161,36 @@ impl FloatMicro for Avx512Float {
     }
 }
 
-/// [`crate::kernels::conv::conv2d`] (same contract and bits) on AVX-512 F with F16C; the reference
+/// [`crate::kernels::conv::conv2d_rows`] (same contract and bits) on AVX-512 F with F16C; the reference
 /// where the fast path does not apply.
-pub fn conv2d_avx512<T: Elem>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
-    ft::conv2d_with::<Avx512Float, T>(srcs, g, weights, bias, out)
+pub fn conv2d_avx512<T: Elem>(srcs: &[Source<'_, T>], g: &ConvGeometry, weights: &[T], bias: &[f32], y0: usize, out: &mut [T]) -> Result<(), ShapeError> {
+    ft::conv2d_with::<Avx512Float, T>(srcs, g, weights, bias, y0, out)
 }
 
-/// [`crate::kernels::conv::conv_transpose2d`] (same contract and bits) on AVX-512 F with F16C; the
+/// [`crate::kernels::conv::conv_transpose2d_rows`] (same contract and bits) on AVX-512 F with F16C; the
 /// reference where the fast path does not apply.
-pub fn conv_transpose2d_avx512<T: Elem>(src: Source<'_, T>, g: &ConvGeometry, weights: &[T], bias: &[f32], out: &mut [T]) -> Result<(), ShapeError> {
-    ft::conv_transpose2d_with::<Avx512Float, T>(src, g, weights, bias, out)
+pub fn conv_transpose2d_avx512<T: Elem>(src: Source<'_, T>, g: &ConvGeometry, weights: &[T], bias: &[f32], y0: usize, out: &mut [T]) -> Result<(), ShapeError> {
+    ft::conv_transpose2d_with::<Avx512Float, T>(src, g, weights, bias, y0, out)
 }
 
 /// [`conv2d_avx512`] on f32 (a table entry).
-pub fn conv2d_f32_avx512(srcs: &[Source<'_, f32>], g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
-    conv2d_avx512(srcs, g, weights, bias, out)
+pub fn conv2d_f32_avx512(srcs: &[Source<'_, f32>], g: &ConvGeometry, weights: &[f32], bias: &[f32], y0: usize, out: &mut [f32]) -> Result<(), ShapeError> {
+    conv2d_avx512(srcs, g, weights, bias, y0, out)
 }
 
 /// [`conv2d_avx512`] on f16 (a table entry).
-pub fn conv2d_f16_avx512(srcs: &[Source<'_, f16>], g: &ConvGeometry, weights: &[f16], bias: &[f32], out: &mut [f16]) -> Result<(), ShapeError> {
-    conv2d_avx512(srcs, g, weights, bias, out)
+pub fn conv2d_f16_avx512(srcs: &[Source<'_, f16>], g: &ConvGeometry, weights: &[f16], bias: &[f32], y0: usize, out: &mut [f16]) -> Result<(), ShapeError> {
+    conv2d_avx512(srcs, g, weights, bias, y0, out)
 }
 
 /// [`conv_transpose2d_avx512`] on f32 (a table entry).
-pub fn conv_transpose2d_f32_avx512(src: Source<'_, f32>, g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
-    conv_transpose2d_avx512(src, g, weights, bias, out)
+pub fn conv_transpose2d_f32_avx512(src: Source<'_, f32>, g: &ConvGeometry, weights: &[f32], bias: &[f32], y0: usize, out: &mut [f32]) -> Result<(), ShapeError> {
+    conv_transpose2d_avx512(src, g, weights, bias, y0, out)
 }
 
 /// [`conv_transpose2d_avx512`] on f16 (a table entry).
-pub fn conv_transpose2d_f16_avx512(src: Source<'_, f16>, g: &ConvGeometry, weights: &[f16], bias: &[f32], out: &mut [f16]) -> Result<(), ShapeError> {
-    conv_transpose2d_avx512(src, g, weights, bias, out)
+pub fn conv_transpose2d_f16_avx512(src: Source<'_, f16>, g: &ConvGeometry, weights: &[f16], bias: &[f32], y0: usize, out: &mut [f16]) -> Result<(), ShapeError> {
+    conv_transpose2d_avx512(src, g, weights, bias, y0, out)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -329,23 +329,23 @@ impl FloatMicro for Avx2Float {
     }
 }
 
-/// [`crate::kernels::conv::conv2d`] on f32 (same contract and bits) on AVX2 with F16C; the
+/// [`crate::kernels::conv::conv2d_rows`] on f32 (same contract and bits) on AVX2 with F16C; the
 /// reference where the fast path does not apply (a table entry).
-pub fn conv2d_f32_avx2(srcs: &[Source<'_, f32>], g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
-    ft::conv2d_with::<Avx2Float, f32>(srcs, g, weights, bias, out)
+pub fn conv2d_f32_avx2(srcs: &[Source<'_, f32>], g: &ConvGeometry, weights: &[f32], bias: &[f32], y0: usize, out: &mut [f32]) -> Result<(), ShapeError> {
+    ft::conv2d_with::<Avx2Float, f32>(srcs, g, weights, bias, y0, out)
 }
 
-/// [`crate::kernels::conv::conv2d`] on f16 storage on AVX2 with F16C (a table entry).
-pub fn conv2d_f16_avx2(srcs: &[Source<'_, f16>], g: &ConvGeometry, weights: &[f16], bias: &[f32], out: &mut [f16]) -> Result<(), ShapeError> {
-    ft::conv2d_with::<Avx2Float, f16>(srcs, g, weights, bias, out)
+/// [`crate::kernels::conv::conv2d_rows`] on f16 storage on AVX2 with F16C (a table entry).
+pub fn conv2d_f16_avx2(srcs: &[Source<'_, f16>], g: &ConvGeometry, weights: &[f16], bias: &[f32], y0: usize, out: &mut [f16]) -> Result<(), ShapeError> {
+    ft::conv2d_with::<Avx2Float, f16>(srcs, g, weights, bias, y0, out)
 }
 
-/// [`crate::kernels::conv::conv_transpose2d`] on f32 on AVX2 with F16C (a table entry).
-pub fn conv_transpose2d_f32_avx2(src: Source<'_, f32>, g: &ConvGeometry, weights: &[f32], bias: &[f32], out: &mut [f32]) -> Result<(), ShapeError> {
-    ft::conv_transpose2d_with::<Avx2Float, f32>(src, g, weights, bias, out)
+/// [`crate::kernels::conv::conv_transpose2d_rows`] on f32 on AVX2 with F16C (a table entry).
+pub fn conv_transpose2d_f32_avx2(src: Source<'_, f32>, g: &ConvGeometry, weights: &[f32], bias: &[f32], y0: usize, out: &mut [f32]) -> Result<(), ShapeError> {
+    ft::conv_transpose2d_with::<Avx2Float, f32>(src, g, weights, bias, y0, out)
 }
 
-/// [`crate::kernels::conv::conv_transpose2d`] on f16 storage on AVX2 with F16C (a table entry).
-pub fn conv_transpose2d_f16_avx2(src: Source<'_, f16>, g: &ConvGeometry, weights: &[f16], bias: &[f32], out: &mut [f16]) -> Result<(), ShapeError> {
-    ft::conv_transpose2d_with::<Avx2Float, f16>(src, g, weights, bias, out)
+/// [`crate::kernels::conv::conv_transpose2d_rows`] on f16 storage on AVX2 with F16C (a table entry).
+pub fn conv_transpose2d_f16_avx2(src: Source<'_, f16>, g: &ConvGeometry, weights: &[f16], bias: &[f32], y0: usize, out: &mut [f16]) -> Result<(), ShapeError> {
+    ft::conv_transpose2d_with::<Avx2Float, f16>(src, g, weights, bias, y0, out)
 }
