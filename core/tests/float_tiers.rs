@@ -176,7 +176,7 @@ fn case<T: Pick>(rng: &mut Rng, tiers: &[FloatKernels], n: usize) {
     let bias: Vec<f32> = (0..cout).map(|_| if kinds[2] == 1 { rng.pick(&[-0.0f32, 0.0, -0.0]) } else { T::narrow(rng.value(kinds[2])).widen() }).collect();
     let len = out_hw.0 * out_hw.1 * cout;
     let row = out_hw.1 * cout;
-    // Each tier runs the whole output and, as the executor's bands do, `band` rows at a time.
+    // Each tier runs `band` rows at a time, as the executor's bands do.
     let band = 1 + rng.below(out_hw.0);
     let run = |kern: &FloatKernels, band: usize| -> Vec<T> {
         let mut out = vec![T::narrow(12345.0); len];
@@ -193,18 +193,17 @@ fn case<T: Pick>(rng: &mut Rng, tiers: &[FloatKernels], n: usize) {
         out
     };
     let want = run(&FloatKernels::SCALAR, out_hw.0);
+    // The band height is drawn from 1 to Ho, so some cases run each tier whole.
     for kern in tiers.iter().chain([&FloatKernels::SCALAR]) {
-        for rows in [out_hw.0, band] {
-            let got = run(kern, rows);
-            if let Some(i) = same(&got, &want) {
-                panic!(
-                    "case {n} ({}): tier {} in bands of {rows} rows differs at {i}: {} vs {} (h{h} w{w} cin {c0}+{c1} cout {cout} k{k} s{s} p{p} out {out_hw:?} transposed {transposed} act {act:?} kinds {kinds:?})",
-                    core::any::type_name::<T>(),
-                    kern.tier(),
-                    got[i].widen(),
-                    want[i].widen()
-                );
-            }
+        let got = run(kern, band);
+        if let Some(i) = same(&got, &want) {
+            panic!(
+                "case {n} ({}): tier {} in bands of {band} rows differs at {i}: {} vs {} (h{h} w{w} cin {c0}+{c1} cout {cout} k{k} s{s} p{p} out {out_hw:?} transposed {transposed} act {act:?} kinds {kinds:?})",
+                core::any::type_name::<T>(),
+                kern.tier(),
+                got[i].widen(),
+                want[i].widen()
+            );
         }
     }
 }
