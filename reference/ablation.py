@@ -76,10 +76,14 @@ def sign_test_p(wins: int, n: int) -> float:
 
 
 def seed_comparison(dsn: list[float], other: list[float]) -> dict:
-    """The seeds criterion: margin of the means (other - dsn) against two seed deviations."""
+    """The seeds criterion: margin of the means (other - dsn) against two seed deviations. With fewer
+    than two seeds of either variant there is no deviation to compare with: ``sd``,
+    ``margin_in_sd`` and ``passes`` are None (undecided, not a pass)."""
     m_d, s_d = mean_sd(dsn)
     m_o, s_o = mean_sd(other)
     margin = m_o - m_d
+    if min(len(dsn), len(other)) < 2:
+        return {"margin": margin, "sd": None, "margin_in_sd": None, "passes": None}
     sd = max(s_d, s_o)
     return {"margin": margin, "sd": sd, "margin_in_sd": margin / sd if sd > 0 else math.copysign(math.inf, margin),
             "passes": bool(margin > 2.0 * sd)}
@@ -155,8 +159,10 @@ def markdown(summary: dict) -> str:
         lines.append("| --- | --- | --- | --- | --- | --- | --- | --- |")
         for other, c in summary["comparisons"].items():
             s, p = c["seeds"], c["paired"]
-            lines.append(f"| {LABELS.get(other, other)} | {s['margin']:+.4f} | {s['margin_in_sd']:.2f} | "
-                         f"{'yes' if s['passes'] else 'no'} | {p['mean_diff']:+.4f} ± {p['sd_diff']:.4f} | "
+            verdict = "needs 2 seeds" if s["passes"] is None else ("yes" if s["passes"] else "no")
+            ratio = "-" if s["passes"] is None else f"{s['margin_in_sd']:.2f}"
+            lines.append(f"| {LABELS.get(other, other)} | {s['margin']:+.4f} | {ratio} | "
+                         f"{verdict} | {p['mean_diff']:+.4f} ± {p['sd_diff']:.4f} | "
                          f"{p['t']:.2f} ({p['dof']}) | {p['dsn_wins']} of {p['sequences']} | {p['sign_p']:.3f} |")
     return "\n".join(lines)
 
@@ -168,6 +174,8 @@ def self_check() -> None:
     c = seed_comparison([0.030, 0.032, 0.034], [0.040, 0.041, 0.042])
     assert abs(c["margin"] - 0.009) < 1e-12 and abs(c["sd"] - 0.002) < 1e-12 and c["passes"], c
     assert not seed_comparison([0.030, 0.032, 0.034], [0.033, 0.034, 0.035])["passes"]
+    one = seed_comparison([0.030], [0.040, 0.041])
+    assert one["passes"] is None and one["sd"] is None and abs(one["margin"] - 0.0105) < 1e-12, one
     # Sequences a, b, c: dsn (two seeds) means 1, 2, 3; other means 2, 4, 6 -> diffs 1, 2, 3.
     p = paired_comparison({"a": [0.5, 1.5], "b": [2.0, 2.0], "c": [3.0, 3.0]}, {"a": [2.0], "b": [4.0], "c": [5.0, 7.0]})
     assert p["sequences"] == 3 and abs(p["mean_diff"] - 2.0) < 1e-12 and abs(p["sd_diff"] - 1.0) < 1e-12, p
