@@ -326,7 +326,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                     Op::ConvTranspose => band(&|y0, [b], _| conv_t(src, &g, wt, bias, y0, b), ys)?,
                     Op::DisparityHead => {
                         let (k, a, b0) = (g.kernel, meta.disp_a, meta.disp_b);
-                        band(&|y0, [b], _| heads::disparity_head_rows(xs, cin, (h, w), k, wt, bias, a, b0, y0, b), ys)?
+                        band(&|y0, [b], _| heads::disparity_head(xs, cin, (h, w), k, wt, bias, a, b0, y0, b), ys)?
                     }
                     _ => heads::pose_head(xs, cin, h * w, wt, bias, &meta.pose_scale, ys)?,
                 }

@@ -92,23 +92,11 @@ fn accumulate_pixel<T: FloatElem>(acc: &mut [f32], srcs: &[Source<'_, T>], pixel
     }
 }
 
-/// The accumulation of [`conv2d`] without its output step: calls `emit(index, acc)` once per output
-/// element, `index` into `[Ho, Wo, Cout]`, `acc` the f32 sum `bias + sum_{ky, kx, ci} x * w` before
-/// any activation or rounding. Used by the heads, which transform the sum before storing it.
-pub fn conv2d_with<T: FloatElem>(
-    srcs: &[Source<'_, T>],
-    g: &ConvGeometry,
-    weights: &[T],
-    bias: &[f32],
-    out_len: usize,
-    emit: impl FnMut(usize, f32),
-) -> Result<(), ShapeError> {
-    check(srcs, g, weights, bias, out_len)?;
-    conv2d_rows_with(srcs, g, weights, bias, 0, out_len, emit)
-}
-
-/// [`conv2d_with`] for output rows `y0 ..` only: `out_len` is a whole number of output rows
-/// (`Wo * Cout` elements each), and `index` counts from the band's first element (row `y0`).
+/// The accumulation of [`conv2d_rows`] without its output step: calls `emit(index, acc)` once per
+/// output element of rows `y0 ..` (`out_len` a whole number of output rows, `Wo * Cout` elements
+/// each), `index` counting from the band's first element, `acc` the f32 sum `bias + sum_{ky, kx, ci}
+/// x * w` before any activation or rounding. Used by the heads, which transform the sum before
+/// storing it.
 pub fn conv2d_rows_with<T: FloatElem>(
     srcs: &[Source<'_, T>],
     g: &ConvGeometry,

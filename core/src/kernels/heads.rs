@@ -4,29 +4,13 @@ use super::conv::{conv2d_rows_with, ConvGeometry, Source};
 use super::{ensure, FloatElem, ShapeError};
 use crate::layer::Activation;
 
-/// Disparity head: a conv (stride 1, `[K, K, Cin, 1]` weights) then `sigmoid(v) * a + b` per pixel,
-/// giving disparity in 1/mm `[H, W, 1]`. The conv sum, the sigmoid (of precision `T`) and the affine
-/// are f32; the result is stored as `T` (one rounding for f16).
+/// Disparity head, output rows `y0 ..`: a conv (stride 1, `[K, K, Cin, 1]` weights) then
+/// `sigmoid(v) * a + b` per pixel, giving disparity in 1/mm `[H, W, 1]`; `out` holds a whole number
+/// of rows of `W` pixels, the first being row `y0` (the whole head: `y0 = 0`, `H * W` pixels). The
+/// conv sum, the sigmoid (of precision `T`) and the affine are f32; the result is stored as `T` (one
+/// rounding for f16). Bands of one head give the bits of the whole.
 #[allow(clippy::too_many_arguments)]
 pub fn disparity_head<T: FloatElem>(
-    x: &[T],
-    cin: usize,
-    hw: (usize, usize),
-    kernel: usize,
-    weights: &[T],
-    bias: &[f32],
-    a: f32,
-    b: f32,
-    out: &mut [T],
-) -> Result<(), ShapeError> {
-    ensure(hw.0.checked_mul(hw.1) == Some(out.len()))?;
-    disparity_head_rows(x, cin, hw, kernel, weights, bias, a, b, 0, out)
-}
-
-/// Rows `y0 ..` of [`disparity_head`] (the same bits): `out` holds a whole number of rows of `W`
-/// pixels, the first being row `y0`.
-#[allow(clippy::too_many_arguments)]
-pub fn disparity_head_rows<T: FloatElem>(
     x: &[T],
     cin: usize,
     hw: (usize, usize),
