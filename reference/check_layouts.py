@@ -572,10 +572,11 @@ def _():
     raises(lambda: D.load_sequence(bad), "groundtruth.txt:1:", "no poses")
 
 
-@check("dsn-sim: load_sequence unchanged (same arrays as _read_raw, the same .npz cache)")
+@check("dsn-sim: load_sequence unchanged (same arrays as _read_raw, the same cache, rgb and depth memory-mapped)")
 def _():
     s = D.load_sequence(SIM)
-    assert (SIM / f"cache_v{D.CACHE_VERSION}_full.npz").exists()
+    assert (SIM / f"cache_v{D.CACHE_VERSION}_full" / "depth.npy").exists()
+    assert isinstance(s.rgb, np.memmap) and isinstance(s.depth, np.memmap) and not s.depth.flags.writeable
     for i in range(len(sim_exp["rgb"])):
         assert np.array_equal(s.rgb[i], sim_exp["rgb"][i]) and np.array_equal(s.depth[i], sim_exp["depth"][i])
         assert np.array_equal(s.poses[i], sim_exp["poses"][i])
@@ -586,7 +587,7 @@ def _():
         assert np.array_equal(x.rgb, s.rgb) and np.array_equal(x.depth, s.depth) and np.array_equal(x.poses, s.poses)
         assert np.array_equal(x.jumps, s.jumps) and x.intrinsics == s.intrinsics
     h = D.load_sequence(SIM, half=True)
-    assert h.rgb.shape == (6, 96, 128, 3) and (SIM / f"cache_v{D.CACHE_VERSION}_half.npz").exists()
+    assert h.rgb.shape == (6, 96, 128, 3) and (SIM / f"cache_v{D.CACHE_VERSION}_half" / "rgb.npy").exists()
 
 
 # --------------------------------------------------------------------------------------------------

@@ -4,7 +4,10 @@ A dsn-sim sequence folder (``settings.txt`` and ``depth_scale.txt`` present; TUM
 rgb/*.png (8-bit RGB), depth/*.png (16-bit, ``depth_scale.txt`` units per mm, 0 = no depth), rgb.txt /
 depth.txt, groundtruth.txt (``t tx ty tz qx qy qz qw``, camera to world, mm) intrinsics.txt and
 jumps.txt (frame indices before which the camera jumped: a cut, where the runtime resets the state; a
-missing file means none). ``load_sequence`` reads one into arrays (cached beside it as a .npz) and
+missing file means none). ``load_sequence`` reads one into arrays (cached beside it as a folder of .npy
+files, whose rgb and depth it maps read-only: the pages are the operating system's file cache, shared
+by every process that reads the same sequences, so two trainings on 300 sequences hold their 9 GB of
+frames once, and a process holds only the frames it touches) and
 optionally halves its resolution (2x2 means; a depth pixel is kept only where all four are valid;
 evaluation only: training keeps the model's intrinsics, see train.py).
 
@@ -35,6 +38,7 @@ from __future__ import annotations
 import ast
 import os
 import re
+import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,7 +52,9 @@ except ImportError:  # imported as part of a package
 
 LayoutError = L.LayoutError
 
-CACHE_VERSION = 2
+CACHE_VERSION = 3
+#: The arrays of a cache folder (one .npy each); rgb and depth are memory-mapped.
+CACHE_FIELDS = ("rgb", "depth", "poses", "k", "jumps")
 
 
 @dataclass
@@ -182,10 +188,9 @@ def load_sequence(folder: Path, half: bool = False, *, intrinsics=None, max_diff
     receives the notes on dropped frames."""
     folder = Path(folder)
     # Only dsn-sim sequences are cached, so a cache means dsn-sim (read first, as always).
-    cache = folder / f"cache_v{CACHE_VERSION}_{'half' if half else 'full'}.npz"
-    if cache.exists() and intrinsics is None:
-        z = np.load(cache)
-        return Sequence(folder.name, z["rgb"], z["depth"], z["poses"], tuple(float(v) for v in z["k"]), z["jumps"])
+    cache = folder / f"cache_v{CACHE_VERSION}_{'half' if half else 'full'}"
+    if intrinsics is None and all((cache / f"{f}.npy").exists() for f in CACHE_FIELDS):
+        return _read_cache(folder.name, cache)
     layout = L.detect_layout(folder)
     if layout != "dsn-sim":
         _model_geometry()
@@ -197,13 +202,37 @@ def load_sequence(folder: Path, half: bool = False, *, intrinsics=None, max_diff
         return halve(seq) if half else seq
     if intrinsics is not None:
         raise LayoutError(f"{folder}: a dsn-sim folder: its intrinsics.txt holds its intrinsics (no override)")
-    seq = _read_raw(folder)
-    if half:
-        seq = halve(seq)
-    tmp = cache.with_name(cache.stem + f".tmp{os.getpid()}.npz")
-    np.savez(tmp, rgb=seq.rgb, depth=seq.depth, poses=seq.poses, k=np.array(seq.intrinsics), jumps=seq.jumps)
-    os.replace(tmp, cache)
-    return seq
+    old = folder / f"cache_v2_{'half' if half else 'full'}.npz"  # the same arrays in one .npz
+    if old.exists():
+        z = np.load(old)
+        seq = Sequence(folder.name, z["rgb"], z["depth"], z["poses"], tuple(float(v) for v in z["k"]), z["jumps"])
+    else:
+        seq = _read_raw(folder)
+        if half:
+            seq = halve(seq)
+    _write_cache(seq, cache)
+    return _read_cache(folder.name, cache)
+
+
+def _write_cache(seq: Sequence, cache: Path) -> None:
+    """Writes a cache folder whole or not at all (a temporary folder renamed; a concurrent writer's
+    finished folder wins)."""
+    tmp = cache.with_name(cache.name + f".tmp{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    arrays = {"rgb": seq.rgb, "depth": seq.depth, "poses": seq.poses, "k": np.array(seq.intrinsics), "jumps": seq.jumps}
+    for name in CACHE_FIELDS:
+        np.save(tmp / f"{name}.npy", np.ascontiguousarray(arrays[name]))
+    try:
+        os.replace(tmp, cache)
+    except OSError:  # another process finished the same folder first
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _read_cache(name: str, cache: Path) -> Sequence:
+    """A cached sequence: rgb and depth memory-mapped read-only, the small arrays read."""
+    z = {f: np.load(cache / f"{f}.npy", mmap_mode="r" if f in ("rgb", "depth") else None) for f in CACHE_FIELDS}
+    return Sequence(name, z["rgb"], z["depth"], z["poses"], tuple(float(v) for v in z["k"]), z["jumps"])
 
 
 def load_split(root: Path, split: str, half: bool = False) -> list[Sequence]:

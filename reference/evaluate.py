@@ -59,7 +59,7 @@ def window_input(seq: D.Sequence, start: int, length: int, variant: str) -> torc
     if variant == "stack":
         x = np.stack([D.stacked(seq.rgb, i, 10) for i in idx])
     else:
-        x = seq.rgb[start : start + length]
+        x = np.array(seq.rgb[start : start + length])  # a copy: the cache's frames are read-only maps
     return torch.from_numpy(x).permute(0, 3, 1, 2).float().unsqueeze(1) / 255.0
 
 
