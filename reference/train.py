@@ -44,6 +44,14 @@ optimiser, step, RNG), weights.pt (the model's state_dict, what export.py --chec
 together, ``joint_score``) and log.csv; starting again with the same
 ``--out`` (or ``--resume``, which insists that a checkpoint exists) continues from the checkpoint.
 
+``--ema DECAY`` (e.g. 0.999) also keeps an exponential moving average of the weights (and buffers),
+updated after every step: ``ema = DECAY * ema + (1 - DECAY) * weights``. Each validation then scores
+the average as well (``log_ema.csv``, the same columns), which keeps ``ema.pt``, ``best_ema.pt`` and
+``best_joint_ema.pt`` beside the raw files. The average does not train; it smooths the step-to-step
+wander of the weights, where a single checkpoint's depth scale moves a lot (validation abs-rel
+0.073 to 0.098 between neighbouring checkpoints of one run). A checkpoint without an average (a run
+started without ``--ema``) starts it from the current weights.
+
     python reference/train.py --preset tiny --variant dsn --data ../dsn-data --out runs/tiny-dsn \
         --steps 3000 --batch 2
 """
@@ -251,6 +259,25 @@ def joint_score(val: dict) -> float:
     return float(val["abs_rel"] * val["rpe_t_mm"] * val["rpe_r_rad"])
 
 
+class WeightAverage:
+    """An exponential moving average of a model's parameters and buffers (``--ema``)."""
+
+    def __init__(self, net: torch.nn.Module, decay: float):
+        import copy
+
+        self.decay = decay
+        self.model = copy.deepcopy(net)
+        self.model.requires_grad_(False)
+
+    @torch.no_grad()
+    def update(self, net: torch.nn.Module) -> None:
+        for avg, cur in zip(self.model.state_dict().values(), net.state_dict().values()):
+            if avg.dtype.is_floating_point:
+                avg.mul_(self.decay).add_(cur, alpha=1.0 - self.decay)
+            else:
+                avg.copy_(cur)
+
+
 def save_atomic(obj, path: Path):
     tmp = path.with_suffix(path.suffix + ".tmp")
     torch.save(obj, tmp)
@@ -287,6 +314,8 @@ def main():
     ap.add_argument("--ckpt-every-s", type=float, default=120.0)
     ap.add_argument("--val-every", type=int, default=50)
     ap.add_argument("--print-every", type=int, default=5)
+    ap.add_argument("--ema", type=float, default=0.0, metavar="DECAY",
+                    help="also keep and validate an exponential moving average of the weights (module docs); 0: off")
     ap.add_argument("--init", type=Path, help="start from these weights (a weights.pt), e.g. to fine-tune at full resolution")
     args = ap.parse_args()
 
@@ -325,6 +354,11 @@ def main():
     ckpt_path = args.out / "ckpt.pt"
     best = {"abs_rel": float("inf")}
     best_joint = {}
+    best_ema = {"abs_rel": float("inf")}
+    best_joint_ema = {}
+    ema = None
+    if not 0.0 <= args.ema < 1.0:
+        raise SystemExit(f"--ema {args.ema}: a decay in [0, 1)")
     if args.resume and not ckpt_path.exists():
         raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
     if ckpt_path.exists():
@@ -336,7 +370,15 @@ def main():
         torch.set_rng_state(ck["torch_rng"])
         best = ck.get("best", best)
         best_joint = ck.get("best_joint", best_joint)
+        best_ema = ck.get("best_ema", best_ema)
+        best_joint_ema = ck.get("best_joint_ema", best_joint_ema)
         print(f"resumed from {ckpt_path} at step {step} ({elapsed / 60:.1f} min trained)", flush=True)
+    if args.ema > 0:
+        ema = WeightAverage(net, args.ema)
+        if ckpt_path.exists() and "ema" in ck:
+            ema.model.load_state_dict(ck["ema"])
+        else:
+            print("weight average (--ema) starts from the current weights", flush=True)
     windows = Windows(train_seqs, args.window, args.variant, rng, CROP if args.res == "crop" else None,
                       [int(v) for v in args.stride.split(",")])
     log_path = args.out / "log.csv"
@@ -345,6 +387,10 @@ def main():
     if not log_path.exists():
         with open(log_path, "w", newline="") as f:
             csv.writer(f).writerow(fields)
+    log_ema_path = args.out / "log_ema.csv"
+    if ema is not None and not log_ema_path.exists():
+        with open(log_ema_path, "w", newline="") as f:
+            csv.writer(f).writerow(["step", "ema_decay", "val_abs_rel", "val_sc_inv", "val_rpe_t_mm", "val_rpe_r_rad"])
     params = sum(p.numel() for p in net.parameters())
     print(f"{args.preset} {args.variant}: {params} parameters, batch {args.batch} x {args.window} frames, "
           f"{'bf16 autocast' if bf16 else 'float32'}, {args.threads} thread(s)", flush=True)
@@ -352,8 +398,11 @@ def main():
     def checkpoint():
         save_atomic({"model": net.state_dict(), "opt": opt.state_dict(), "step": step, "elapsed": elapsed,
                      "rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(), "args": vars(args),
-                     "best": best, "best_joint": best_joint}, ckpt_path)
+                     "best": best, "best_joint": best_joint, "best_ema": best_ema, "best_joint_ema": best_joint_ema,
+                     **({"ema": ema.model.state_dict()} if ema is not None else {})}, ckpt_path)
         save_atomic(net.state_dict(), args.out / "weights.pt")
+        if ema is not None:
+            save_atomic(ema.model.state_dict(), args.out / "ema.pt")
 
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
@@ -378,6 +427,8 @@ def main():
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+        if ema is not None:
+            ema.update(net)
         step += 1
         acc["loss"] += float(loss.detach())
         for kk, v in terms.items():
@@ -393,6 +444,18 @@ def main():
             if score < best_joint.get("score", float("inf")):
                 best_joint = {"score": score, "step": step, **val}
                 save_atomic(net.state_dict(), args.out / "best_joint.pt")
+            if ema is not None:
+                val_ema = validate(ema.model, args.variant, val_seqs, args.window, bf16)
+                if val_ema["abs_rel"] < best_ema["abs_rel"]:
+                    best_ema = {"abs_rel": val_ema["abs_rel"], "step": step, **val_ema}
+                    save_atomic(ema.model.state_dict(), args.out / "best_ema.pt")
+                score = joint_score(val_ema)
+                if score < best_joint_ema.get("score", float("inf")):
+                    best_joint_ema = {"score": score, "step": step, **val_ema}
+                    save_atomic(ema.model.state_dict(), args.out / "best_joint_ema.pt")
+                with open(log_ema_path, "a", newline="") as f:
+                    csv.writer(f).writerow([step, args.ema, *(f"{val_ema[kk]:.5f}" for kk in ("abs_rel", "sc_inv", "rpe_t_mm", "rpe_r_rad"))])
+                val["ema"] = val_ema
         # Wall time of the run, validation included (what --minutes limits and a resume adds to).
         elapsed += time.time() - t0
         if step % args.print_every == 0 or val:
@@ -407,6 +470,10 @@ def main():
             if val:
                 msg += (f" | val abs-rel {val['abs_rel']:.4f} sc-inv {val['sc_inv']:.4f} "
                         f"RPE {val['rpe_t_mm']:.3f} mm {val['rpe_r_rad']:.4f} rad")
+                if "ema" in val:
+                    v = val["ema"]
+                    msg += (f" | ema abs-rel {v['abs_rel']:.4f} sc-inv {v['sc_inv']:.4f} "
+                            f"RPE {v['rpe_t_mm']:.3f} mm {v['rpe_r_rad']:.4f} rad")
             print(msg, flush=True)
             with open(log_path, "a", newline="") as f:
                 csv.writer(f).writerow([step, f"{elapsed:.1f}", lr, *(f"{mean[kk]:.5f}" for kk in ("loss", *WEIGHTS)),
