@@ -26,6 +26,8 @@ RMS position error of the trajectory chained within each segment (cuts split seg
 sequences. corr rx/ry/rz: Pearson correlation of predicted against true rotation angles, pooled over
 the frames of all sequences. Beside the models, two baselines: zero motion (the identity every frame)
 and mean step (the oracle constant: every frame predicts its sequence's mean true relative motion).
+The pose table is printed twice: over the whole split (cuts included) and over its smooth sequences
+(those without a cut; ``pose_smooth`` in the JSON, with its own baselines).
 ``--stride K`` scores every sequence as a board decimating its camera by K would show it: every
 K-th frame (a cut between two kept frames resets the state at the second), baselines included.
 
@@ -191,6 +193,12 @@ def evaluate(net, variant, seqs, window=10):
     out = {"paper": mean(paper, DEPTH_KEYS), "sequence": mean(whole, DEPTH_KEYS)}
     if reset_rows:
         out["sequence_state_reset_every_frame"] = mean(reset_rows, DEPTH_KEYS)
+    smooth = [i for i, s in enumerate(seqs) if len(s.jumps) == 0]
+    if smooth and len(smooth) < len(seqs):
+        ss = [seqs[i] for i in smooth]
+        out["pose_smooth"] = score_poses({"model": [pred_poses[i] for i in smooth]}, ss)["model"]
+        out["pose_baselines_smooth"] = baselines(ss)
+        out["smooth_sequences"] = [s.name for s in ss]
     return {**out,
             "pose": score_poses({"model": pred_poses}, seqs)["model"], "pose_baselines": baselines(seqs),
             "sc_inv_by_depth": by_range.by_label(), "per_sequence": per_seq,
@@ -272,6 +280,15 @@ def main():
     pose_rows.update({label: r["pose"] for label, r in results.items()})
     for label, pm in pose_rows.items():
         print(f"{label:<18} " + " ".join(f"{pm[k]:9.3f}" for k in POSE_KEYS))
+    smooth = {label: r for label, r in results.items() if "pose_smooth" in r}
+    if smooth:
+        first = next(iter(smooth.values()))
+        print(f"smooth sequences (no cut: {', '.join(first['smooth_sequences'])})")
+        print(f"{'model':<18} " + " ".join(f"{POSE_LABELS[k]:>9}" for k in POSE_KEYS))
+        rows = {BASELINE_LABELS[k]: v for k, v in first["pose_baselines_smooth"].items()}
+        rows.update({label: r["pose_smooth"] for label, r in smooth.items()})
+        for label, pm in rows.items():
+            print(f"{label:<18} " + " ".join(f"{pm[k]:9.3f}" for k in POSE_KEYS))
     for label, r in results.items():
         if "sc_inv_by_depth" in r:
             print(f"{label:<18} sc-inv by depth (mm): " + ", ".join(f"{k}: {v:.4f}" for k, v in r["sc_inv_by_depth"].items()))
