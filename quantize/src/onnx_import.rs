@@ -502,6 +502,15 @@ fn nchw(v: &pb::ValueInfoProto) -> Option<[usize; 4]> {
     dims.try_into().ok()
 }
 
+/// The metadata of an ONNX file as (key, value) pairs in file order (reference/export.py writes
+/// `dsn.preset`, `dsn.params`, `dsn.macs`, `dsn.intrinsics` and more).
+pub fn metadata(path: &Path) -> Result<Vec<(String, String)>, ImportError> {
+    let proto = tract_onnx::onnx()
+        .proto_model_for_path(path)
+        .map_err(|e| ImportError::Load { path: path.display().to_string(), why: format!("{e:#}") })?;
+    Ok(proto.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect())
+}
+
 /// Imports an ONNX file. `intrinsics` overrides the `dsn.intrinsics` metadata (fx, fy, cx, cy pixels).
 pub fn import(path: &Path, intrinsics: Option<[f32; 4]>) -> Result<Graph, ImportError> {
     let load_err = |e: TractError| ImportError::Load { path: path.display().to_string(), why: format!("{e:#}") };

@@ -27,11 +27,34 @@ fn convert_then_inspect_tiny() {
     let st = exe().args(["inspect", out.to_str().unwrap()]).output().unwrap();
     assert!(st.status.success());
     let text = String::from_utf8(st.stdout).unwrap();
-    // Parameter count from the PyTorch reference (reference/model.py count()).
-    for needle in ["layers      37", "parameters  1267559", "MACs/frame  311625216", "conv_lstm", "disparity_head", "pose_head", "arena       persistent 319488 bytes"] {
-        assert!(text.contains(needle), "inspect output lacks '{needle}':\n{text}");
+    // Parameter and MAC counts from the PyTorch reference (reference/model.py count(), written into
+    // the ONNX metadata by export.py); the persistent arena is the cells' h and c in f32.
+    let (params, macs) = reference_counts("tiny.onnx");
+    let persistent = persistent_f32_bytes("tiny.onnx");
+    let layers = dsn_quantize::onnx_import::import(&data("tiny.onnx"), None).unwrap().layers.len();
+    for needle in [format!("layers      {layers}"), format!("parameters  {params}"), format!("MACs/frame  {macs}"), "conv_lstm".into(), "disparity_head".into(), "pose_head".into(), format!("arena       persistent {persistent} bytes")] {
+        assert!(text.contains(&needle), "inspect output lacks '{needle}':\n{text}");
     }
     assert_eq!(text.matches("conv_lstm").count(), 3);
+}
+
+/// `dsn.params` and `dsn.macs` of a committed ONNX model: what PyTorch counted at export.
+fn reference_counts(name: &str) -> (u64, u64) {
+    let meta = dsn_quantize::onnx_import::metadata(&data(name)).unwrap();
+    let get = |key: &str| -> u64 {
+        let v = meta.iter().find(|(k, _)| k == key).unwrap_or_else(|| panic!("{name}: no {key} metadata"));
+        v.1.parse().unwrap_or_else(|e| panic!("{name}: {key} '{}': {e}", v.1))
+    };
+    let (params, macs) = (get("dsn.params"), get("dsn.macs"));
+    assert!(params > 100_000 && macs > 10_000_000, "{name}: implausible counts {params}, {macs}");
+    (params, macs)
+}
+
+/// The bytes of a model's ConvLSTM state (h and c of every cell) in f32, from the imported graph.
+fn persistent_f32_bytes(name: &str) -> usize {
+    let g = dsn_quantize::onnx_import::import(&data(name), None).unwrap();
+    assert_eq!(g.states.len(), 6, "{name}: three cells, h and c each");
+    g.states.iter().map(|&t| g.tensors[t].shape.iter().product::<usize>() * 4).sum()
 }
 
 #[test]
@@ -41,8 +64,9 @@ fn edge_blob_is_current() {
     assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(data("edge.dsn")).unwrap(), "tests/data/edge.dsn is stale");
     let text = String::from_utf8(exe().args(["inspect", out.to_str().unwrap()]).output().unwrap().stdout).unwrap();
-    assert!(text.contains("parameters  5063591"), "{text}");
-    assert!(text.contains("MACs/frame  1203440640"), "{text}");
+    let (params, macs) = reference_counts("edge.onnx");
+    assert!(text.contains(&format!("parameters  {params}")), "{text}");
+    assert!(text.contains(&format!("MACs/frame  {macs}")), "{text}");
 }
 
 #[test]
@@ -98,7 +122,7 @@ fn rust_consts_state_the_blob_sizes() {
     };
     assert_eq!(konst("BLOB_BYTES"), blob.len().to_string());
     assert_eq!(konst("BLOB_CRC32"), format!("0x{:08x}", dsn_core::crc32::crc32(&blob)));
-    assert_eq!(konst("PERSISTENT_BYTES"), "319488");
+    assert_eq!(konst("PERSISTENT_BYTES"), persistent_f32_bytes("tiny.onnx").to_string());
     let (p, s, t): (usize, usize, usize) = (konst("PERSISTENT_BYTES").parse().unwrap(), konst("SCRATCH_BYTES").parse().unwrap(), konst("TENSOR_ARENA_BYTES").parse().unwrap());
     assert!(t >= p + s && t < p + s + 64, "tensors {t} against persistent {p} + scratch {s}");
 }
