@@ -46,8 +46,8 @@ together, ``joint_score``) and log.csv; starting again with the same
 
 ``--ema DECAY`` (e.g. 0.999) also keeps an exponential moving average of the weights (and buffers),
 updated after every step: ``ema = DECAY * ema + (1 - DECAY) * weights``. Each validation then scores
-the average as well (``log_ema.csv``, the same columns), which keeps ``ema.pt``, ``best_ema.pt`` and
-``best_joint_ema.pt`` beside the raw files. The average does not train; it smooths the step-to-step
+the average as well (``log_ema.csv``: the step, the decay and the four validation figures) and
+keeps ``ema.pt``, ``best_ema.pt`` and ``best_joint_ema.pt`` beside the raw files. The average does not train; it smooths the step-to-step
 wander of the weights, where a single checkpoint's depth scale moves a lot (validation abs-rel
 0.073 to 0.098 between neighbouring checkpoints of one run). A checkpoint without an average (a run
 started without ``--ema``) starts it from the current weights.
