@@ -106,10 +106,11 @@ def widen_state_dict(narrow: dict, wide_model: M.DenseSLAMNet, noise: float, see
 def check(narrow_net, wide_net, data: Path, window: int, tol: float = 1e-4) -> float:
     """Worst relative difference of disparity and pose over the first window of each validation sequence."""
     import data as D
+    import evaluate as E
 
     worst = 0.0
     for s in D.load_split(data, "val", M.is_half(narrow_net.preset)):
-        img = torch.from_numpy(s.rgb[:window].copy()).permute(0, 3, 1, 2).float().div(255.0).unsqueeze(1)
+        img = E.window_input(s, 0, window, "dsn")
         d_n, p_n = T.run_window(narrow_net, "dsn", img, False)
         d_w, p_w = T.run_window(wide_net, "dsn", img, False)
         rd = float((d_w - d_n).abs().max() / d_n.abs().max())

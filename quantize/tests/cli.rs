@@ -30,8 +30,8 @@ fn convert_then_inspect_tiny() {
     // Parameter and MAC counts from the PyTorch reference (reference/model.py count(), written into
     // the ONNX metadata by export.py); the persistent arena is the cells' h and c in f32.
     let (params, macs) = reference_counts("tiny.onnx");
-    let persistent = persistent_f32_bytes("tiny.onnx");
-    let layers = dsn_quantize::onnx_import::import(&data("tiny.onnx"), None).unwrap().layers.len();
+    let graph = dsn_quantize::onnx_import::import(&data("tiny.onnx"), None).unwrap();
+    let (persistent, layers) = (persistent_f32_bytes(&graph), graph.layers.len());
     for needle in [format!("layers      {layers}"), format!("parameters  {params}"), format!("MACs/frame  {macs}"), "conv_lstm".into(), "disparity_head".into(), "pose_head".into(), format!("arena       persistent {persistent} bytes")] {
         assert!(text.contains(&needle), "inspect output lacks '{needle}':\n{text}");
     }
@@ -50,10 +50,9 @@ fn reference_counts(name: &str) -> (u64, u64) {
     (params, macs)
 }
 
-/// The bytes of a model's ConvLSTM state (h and c of every cell) in f32, from the imported graph.
-fn persistent_f32_bytes(name: &str) -> usize {
-    let g = dsn_quantize::onnx_import::import(&data(name), None).unwrap();
-    assert_eq!(g.states.len(), 6, "{name}: three cells, h and c each");
+/// The bytes of a model's ConvLSTM state (h and c of every cell) in f32, from its imported graph.
+fn persistent_f32_bytes(g: &dsn_quantize::ir::Graph) -> usize {
+    assert_eq!(g.states.len(), 6, "three cells, h and c each");
     g.states.iter().map(|&t| g.tensors[t].shape.iter().product::<usize>() * 4).sum()
 }
 
@@ -122,7 +121,7 @@ fn rust_consts_state_the_blob_sizes() {
     };
     assert_eq!(konst("BLOB_BYTES"), blob.len().to_string());
     assert_eq!(konst("BLOB_CRC32"), format!("0x{:08x}", dsn_core::crc32::crc32(&blob)));
-    assert_eq!(konst("PERSISTENT_BYTES"), persistent_f32_bytes("tiny.onnx").to_string());
+    assert_eq!(konst("PERSISTENT_BYTES"), persistent_f32_bytes(&dsn_quantize::onnx_import::import(&data("tiny.onnx"), None).unwrap()).to_string());
     let (p, s, t): (usize, usize, usize) = (konst("PERSISTENT_BYTES").parse().unwrap(), konst("SCRATCH_BYTES").parse().unwrap(), konst("TENSOR_ARENA_BYTES").parse().unwrap());
     assert!(t >= p + s && t < p + s + 64, "tensors {t} against persistent {p} + scratch {s}");
 }
