@@ -11,19 +11,24 @@ Shape (see the repo's docs/model.md and shared DESIGN section 2): six encoder le
 (down to 1/64), each a stride-2 conv and a stride-1 block. Kernel sizes are the paper's: "The kernel
 size for all convolution layers is 3, except for the first two convolution layers, which are 7 and 5":
 the first conv (level 1's stride-2 conv) is 7x7, the second (level 1's stride-1 conv) 5x5, every other
-conv 3x3, ConvLSTM gate convs included. The blocks of levels 3, 4 and 5 (1/8, 1/16, 1/32 resolution)
-are ConvLSTM cells: there the receptive field covers a large part of the view, so the state can hold
-the scene's layout and the previous frame's features, and the state stays small (the arena's
-persistent region); the 1/64 bottleneck is a plain conv. The decoder goes back up with stride-2
+conv 3x3, ConvLSTM gate convs included. Three blocks are ConvLSTM cells (``LSTM_LEVELS``); by
+default those of levels 2, 3 and 4 (1/4, 1/8, 1/16 resolution), the placement every shipped model is
+trained with: the paper does not say where its three cells sit, and of the two placements trained
+side by side (docs/results.md, campaign 2: cells at 1/4..1/16 against 1/8..1/32) this one ended with
+the lower translation error and was the one the later runs continued. There the features still
+resolve the tissue's texture, so the state can carry where it was in the previous frame, and the
+state stays small enough for the arena's persistent region; the 1/32 block and the 1/64 bottleneck
+are plain convs. The decoder goes back up with stride-2
 transposed convs (kernel 3), cropped to the skip's size, a concat with the skip and a 3x3 conv; the
 last skip is the input image itself.
 
 Pose (``pose_from``): ``"bottleneck"`` is a 1x1 conv to 6 channels on the bottleneck, a spatial mean and
-a fixed per-component scale. ``"lstm"`` (the default) is a branch that sees the ConvLSTM outputs of
-levels 4 and 5 directly: the 1/16 cell's h goes down by a stride-2 3x3 conv and is concatenated with
-the 1/32 cell's h, a stride-2 3x3 conv brings that to 1/64, it is concatenated with the bottleneck, and
-two 3x3 convs precede the same 1x1 head. A deviation from the paper (which does not say where its pose
-is regressed from), kept only where docs/results.md measures it to pay.
+a fixed per-component scale. ``"lstm"`` (the default) is a branch that sees the outputs of the two
+deeper cells directly (1/8 and 1/16 with the default placement): the shallower cell's h goes down by
+a stride-2 3x3 conv and is concatenated with the deeper cell's h, stride-2 3x3 convs bring that to
+1/64, it is concatenated with the bottleneck, and two 3x3 convs precede the same 1x1 head. A
+deviation from the paper (which does not say where its pose is regressed from). Every shipped model
+has it; that it beats the bottleneck head at an equal budget is not measured yet (docs/results.md).
 Every conv is followed by LeakyReLU(0.1) except the two heads. No BatchNorm anywhere, so the export
 needs no folding.
 """
@@ -45,8 +50,9 @@ PRESETS: dict[str, list[int]] = {
 }
 #: Kernel sizes of the first two convs (level 1's stride-2 and stride-1 convs); every other is 3x3.
 FIRST_KERNELS = (7, 5)
-#: Encoder levels (0-based) whose stride-1 block is a ConvLSTM cell: 1/8, 1/16, 1/32.
-LSTM_LEVELS = (2, 3, 4)
+#: Encoder levels (0-based) whose stride-1 block is a ConvLSTM cell: 1/4, 1/8, 1/16 (the module
+#: docstring says why). Weights carry their own placement (``lstm_levels_from_weights``).
+LSTM_LEVELS = (1, 2, 3)
 #: Where pose is regressed from: "lstm" (a branch that sees the cells' outputs) or "bottleneck".
 POSE_FROM = ("lstm", "bottleneck")
 #: LeakyReLU negative slope used after every conv but the heads.
