@@ -145,6 +145,10 @@ struct RunArgs {
     retry_ms: Option<u64>,
 }
 
+/// The simulated scope's default horizontal field of view (degrees): the bundled models' training
+/// view (reference/model.py INTRINSICS, reference/make_data.sh `--hfov 90`).
+const SIM_HFOV_DEG: f64 = 90.0;
+
 #[derive(Args, Debug)]
 struct SimArgs {
     /// Frames per second to render at (0 = as fast as possible).
@@ -156,6 +160,12 @@ struct SimArgs {
     /// Frame size WIDTHxHEIGHT.
     #[arg(long, default_value = "320x240")]
     size: String,
+    /// The simulated scope's horizontal field of view, degrees. The default is the view the
+    /// bundled models were trained on (90: fx = 128 at 256 columns); any other is cropped and
+    /// scaled onto it like a real camera's, and costs accuracy where the picture's vignetting
+    /// and round mask then differ from training (docs/results.md; dsn-sim's own default is 100).
+    #[arg(long, default_value_t = SIM_HFOV_DEG)]
+    hfov: f64,
     /// Frames to simulate (the run then ends); 0 = endless.
     #[arg(long, default_value_t = 100)]
     length: u64,
@@ -473,6 +483,7 @@ fn open_source(
             fps: 30.0,
             seed: 1,
             size: "320x240".into(),
+            hfov: SIM_HFOV_DEG,
             length: 100,
             realtime: false,
         }),
@@ -572,7 +583,7 @@ fn dataset_source(a: &ReplayArgs) -> Result<OpenedSource, BoardError> {
 fn sim_source(a: &SimArgs) -> Result<OpenedSource, BoardError> {
     let (w, h) = config::parse_size(&a.size)?;
     let fps = if a.realtime { a.fps } else { 0.0 };
-    let src = SimSource::new(a.seed, w, h, fps, (a.length > 0).then_some(a.length))
+    let src = SimSource::new(a.seed, w, h, a.hfov, fps, (a.length > 0).then_some(a.length))
         .map_err(|e| BoardError::Setup(e.to_string()))?;
     let calibration = Some(Calibration {
         intrinsics: src.intrinsics(),

@@ -38,7 +38,7 @@ fn model() -> dsn_core::Model<'static> {
 
 #[test]
 fn sim_frames_through_the_network_give_depth_trajectory_and_accuracy() {
-    let src = SimSource::new(7, 320, 240, 0.0, Some(40)).unwrap();
+    let src = SimSource::new(7, 320, 240, dsn_sim::DEFAULT_HFOV_DEG, 0.0, Some(40)).unwrap();
     let cal = Calibration {
         intrinsics: src.intrinsics(),
         size: (320, 240),

@@ -3,7 +3,7 @@
 
 use super::{FrameSource, Next, Pacer, SourceError};
 use crate::frame::{FrameBuf, FrameMeta, PixelFormat};
-use dsn_sim::{SimConfig, Simulator, Size};
+use dsn_sim::{Intrinsics, SimConfig, Simulator, Size};
 use std::time::Instant;
 
 /// The simulator as a frame source.
@@ -19,16 +19,24 @@ pub struct SimSource {
 }
 
 impl SimSource {
-    /// A simulated sequence of `width` x `height` frames from `seed` (dsn-sim's seed presets),
-    /// paced at `fps` (0 = as fast as it renders), `frames` long (`None` = endless).
+    /// A simulated sequence of `width` x `height` frames from `seed` (dsn-sim's seed presets) seen
+    /// through a square-pixel camera with a horizontal field of view of `hfov_deg` degrees (whole
+    /// angle; [`dsn_sim::DEFAULT_HFOV_DEG`] is the simulator's own default), paced at `fps` (0 = as
+    /// fast as it renders), `frames` long (`None` = endless).
     pub fn new(
         seed: u64,
         width: u32,
         height: u32,
+        hfov_deg: f64,
         fps: f64,
         frames: Option<u64>,
     ) -> Result<Self, SourceError> {
-        let cfg = SimConfig::preset(seed, Size::new(height, width));
+        let size = Size::new(height, width);
+        let mut cfg = SimConfig::preset(seed, size);
+        if !(hfov_deg > 1.0 && hfov_deg < 179.0) {
+            return Err(SourceError::Config(format!("simulator: field of view {hfov_deg} degrees: want 1 to 179")));
+        }
+        cfg.intrinsics = Intrinsics::from_hfov(size, hfov_deg);
         let sim =
             Simulator::new(cfg).map_err(|e| SourceError::Config(format!("simulator: {e}")))?;
         let n = width as usize * height as usize;
@@ -90,8 +98,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_field_of_view_sets_the_intrinsics() {
+        for hfov in [90.0f64, 100.0] {
+            let s = SimSource::new(3, 64, 48, hfov, 0.0, Some(1)).unwrap();
+            let [fx, fy, cx, cy] = s.intrinsics();
+            let want = 32.0 / (0.5 * hfov).to_radians().tan();
+            assert!((fx as f64 - want).abs() < 1e-4 && fx == fy, "{hfov}: fx {fx}, want {want}");
+            assert_eq!((cx, cy), (31.5, 23.5));
+        }
+        for bad in [0.0, 180.0, f64::NAN] {
+            assert!(matches!(SimSource::new(3, 64, 48, bad, 0.0, Some(1)), Err(SourceError::Config(_))), "{bad}");
+        }
+    }
+
+    #[test]
     fn frames_carry_truth_and_sequence() {
-        let mut s = SimSource::new(3, 64, 48, 0.0, Some(2)).unwrap();
+        let mut s = SimSource::new(3, 64, 48, dsn_sim::DEFAULT_HFOV_DEG, 0.0, Some(2)).unwrap();
         let mut b = FrameBuf::with_capacity(0);
         assert_eq!(s.next_frame(&mut b).unwrap(), Next::Frame);
         assert_eq!(
