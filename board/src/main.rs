@@ -199,6 +199,9 @@ struct ScoreArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
+    /// Also print every frame's depth figures (age since the last reset, abs-rel, sc-inv, scale).
+    #[arg(long)]
+    per_frame: bool,
 }
 
 #[derive(Args, Debug)]
@@ -705,6 +708,9 @@ fn run_score(a: &ScoreArgs) -> Result<ExitCode, BoardError> {
         );
     } else {
         let _ = dsn_board::score::write_score(&mut std::io::stdout(), &s);
+        if a.per_frame {
+            let _ = dsn_board::score::write_per_frame(&mut std::io::stdout(), &s);
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
