@@ -86,6 +86,15 @@ impl Intrinsics {
         }
     }
 
+    /// [`Intrinsics::from_hfov`] for a field of view the renderer takes: finite, above 1 and
+    /// below 170 degrees; anything else is [`SimError::InvalidConfig`] naming the value.
+    pub fn try_from_hfov(size: Size, hfov_deg: f64) -> Result<Self, SimError> {
+        if !(hfov_deg.is_finite() && hfov_deg > 1.0 && hfov_deg < 170.0) {
+            return Err(SimError::InvalidConfig(format!("hfov must be in (1, 170) degrees, got {hfov_deg}")));
+        }
+        Ok(Intrinsics::from_hfov(size, hfov_deg))
+    }
+
     /// The default endoscope intrinsics for `size`: [`DEFAULT_HFOV_DEG`] horizontally.
     pub fn default_for(size: Size) -> Self {
         Intrinsics::from_hfov(size, DEFAULT_HFOV_DEG)
@@ -514,6 +523,16 @@ mod tests {
             assert_eq!(Motion::parse(m.name()).unwrap(), m);
         }
         assert!(Motion::parse("forward").is_err());
+    }
+
+    #[test]
+    fn hfov_outside_the_renderers_range_is_refused() {
+        let size = Size::new(48, 64);
+        let k = Intrinsics::try_from_hfov(size, 90.0).unwrap();
+        assert!((k.hfov_deg(size) - 90.0).abs() < 1e-9);
+        for bad in [1.0, 170.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(Intrinsics::try_from_hfov(size, bad), Err(SimError::InvalidConfig(_))), "{bad}");
+        }
     }
 
     #[test]

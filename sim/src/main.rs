@@ -125,12 +125,7 @@ fn run(cli: Cli) -> Result<String, SimError> {
                 cfg.tube.mean_radius_mm = v;
             }
             if let Some(v) = hfov {
-                if !(v.is_finite() && v > 1.0 && v < 170.0) {
-                    return Err(SimError::InvalidConfig(format!(
-                        "hfov must be in (1, 170) degrees, got {v}"
-                    )));
-                }
-                cfg.intrinsics = Intrinsics::from_hfov(size, v);
+                cfg.intrinsics = Intrinsics::try_from_hfov(size, v)?;
             }
             if let Some(v) = noise {
                 cfg.noise = v;

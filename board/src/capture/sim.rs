@@ -33,10 +33,8 @@ impl SimSource {
     ) -> Result<Self, SourceError> {
         let size = Size::new(height, width);
         let mut cfg = SimConfig::preset(seed, size);
-        if !(hfov_deg > 1.0 && hfov_deg < 179.0) {
-            return Err(SourceError::Config(format!("simulator: field of view {hfov_deg} degrees: want 1 to 179")));
-        }
-        cfg.intrinsics = Intrinsics::from_hfov(size, hfov_deg);
+        cfg.intrinsics = Intrinsics::try_from_hfov(size, hfov_deg)
+            .map_err(|e| SourceError::Config(format!("simulator: {e}")))?;
         let sim =
             Simulator::new(cfg).map_err(|e| SourceError::Config(format!("simulator: {e}")))?;
         let n = width as usize * height as usize;
@@ -106,7 +104,7 @@ mod tests {
             assert!((fx as f64 - want).abs() < 1e-4 && fx == fy, "{hfov}: fx {fx}, want {want}");
             assert_eq!((cx, cy), (31.5, 23.5));
         }
-        for bad in [0.0, 180.0, f64::NAN] {
+        for bad in [0.0, 170.0, f64::NAN] {
             assert!(matches!(SimSource::new(3, 64, 48, bad, 0.0, Some(1)), Err(SourceError::Config(_))), "{bad}");
         }
     }
