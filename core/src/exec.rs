@@ -427,14 +427,26 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let params = table(l.bias)?;
                 let ranges = [self.range(&x)?, self.range(&b)?, self.range(&y)?];
                 let [ab, bb, yb] = split_many(self.arena, ranges)?;
-                (kern.concat)(
-                    QSource { data: cast::<i8>(ab)?, channels: cin, zero_point: x.zero_point },
-                    QSource { data: cast::<i8>(bb)?, channels: b.dims[2] as usize, zero_point: b.zero_point },
-                    h * w,
-                    params,
-                    y.zero_point,
-                    cast_mut::<i8>(yb)?,
-                )?;
+                let (a_data, b_data, out) = (cast::<i8>(ab)?, cast::<i8>(bb)?, cast_mut::<i8>(yb)?);
+                let (ca, cb) = (cin, b.dims[2] as usize);
+                if a_data.len() != h * w * ca || b_data.len() != h * w * cb || out.len() != h * w * (ca + cb) {
+                    return Err(ExecError::Internal("concat sizes"));
+                }
+                // In bands of rows: each band reads its own pixels of both inputs and writes them.
+                let f = |y0: usize, [band]: [&mut [i8]; 1], _: &mut [u8]| -> Result<(), ShapeError> {
+                    let (p0, n) = (y0 * w, band.len().checked_div(ca + cb).ok_or(ShapeError)?);
+                    let pa = a_data.get(p0 * ca..(p0 + n) * ca).ok_or(ShapeError)?;
+                    let pb = b_data.get(p0 * cb..(p0 + n) * cb).ok_or(ShapeError)?;
+                    (kern.concat)(
+                        QSource { data: pa, channels: ca, zero_point: x.zero_point },
+                        QSource { data: pb, channels: cb, zero_point: b.zero_point },
+                        n,
+                        params,
+                        y.zero_point,
+                        band,
+                    )
+                };
+                for_bands(par, h, w, MIN_BAND_PIXELS, [w * (ca + cb)], [out], &mut [], 0, &f, Ok(()), Result::and)?;
             }
             Op::ConvLstm => {
                 let hs = self.desc(l.inputs[1])?;
@@ -445,9 +457,9 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let (tensors, scratch) = self.arena.split_at_mut(kbase);
                 let [xb, hb, cb, gb] = split_many(tensors, ranges)?;
                 let xsrc = QSource { data: cast::<i8>(xb)?, channels: cin, zero_point: x.zero_point };
-                let (hm, cm, gm) = (cast_mut::<i8>(hb)?, cast_mut::<i16>(cb)?, cast_mut::<i16>(gb)?);
+                let (hm, cm, gm) = (cast_mut::<i8>(&mut *hb)?, cast_mut::<i16>(&mut *cb)?, cast_mut::<i16>(&mut *gb)?);
                 let (ch, kernel) = (hs.dims[2] as usize, l.kernel as usize);
-                // The gate conv in bands (it reads all of h), then the elementwise update.
+                // The gate conv in bands (it reads all of h), then the elementwise update in bands.
                 let px = h * w;
                 if ch == 0 || hm.len() != px * ch || cm.len() != hm.len() || gm.len() != 4 * hm.len() || params.len() != (4 * ch + 1) * int8::LSTM_PARAMS {
                     return Err(ExecError::Internal("ConvLSTM sizes"));
@@ -455,7 +467,17 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let layer = GateLayer { x: xsrc, h: QSource { data: &*hm, channels: ch, zero_point: hs.zero_point }, hw: (h, w), kernel, weights: wt, packed, params };
                 let f = |y0: usize, [band]: [&mut [i16]; 1], s: &mut [u8]| (kern.gate_rows)(&layer, y0, band, s);
                 for_bands(par, h, w, min_band, [w * 4 * ch], [&mut *gm], scratch, slot, &f, Ok(()), Result::and)?;
-                let stats = int8::lstm_finish(gm, hm, hs.zero_point, cm, ch, params)?;
+                // The elementwise update in bands of rows too: every pixel is independent.
+                let zp_h = hs.zero_point;
+                // The bands cut the tensors' bytes (the gates and the cell are int16, h int8).
+                let u = |_: usize, [gb, hb, cb]: [&mut [u8]; 3], _: &mut [u8]| -> Result<int8::LstmStats, ShapeError> {
+                    let (g, c) = (bytemuck::try_cast_slice(gb).map_err(|_| ShapeError)?, bytemuck::try_cast_slice_mut(cb).map_err(|_| ShapeError)?);
+                    int8::lstm_finish(g, bytemuck::cast_slice_mut(hb), zp_h, c, ch, params)
+                };
+                let merge = |a: Result<int8::LstmStats, ShapeError>, b: Result<int8::LstmStats, ShapeError>| {
+                    Ok(int8::LstmStats { cell_saturations: a?.cell_saturations + b?.cell_saturations })
+                };
+                let stats = for_bands(par, h, w, MIN_BAND_PIXELS, [2 * w * 4 * ch, w * ch, 2 * w * ch], [gb, hb, cb], &mut [], 0, &u, Ok(int8::LstmStats::default()), merge)?;
                 self.cell_saturations += stats.cell_saturations as u64;
             }
             Op::Activation => return Err(ExecError::Unsupported { layer: index, why: "no standalone activation at int8" }),

@@ -2,8 +2,9 @@
 //! [`Parallel`], which may run them on its own threads. The core never starts a thread.
 //!
 //! The convolutions of both precisions (conv, transposed conv, the ConvLSTM gate conv and its
-//! elementwise update, the disparity head) are split into bands of output rows; each band is a task that writes only its
-//! own rows, so the outputs are the same bits for any number of parts and any order of execution.
+//! elementwise update, the disparity head) and the int8 concat are split into bands of output rows;
+//! each band is a task that writes only its own rows, so the outputs are the same bits for any
+//! number of parts and any order of execution.
 
 /// Most parts one layer is split into.
 pub const MAX_PARTS: usize = 16;

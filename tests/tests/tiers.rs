@@ -1,8 +1,8 @@
 //! Whole-network int8 on every kernel tier: the tiny model converted to int8 (calibrated on seeded
 //! frames) runs 6 frames with its state carried, on every tier this CPU runs and split into 1 to 3
 //! parts on the runtime's worker pool; disparity, pose and every state tensor must be the same
-//! bytes as the scalar tier's on every frame; so do the committed trained tiny and edge int8 blobs
-//! over 30 frames. Prints the tiers that ran.
+//! bytes as the scalar tier's on every frame, and the count of saturated cell elements the same; so
+//! do the committed trained tiny and edge int8 blobs over 30 frames. Prints the tiers that ran.
 
 use dsn_core::{Executor, Model, Parallel, Sequential, Tier};
 use dsn_quantize::AlignedBlob;
@@ -42,6 +42,8 @@ fn run(model: &Model<'_>, tier: Tier, par: &dyn Parallel, frames: &[Vec<u8>]) ->
         let mut state = vec![0u8; exec.state_len()];
         exec.snapshot_state(&mut state).unwrap();
         bytes.extend_from_slice(&state);
+        // The cell saturations so far: summed over the update's bands, the same count as one part's.
+        bytes.extend_from_slice(&exec.cell_saturations().to_le_bytes());
         out.push(bytes);
     }
     out
