@@ -395,7 +395,8 @@ fn output_steps_outside_the_fast_path() {
         for _ in 0..4 * ch {
             let (mx, mh) = (rng.mult(1e-4), rng.mult(1e-4));
             let big = |r: &mut Rng| if r.below(2) == 0 { i32::MAX - r.range(0, 100) as i32 } else { i32::MIN + r.range(0, 100) as i32 };
-            let (bx, bh) = (big(&mut rng), rng.range(-1000, 1000) as i32);
+            // The x part's or the h part's bias at an end of i32 (each fails the fast output step alone).
+            let (bx, bh) = if rng.below(2) == 0 { (big(&mut rng), rng.range(-1000, 1000) as i32) } else { (rng.range(-1000, 1000) as i32, big(&mut rng)) };
             params.extend_from_slice(&[bx, mx.m, mx.shift, bh, mh.m, mh.shift]);
         }
         let mo = Multiplier::from_real(2f64.powi(-30) * 100.0).unwrap();

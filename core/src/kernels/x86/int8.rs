@@ -102,6 +102,57 @@ unsafe fn conv_out_avx2(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> 
 }
 
 
+
+/// [`gate_out_scalar`] with AVX2, 4 channels at a time (the last `nco % 4` scalar).
+///
+/// # Safety
+/// The CPU runs AVX2; `out.len() <= CO_BLOCK`.
+#[target_feature(enable = "avx2")]
+unsafe fn gate_out_avx2(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+    let nco = out.len();
+    let (imin, imax) = (_mm256_set1_epi64x(i32::MIN as i64), _mm256_set1_epi64x(i32::MAX as i64));
+    let (lo, hi) = (_mm256_set1_epi64x(-32768), _mm256_set1_epi64x(32767));
+    let ld = |a: &[i32; CO_BLOCK], c: usize| -> __m256i {
+        // SAFETY: `c + 4 <= nco <= CO_BLOCK`, so the 16 bytes read are inside the array.
+        unsafe { _mm256_cvtepi32_epi64(_mm_loadu_si128(a.as_ptr().add(c).cast())) }
+    };
+    let clamp16 = |v: __m256i| -> __m256i {
+        let v = _mm256_blendv_epi8(v, lo, _mm256_cmpgt_epi64(lo, v));
+        _mm256_blendv_epi8(v, hi, _mm256_cmpgt_epi64(v, hi))
+    };
+    let mut c = 0;
+    while c + 4 <= nco {
+        let ax = _mm256_add_epi64(ld(sx, c), ld(&rq.x.bias, c));
+        let ah = _mm256_add_epi64(ld(sh, c), ld(&rq.h.bias, c));
+        let out_x = _mm256_or_si256(_mm256_cmpgt_epi64(ax, imax), _mm256_cmpgt_epi64(imin, ax));
+        let out_h = _mm256_or_si256(_mm256_cmpgt_epi64(ah, imax), _mm256_cmpgt_epi64(imin, ah));
+        if _mm256_movemask_pd(_mm256_castsi256_pd(_mm256_or_si256(out_x, out_h))) != 0 {
+            return false;
+        }
+        // SAFETY: the lanes' multipliers and shifts come from tables of valid multipliers (`r` in
+        // [1, 62]) and the CPU runs AVX2 (this function's contract).
+        let (gx, gh) = unsafe { (rq_lanes_avx2(ax, ld(&rq.x.m, c), ld(&rq.x.r, c)), rq_lanes_avx2(ah, ld(&rq.h.m, c), ld(&rq.h.r, c))) };
+        let g = clamp16(_mm256_add_epi64(clamp16(gx), clamp16(gh)));
+        let mut lanes = [0i64; 4];
+        // SAFETY: `lanes` holds 4 i64 (32 bytes); unaligned store.
+        unsafe { _mm256_storeu_si256(lanes.as_mut_ptr().cast(), g) };
+        for (o, &l) in out[c..c + 4].iter_mut().zip(&lanes) {
+            *o = l as i16; // clamped to [-32768, 32767] above
+        }
+        c += 4;
+    }
+    for co in c..nco {
+        let (ax, ah) = (rq.x.bias[co] as i64 + sx[co] as i64, rq.h.bias[co] as i64 + sh[co] as i64);
+        if !in_i32(ax) || !in_i32(ah) {
+            return false;
+        }
+        let gx = rq64(ax, rq.x.m[co], rq.x.r[co]).clamp(-32768, 32767);
+        let gh = rq64(ah, rq.h.m[co], rq.h.r[co]).clamp(-32768, 32767);
+        out[co] = (gx + gh).clamp(-32768, 32767) as i16;
+    }
+    true
+}
+
 /// `(acc * m + 2^(r - 1)) >> r` on 8 i64 lanes (`acc` in i32 range, `m` and `r` zero- or
 /// sign-extended i32 in each lane).
 ///
@@ -589,6 +640,13 @@ impl Micro for Avx2 {
         }
         // SAFETY: `self` proves AVX2; the length was checked just above.
         unsafe { conv_out_avx2(rq, sums, out) }
+    }
+    fn gate_out(self, rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
+        if out.len() > CO_BLOCK {
+            return gate_out_scalar(rq, sx, sh, out);
+        }
+        // SAFETY: `self` proves AVX2; the length was checked just above.
+        unsafe { gate_out_avx2(rq, sx, sh, out) }
     }
 }
 
