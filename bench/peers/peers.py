@@ -321,7 +321,7 @@ def main():
             else:
                 rows.append(("dsn", f"int8 ({a.dsn_tier})", t, p, None, "no int8 blob of this preset"))
             if (p, "f32") in d:
-                rows.append(("dsn", "f32 (best float tier)", t, p, d[(p, "f32")], "f32 path is single-threaded"))
+                rows.append(("dsn", "f32 (best float tier)", t, p, d[(p, "f32")], ""))
 
     dsn8 = {(r[3], r[2]): r[4] for r in rows if r[0] == "dsn" and r[1].startswith("int8") and r[4]}
     ov8 = {(r[3], r[2]): r[4] for r in rows if r[0] == "openvino" and r[1] == "int8 QDQ" and r[4]}
