@@ -426,7 +426,10 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let y = self.desc(l.outputs[0])?;
                 let params = table(l.bias)?;
                 let ranges = [self.range(&x)?, self.range(&b)?, self.range(&y)?];
-                let [ab, bb, yb] = split_many(self.arena, ranges)?;
+                // The concat needs no kernel scratch; its bands still take a slot each, so that an
+                // arena with one part's scratch runs every layer in one part, as documented.
+                let (tensors, scratch) = self.arena.split_at_mut(kbase);
+                let [ab, bb, yb] = split_many(tensors, ranges)?;
                 let (a_data, b_data, out) = (cast::<i8>(ab)?, cast::<i8>(bb)?, cast_mut::<i8>(yb)?);
                 let (ca, cb) = (cin, b.dims[2] as usize);
                 if a_data.len() != h * w * ca || b_data.len() != h * w * cb || out.len() != h * w * (ca + cb) {
@@ -446,7 +449,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                         band,
                     )
                 };
-                for_bands(par, h, w, MIN_BAND_PIXELS, [w * (ca + cb)], [out], &mut [], 0, &f, Ok(()), Result::and)?;
+                for_bands(par, h, w, MIN_BAND_PIXELS, [w * (ca + cb)], [out], scratch, slot, &f, Ok(()), Result::and)?;
             }
             Op::ConvLstm => {
                 let hs = self.desc(l.inputs[1])?;
@@ -466,7 +469,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                 }
                 let layer = GateLayer { x: xsrc, h: QSource { data: &*hm, channels: ch, zero_point: hs.zero_point }, hw: (h, w), kernel, weights: wt, packed, params };
                 let f = |y0: usize, [band]: [&mut [i16]; 1], s: &mut [u8]| (kern.gate_rows)(&layer, y0, band, s);
-                for_bands(par, h, w, min_band, [w * 4 * ch], [&mut *gm], scratch, slot, &f, Ok(()), Result::and)?;
+                for_bands(par, h, w, min_band, [w * 4 * ch], [&mut *gm], &mut *scratch, slot, &f, Ok(()), Result::and)?;
                 // The elementwise update in bands of rows too: every pixel is independent.
                 let zp_h = hs.zero_point;
                 // The bands cut the tensors' bytes (the gates and the cell are int16, h int8).
@@ -477,7 +480,7 @@ impl<'m, 'a> Executor<'m, 'a> {
                 let merge = |a: Result<int8::LstmStats, ShapeError>, b: Result<int8::LstmStats, ShapeError>| {
                     Ok(int8::LstmStats { cell_saturations: a?.cell_saturations + b?.cell_saturations })
                 };
-                let stats = for_bands(par, h, w, MIN_BAND_PIXELS, [2 * w * 4 * ch, w * ch, 2 * w * ch], [gb, hb, cb], &mut [], 0, &u, Ok(int8::LstmStats::default()), merge)?;
+                let stats = for_bands(par, h, w, MIN_BAND_PIXELS, [2 * w * 4 * ch, w * ch, 2 * w * ch], [gb, hb, cb], &mut *scratch, slot, &u, Ok(int8::LstmStats::default()), merge)?;
                 self.cell_saturations += stats.cell_saturations as u64;
             }
             Op::Activation => return Err(ExecError::Unsupported { layer: index, why: "no standalone activation at int8" }),

@@ -49,7 +49,8 @@ impl dsn_core::Parallel for Counting {
     }
 }
 
-/// Layers are split into at most `parts()` bands of at least `MIN_BAND_PIXELS` output pixels
+/// Layers (the convs, the ConvLSTM's gate conv and its update, the disparity head, the concats) are
+/// split into at most `parts()` bands of at least `MIN_BAND_PIXELS` output pixels
 /// (`MIN_BAND_PIXELS_PACKED` for a layer with packed weights); a layer too small for two such bands
 /// is not split at all (and never reaches `Parallel::run`). The arena holds a kernel scratch per
 /// part ([`Model::arena_len_for`]); with the scratch of one part ([`Model::arena_len`]) nothing is
@@ -69,18 +70,21 @@ fn bands_are_never_smaller_than_the_minimum() {
     let mut arena = vec![Block64::default(); blocks_for(model.arena_len_for(16))];
     let mut exec = Executor::new(&model, as_bytes_mut(&mut arena)).unwrap();
     for parts in [2usize, 4, 16] {
+        // A ConvLSTM splits twice: its gate conv, then its elementwise update (no packed weights).
+        let split = |rows: usize, width: usize, min: usize| Some(parts.min(rows).min((rows * width / min).max(1))).filter(|&p| p > 1);
         let expected: Vec<usize> = (0..model.layer_count())
-            .filter_map(|i| {
+            .flat_map(|i| {
                 let l = model.layer(i).unwrap();
-                if !matches!(l.op, dsn_core::Op::Conv | dsn_core::Op::ConvTranspose | dsn_core::Op::ConvLstm | dsn_core::Op::DisparityHead) {
-                    return None;
-                }
                 let d = model.tensor(l.outputs[0] as usize).unwrap().dims;
                 let (rows, width) = (d[0] as usize, d[1] as usize);
                 let min = if l.packed != dsn_core::NO_TENSOR { MIN_BAND_PIXELS_PACKED } else { MIN_BAND_PIXELS };
-                let p = parts.min(rows).min((rows * width / min).max(1));
-                (p > 1).then_some(p)
+                match l.op {
+                    dsn_core::Op::Conv | dsn_core::Op::ConvTranspose | dsn_core::Op::DisparityHead | dsn_core::Op::Concat => vec![split(rows, width, min)],
+                    dsn_core::Op::ConvLstm => vec![split(rows, width, min), split(rows, width, MIN_BAND_PIXELS)],
+                    _ => vec![],
+                }
             })
+            .flatten()
             .collect();
         assert!(!expected.is_empty(), "the tiny model has layers large enough to split");
         let par = Counting { parts, runs: Default::default() };
