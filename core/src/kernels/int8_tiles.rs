@@ -256,15 +256,23 @@ pub(crate) fn conv_out_scalar(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8
     true
 }
 
+/// The gate step of channel `co` of the loaded block from its two sums: the bits of
+/// [`int8::lstm_gate`], or `None` when an accumulator is outside i32.
+#[inline]
+pub(crate) fn gate_out_channel(rq: &GateRq, co: usize, sum_x: i32, sum_h: i32) -> Option<i16> {
+    let (ax, ah) = (rq.x.bias[co] as i64 + sum_x as i64, rq.h.bias[co] as i64 + sum_h as i64);
+    if !in_i32(ax) || !in_i32(ah) {
+        return None;
+    }
+    let gx = rq64(ax, rq.x.m[co], rq.x.r[co]).clamp(-32768, 32767);
+    let gh = rq64(ah, rq.h.m[co], rq.h.r[co]).clamp(-32768, 32767);
+    Some((gx + gh).clamp(-32768, 32767) as i16)
+}
+
 pub(crate) fn gate_out_scalar(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK], out: &mut [i16]) -> bool {
     for (co, ((y, &a), &b)) in out.iter_mut().zip(sx).zip(sh).enumerate() {
-        let (ax, ah) = (rq.x.bias[co] as i64 + a as i64, rq.h.bias[co] as i64 + b as i64);
-        if !in_i32(ax) || !in_i32(ah) {
-            return false;
-        }
-        let gx = rq64(ax, rq.x.m[co], rq.x.r[co]).clamp(-32768, 32767);
-        let gh = rq64(ah, rq.h.m[co], rq.h.r[co]).clamp(-32768, 32767);
-        *y = (gx + gh).clamp(-32768, 32767) as i16;
+        let Some(g) = gate_out_channel(rq, co, a, b) else { return false };
+        *y = g;
     }
     true
 }

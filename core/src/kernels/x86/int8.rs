@@ -31,7 +31,7 @@ use core::arch::x86_64::*;
 
 use super::cpu;
 pub(super) use crate::kernels::int8_tiles::{conv_out_scalar, gate_out_scalar, validate, Band, ConvRq, Engine, GateRq, LayerShape, Micro, Sums, Tile, CO_BLOCK, MAX_NP};
-use crate::kernels::int8_tiles::{in_i32, rq64, MAX_TAPS};
+use crate::kernels::int8_tiles::{gate_out_channel, in_i32, rq64, MAX_TAPS};
 use crate::kernels::packed::{PackShape, TILE_BYTES};
 use crate::kernels::{ensure, ShapeError};
 
@@ -101,8 +101,6 @@ unsafe fn conv_out_avx2(rq: &ConvRq, sums: &[i32; CO_BLOCK], out: &mut [i8]) -> 
     true
 }
 
-
-
 /// [`gate_out_scalar`] with AVX2, 4 channels at a time (the last `nco % 4` scalar).
 ///
 /// # Safety
@@ -142,13 +140,8 @@ unsafe fn gate_out_avx2(rq: &GateRq, sx: &[i32; CO_BLOCK], sh: &[i32; CO_BLOCK],
         c += 4;
     }
     for co in c..nco {
-        let (ax, ah) = (rq.x.bias[co] as i64 + sx[co] as i64, rq.h.bias[co] as i64 + sh[co] as i64);
-        if !in_i32(ax) || !in_i32(ah) {
-            return false;
-        }
-        let gx = rq64(ax, rq.x.m[co], rq.x.r[co]).clamp(-32768, 32767);
-        let gh = rq64(ah, rq.h.m[co], rq.h.r[co]).clamp(-32768, 32767);
-        out[co] = (gx + gh).clamp(-32768, 32767) as i16;
+        let Some(g) = gate_out_channel(rq, co, sx[co], sh[co]) else { return false };
+        out[co] = g;
     }
     true
 }
